@@ -1,0 +1,329 @@
+//! The 3-DOF low-speed vessel model (thesis ch. 3; Fossen 2021 ch. 6-10).
+//!
+//! ```text
+//! M nu_dot + C_RB(nu) nu + d(nu_r) = tau + tau_wind + tau_wave      (thesis eq. 3.4)
+//! eta_dot = R(psi) nu                                               (eq. 3.3)
+//! nu_r = nu - nu_c,  nu_c = R(psi)^T [V_c,N, V_c,E, 0]              (Fossen 2021 §10.3)
+//! ```
+//! * `M` (eq. 3.5): rigid-body plus added mass, with the sway-yaw coupling m x_g - Y_rdot.
+//! * `C_RB` (eq. 3.6): `[[0,0,-m(x_g r+v)],[0,0,m u],[m(x_g r+v),-m u,0]]`.
+//! * `d(nu_r)` (eq. 3.8 in Fossen's linear-plus-quadratic form): `D_L nu_r` with the surge
+//!   element ahead or astern by the sign of u_r, plus `X_|u|u |u_r| u_r` (ahead/astern),
+//!   `Y_|v|v |v_r| v_r`, `N_|r|r |r| r`.
+//! * Wind (eq. 3.11-3.14, Fossen 2021 eq. 10.34 for the signs): with the relative wind
+//!   (u_rw, v_rw) = nu - wind velocity in body, V_rw its speed and gamma_rw = -atan2(v_rw, u_rw),
+//!   `X = -q c_x cos(gamma) A_F`, `Y = q c_y sin(gamma) A_L`, `N = q c_n sin(2 gamma) A_L L_oa`,
+//!   q = rho_a V_rw^2 / 2, computed without trigonometry from u_rw, v_rw.
+//!
+//! The environmental force lumped by the thesis (eq. 4.1) is
+//! `tau_env = tau_wind + tau_wave + (d(nu) - d(nu_r))`: the last term is the current's force.
+use crate::error::CoreError;
+use crate::thruster::Thruster;
+use crate::MAX_THRUSTERS;
+use nalgebra::{Matrix3, Vector3};
+use serde::Deserialize;
+
+/// Linear-plus-quadratic damping, all coefficients positive (force opposes motion).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Damping {
+    /// Linear damping D_L (row-major); element [0][0] is the surge coefficient ahead.
+    pub linear: [[f64; 3]; 3],
+    /// Linear surge damping astern, replacing D_L[0][0] when u_r < 0.
+    pub surge_linear_astern: f64,
+    pub surge_quadratic_ahead: f64,
+    pub surge_quadratic_astern: f64,
+    pub sway_quadratic: f64,
+    pub yaw_quadratic: f64,
+}
+
+/// Windage of the hull above water (Fossen 2021 §10.1).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Windage {
+    pub frontal_area_m2: f64,
+    pub lateral_area_m2: f64,
+    pub c_x: f64,
+    pub c_y: f64,
+    pub c_n: f64,
+}
+
+/// A vessel in the core's form: every number SI, the mass matrix assembled.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Vessel {
+    pub name: String,
+    pub length_m: f64,
+    pub mass_kg: f64,
+    pub x_g_m: f64,
+    /// Rigid-body plus added mass, eq. 3.5 (row-major).
+    pub mass_matrix: [[f64; 3]; 3],
+    pub damping: Damping,
+    pub windage: Windage,
+    pub thrusters: Vec<Thruster>,
+}
+
+/// Weather held constant over one integration step, in the earth frame.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WeatherInput {
+    /// Velocity of the air (where it blows to), NED, m/s.
+    pub wind_north_mps: f64,
+    pub wind_east_mps: f64,
+    pub air_density_kgpm3: f64,
+    /// Current velocity (where it flows to), NED, m/s.
+    pub current_north_mps: f64,
+    pub current_east_mps: f64,
+    /// Second-order wave drift force in NED and its yaw moment about the body origin.
+    pub wave_north_n: f64,
+    pub wave_east_n: f64,
+    pub wave_yaw_coefficient: f64,
+}
+
+/// Model data ready for stepping: the vessel plus what is computed from it once.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub vessel: Vessel,
+    pub m_inv: Matrix3<f64>,
+    pub n_thrusters: usize,
+}
+
+/// Forces of each environmental source in the body frame, [X, Y, N].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct EnvForces {
+    pub wind: [f64; 3],
+    pub wave: [f64; 3],
+    pub current: [f64; 3],
+}
+
+impl Model {
+    /// Checks the vessel's physics and precomputes M^-1.
+    pub fn new(vessel: Vessel) -> Result<Self, CoreError> {
+        let pos = |field: &str, v: f64| -> Result<(), CoreError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(CoreError::invalid(field, v, "a positive finite number"))
+            }
+        };
+        pos("vessel.length_m", vessel.length_m)?;
+        pos("vessel.mass_kg", vessel.mass_kg)?;
+        let m = Matrix3::from_fn(|i, j| vessel.mass_matrix[i][j]);
+        if m.iter().any(|x| !x.is_finite()) {
+            return Err(CoreError::invalid("vessel.mass_matrix", "NaN", "finite numbers"));
+        }
+        if (m - m.transpose()).abs().max() > 1e-9 * m.abs().max() {
+            return Err(CoreError::invalid("vessel.mass_matrix", format!("{:?}", vessel.mass_matrix), "a symmetric matrix"));
+        }
+        if m.cholesky().is_none() {
+            return Err(CoreError::invalid("vessel.mass_matrix", format!("{:?}", vessel.mass_matrix), "a positive definite matrix"));
+        }
+        let n = vessel.thrusters.len();
+        if n == 0 || n > MAX_THRUSTERS {
+            return Err(CoreError::invalid("vessel.thrusters", n, format!("1 to {MAX_THRUSTERS} thrusters")));
+        }
+        for (i, t) in vessel.thrusters.iter().enumerate() {
+            pos(&format!("vessel.thrusters[{i}].time_constant_s"), t.time_constant_s)?;
+            if t.max_thrust_ahead_n() <= 0.0 || !t.max_thrust_ahead_n().is_finite() {
+                return Err(CoreError::invalid(format!("vessel.thrusters[{i}].map"), t.max_thrust_ahead_n(), "a positive largest thrust ahead"));
+            }
+        }
+        let m_inv = m.try_inverse().ok_or(CoreError::SingularMass)?;
+        Ok(Model { vessel, m_inv, n_thrusters: n })
+    }
+
+    /// Damping force d(nu_r) (eq. 3.8), body frame, positive opposing motion.
+    #[inline]
+    pub fn damping(&self, u_r: f64, v_r: f64, r: f64) -> [f64; 3] {
+        let d = &self.vessel.damping;
+        let dl = &d.linear;
+        let (x_u, x_uu) = if u_r >= 0.0 {
+            (dl[0][0], d.surge_quadratic_ahead)
+        } else {
+            (d.surge_linear_astern, d.surge_quadratic_astern)
+        };
+        [
+            x_u * u_r + dl[0][1] * v_r + dl[0][2] * r + x_uu * u_r.abs() * u_r,
+            dl[1][0] * u_r + dl[1][1] * v_r + dl[1][2] * r + d.sway_quadratic * v_r.abs() * v_r,
+            dl[2][0] * u_r + dl[2][1] * v_r + dl[2][2] * r + d.yaw_quadratic * r.abs() * r,
+        ]
+    }
+
+    /// Wind force (eq. 3.11-3.14) from the relative wind in the body frame.
+    #[inline]
+    pub fn wind_force(&self, u_rw: f64, v_rw: f64, air_density_kgpm3: f64) -> [f64; 3] {
+        let w = &self.vessel.windage;
+        let speed = (u_rw * u_rw + v_rw * v_rw).sqrt();
+        let half_rho = 0.5 * air_density_kgpm3;
+        // V^2 cos(gamma) = V u_rw, V^2 sin(gamma) = -V v_rw, V^2 sin(2 gamma) = -2 u_rw v_rw
+        [
+            -half_rho * w.c_x * w.frontal_area_m2 * speed * u_rw,
+            -half_rho * w.c_y * w.lateral_area_m2 * speed * v_rw,
+            -half_rho * w.c_n * w.lateral_area_m2 * self.vessel.length_m * 2.0 * u_rw * v_rw,
+        ]
+    }
+
+    /// Second-order wave drift force in the body frame with its yaw moment.
+    #[inline]
+    pub fn wave_force(&self, cos_psi: f64, sin_psi: f64, w: &WeatherInput) -> [f64; 3] {
+        let x = cos_psi * w.wave_north_n + sin_psi * w.wave_east_n;
+        let y = -sin_psi * w.wave_north_n + cos_psi * w.wave_east_n;
+        let f = (x * x + y * y).sqrt();
+        // the same sin(2 gamma) shape as the wind moment: -2 X Y / |F|
+        let n = if f > 0.0 {
+            -w.wave_yaw_coefficient * self.vessel.length_m * 2.0 * x * y / f
+        } else {
+            0.0
+        };
+        [x, y, n]
+    }
+
+    /// Every environmental force on the vessel in the body frame, given psi and nu.
+    pub fn env_forces(&self, cos_psi: f64, sin_psi: f64, nu: &[f64; 3], w: &WeatherInput) -> EnvForces {
+        let (c, s) = (cos_psi, sin_psi);
+        let (u_c, v_c) = to_body(c, s, w.current_north_mps, w.current_east_mps);
+        let (u_w, v_w) = to_body(c, s, w.wind_north_mps, w.wind_east_mps);
+        let d_nu = self.damping(nu[0], nu[1], nu[2]);
+        let d_nur = self.damping(nu[0] - u_c, nu[1] - v_c, nu[2]);
+        EnvForces {
+            wind: self.wind_force(nu[0] - u_w, nu[1] - v_w, w.air_density_kgpm3),
+            wave: self.wave_force(c, s, w),
+            current: [d_nu[0] - d_nur[0], d_nu[1] - d_nur[1], d_nu[2] - d_nur[2]],
+        }
+    }
+
+    /// C_RB(nu) nu (eq. 3.6).
+    #[inline]
+    pub fn coriolis(&self, nu: &[f64; 3]) -> [f64; 3] {
+        let m = self.vessel.mass_kg;
+        let xg = self.vessel.x_g_m;
+        let (u, v, r) = (nu[0], nu[1], nu[2]);
+        [-m * (xg * r + v) * r, m * u * r, m * (xg * r + v) * u - m * u * v]
+    }
+
+    /// Actuator force tau = sum over thrusters (generalised eq. 3.16).
+    #[inline]
+    pub fn tau_thrusters(&self, thrust_n: &[f64; MAX_THRUSTERS], alpha_rad: &[f64; MAX_THRUSTERS]) -> [f64; 3] {
+        let mut tau = [0.0; 3];
+        for (i, t) in self.vessel.thrusters.iter().enumerate() {
+            let ti = t.tau(thrust_n[i], alpha_rad[i]);
+            tau[0] += ti[0];
+            tau[1] += ti[1];
+            tau[2] += ti[2];
+        }
+        tau
+    }
+
+    /// nu_dot from eq. 3.4 given the total external force (actuators plus weather) in body.
+    #[inline]
+    pub fn nu_dot(&self, nu: &[f64; 3], tau_total: &[f64; 3], u_c: f64, v_c: f64) -> [f64; 3] {
+        let c = self.coriolis(nu);
+        let d = self.damping(nu[0] - u_c, nu[1] - v_c, nu[2]);
+        let rhs = Vector3::new(tau_total[0] - c[0] - d[0], tau_total[1] - c[1] - d[1], tau_total[2] - c[2] - d[2]);
+        let a = self.m_inv * rhs;
+        [a[0], a[1], a[2]]
+    }
+
+    /// Kinetic energy 1/2 nu^T M nu, joules.
+    pub fn kinetic_energy_j(&self, nu: &[f64; 3]) -> f64 {
+        let m = &self.vessel.mass_matrix;
+        let mut e = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                e += nu[i] * m[i][j] * nu[j];
+            }
+        }
+        0.5 * e
+    }
+}
+
+/// An earth-frame vector in the body frame: R(psi)^T [north, east].
+#[inline]
+pub fn to_body(cos_psi: f64, sin_psi: f64, north: f64, east: f64) -> (f64, f64) {
+    (cos_psi * north + sin_psi * east, -sin_psi * north + cos_psi * east)
+}
+
+/// A body-frame vector in the earth frame: R(psi) [x, y].
+#[inline]
+pub fn to_earth(cos_psi: f64, sin_psi: f64, x: f64, y: f64) -> (f64, f64) {
+    (cos_psi * x - sin_psi * y, sin_psi * x + cos_psi * y)
+}
+
+/// The continuous state the integrator advances: eta, nu and each thruster's thrust.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct State {
+    /// [north_m, east_m, psi_rad]; psi runs on without wrapping.
+    pub eta: [f64; 3],
+    /// [u_mps, v_mps, r_radps]
+    pub nu: [f64; 3],
+    pub thrust_n: [f64; MAX_THRUSTERS],
+}
+
+/// What is held constant over one RK4 step.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepInput {
+    pub thrust_cmd_n: [f64; MAX_THRUSTERS],
+    pub alpha_rad: [f64; MAX_THRUSTERS],
+    pub weather: WeatherInput,
+}
+
+/// Time derivative of the state (eq. 3.3, 3.4 and the first-order thrust lag).
+#[inline]
+pub fn derivative(model: &Model, x: &State, input: &StepInput) -> State {
+    let (s, c) = x.eta[2].sin_cos();
+    let w = &input.weather;
+    let (u_c, v_c) = to_body(c, s, w.current_north_mps, w.current_east_mps);
+    let (u_w, v_w) = to_body(c, s, w.wind_north_mps, w.wind_east_mps);
+    let wind = model.wind_force(x.nu[0] - u_w, x.nu[1] - v_w, w.air_density_kgpm3);
+    let wave = model.wave_force(c, s, w);
+    let tau = model.tau_thrusters(&x.thrust_n, &input.alpha_rad);
+    // the current enters through d(nu_r); wind and waves as external forces
+    let total = [
+        tau[0] + wind[0] + wave[0],
+        tau[1] + wind[1] + wave[1],
+        tau[2] + wind[2] + wave[2],
+    ];
+    let nu_dot = model.nu_dot(&x.nu, &total, u_c, v_c);
+    let (u, v, r) = (x.nu[0], x.nu[1], x.nu[2]);
+    let mut thrust_dot = [0.0; MAX_THRUSTERS];
+    for (i, t) in model.vessel.thrusters.iter().enumerate() {
+        thrust_dot[i] = (input.thrust_cmd_n[i] - x.thrust_n[i]) / t.time_constant_s;
+    }
+    State {
+        eta: [c * u - s * v, s * u + c * v, r],
+        nu: nu_dot,
+        thrust_n: thrust_dot,
+    }
+}
+
+#[inline]
+fn axpy(x: &State, h: f64, k: &State, n: usize) -> State {
+    let mut out = *x;
+    for i in 0..3 {
+        out.eta[i] += h * k.eta[i];
+        out.nu[i] += h * k.nu[i];
+    }
+    for i in 0..n {
+        out.thrust_n[i] += h * k.thrust_n[i];
+    }
+    out
+}
+
+/// One classical fourth-order Runge-Kutta step of length `dt_s`: pure, allocation-free.
+#[inline]
+pub fn rk4_step(model: &Model, x: &State, input: &StepInput, dt_s: f64) -> State {
+    let n = model.n_thrusters;
+    let k1 = derivative(model, x, input);
+    let k2 = derivative(model, &axpy(x, 0.5 * dt_s, &k1, n), input);
+    let k3 = derivative(model, &axpy(x, 0.5 * dt_s, &k2, n), input);
+    let k4 = derivative(model, &axpy(x, dt_s, &k3, n), input);
+    let mut out = *x;
+    let h6 = dt_s / 6.0;
+    for i in 0..3 {
+        out.eta[i] += h6 * (k1.eta[i] + 2.0 * k2.eta[i] + 2.0 * k3.eta[i] + k4.eta[i]);
+        out.nu[i] += h6 * (k1.nu[i] + 2.0 * k2.nu[i] + 2.0 * k3.nu[i] + k4.nu[i]);
+    }
+    for i in 0..n {
+        out.thrust_n[i] += h6 * (k1.thrust_n[i] + 2.0 * k2.thrust_n[i] + 2.0 * k3.thrust_n[i] + k4.thrust_n[i]);
+    }
+    out
+}

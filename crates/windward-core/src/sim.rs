@@ -1,0 +1,519 @@
+//! The station-keeping simulator: fixed-step RK4 of the model with thruster dynamics,
+//! weather, sensors, the controller and the allocation, writing a log with its truth.
+//!
+//! Order within step k (time t_k = k dt):
+//! 1. the weather processes advance and are held over [t_k, t_k+1);
+//! 2. sensors due at t_k measure the true state;
+//! 3. when the controller is due, it acts on the latest measurements, the allocation turns
+//!    its demand into thrust and direction, and the command map into helm commands
+//!    (throttle and gear, or shaft speed; steering or azimuth angle);
+//! 4. drive angles slew towards their commands within rate and steering limits;
+//! 5. a log row is written when due (measurements, helm signals, truth at t_k);
+//! 6. one RK4 step advances eta, nu and every thruster's thrust lag.
+//!
+//! After the run, `true_weather_from_deg` is the direction the lumped horizontal
+//! environmental force (NED) comes from after a centred moving average over
+//! `truth_window_s` (60 s by default), shrinking at the ends of the log.
+use crate::allocation::Allocator;
+use crate::angle::{compass_deg, from_direction_rad};
+use crate::controller::{self, ControllerConfig, ControllerParams, ControllerState, Measured};
+use crate::error::CoreError;
+use crate::model::{rk4_step, to_earth, Model, State, StepInput, Vessel};
+use crate::sensors::{Channel, Noise, Sensors};
+use crate::thruster::{Mount, ThrustMap, ThrusterCommand};
+use crate::weather::{Weather, WeatherState};
+use crate::MAX_THRUSTERS;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Deserialize;
+
+/// A setpoint that takes effect at `time_s` (position NED, heading).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setpoint {
+    pub time_s: f64,
+    pub north_m: f64,
+    pub east_m: f64,
+    pub heading_rad: f64,
+}
+
+/// Helm commands from `time_s` on, one per thruster, in the vessel's order.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Segment {
+    pub time_s: f64,
+    pub commands: Vec<CommandSpec>,
+}
+
+/// One thruster's command in an open-loop segment; unused fields are zero.
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CommandSpec {
+    pub throttle: f64,
+    pub gear: i8,
+    pub shaft_rpm: f64,
+    pub angle_rad: f64,
+}
+
+/// What drives the thrusters.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Control {
+    StationKeeping {
+        controller: ControllerConfig,
+        setpoints: Vec<Setpoint>,
+    },
+    OpenLoop {
+        segments: Vec<Segment>,
+    },
+}
+
+/// Initial pose and velocity.
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    pub north_m: f64,
+    pub east_m: f64,
+    pub heading_rad: f64,
+    pub u_mps: f64,
+    pub v_mps: f64,
+    pub r_radps: f64,
+}
+
+/// A scenario in the core's form (SI, radians), as the Python configuration compiles it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    pub vessel: Vessel,
+    pub weather: Weather,
+    pub control: Control,
+    pub sensors: Sensors,
+    pub initial: Initial,
+    pub duration_s: f64,
+    pub dt_s: f64,
+    pub seed: u64,
+    pub truth_window_s: f64,
+}
+
+/// A simulated log: named columns of equal length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimLog {
+    pub names: Vec<String>,
+    pub columns: Vec<Vec<f64>>,
+}
+
+impl SimLog {
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.names.iter().position(|n| n == name).map(|i| self.columns[i].as_slice())
+    }
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, |c| c.len())
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+const SOURCES: [&str; 4] = ["wind", "wave", "current", "env"];
+
+/// Every step count that rates imply, checked to divide the integration step.
+fn steps_per(field: &str, rate_hz: f64, dt_s: f64) -> Result<usize, CoreError> {
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        return Err(CoreError::invalid(field, rate_hz, "a positive rate in Hz"));
+    }
+    let k = 1.0 / (rate_hz * dt_s);
+    let kr = k.round();
+    if kr < 1.0 || (k - kr).abs() > 1e-6 * kr {
+        return Err(CoreError::invalid(
+            field,
+            rate_hz,
+            format!("a rate whose period is a whole number of integration steps of {dt_s} s"),
+        ));
+    }
+    Ok(kr as usize)
+}
+
+fn column_names(vessel: &Vessel) -> Vec<String> {
+    let mut n: Vec<String> = ["time_s", "north_m", "east_m", "heading_deg", "u_mps", "v_mps", "r_dps"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for t in &vessel.thrusters {
+        match t.map {
+            ThrustMap::Linear { .. } => {
+                n.push(format!("{}_throttle_pct", t.id));
+                n.push(format!("{}_gear", t.id));
+            }
+            ThrustMap::Quadratic { .. } => n.push(format!("{}_shaft_rpm", t.id)),
+        }
+        match t.mount {
+            Mount::Steerable { .. } => n.push(format!("{}_steering_deg", t.id)),
+            Mount::Azimuth { .. } => n.push(format!("{}_azimuth_deg", t.id)),
+            Mount::Fixed { .. } => {}
+        }
+    }
+    for s in [
+        "setpoint_north_m",
+        "setpoint_east_m",
+        "setpoint_heading_deg",
+        "demand_x_n",
+        "demand_y_n",
+        "demand_n_nm",
+        "alloc_saturated",
+        "true_north_m",
+        "true_east_m",
+        "true_heading_deg",
+        "true_u_mps",
+        "true_v_mps",
+        "true_r_dps",
+    ] {
+        n.push(s.to_string());
+    }
+    for t in &vessel.thrusters {
+        n.push(format!("true_{}_thrust_n", t.id));
+    }
+    for s in ["true_tau_x_n", "true_tau_y_n", "true_tau_n_nm"] {
+        n.push(s.to_string());
+    }
+    for src in SOURCES {
+        for q in ["x_n", "y_n", "n_nm", "north_n", "east_n"] {
+            n.push(format!("true_{src}_{q}"));
+        }
+    }
+    for s in [
+        "true_wind_speed_mps",
+        "true_wind_from_deg",
+        "true_current_speed_mps",
+        "true_current_to_deg",
+        "true_wave_force_n",
+        "true_wave_from_deg",
+        "true_weather_from_deg",
+        "true_weather_force_n",
+    ] {
+        n.push(s.to_string());
+    }
+    n
+}
+
+/// Largest [X, Y, N] the allocation can produce along each axis alone.
+fn axis_capacity(model: &Model, alloc: &Allocator) -> [f64; 3] {
+    let mut cap = [0.0; 3];
+    let big = 1e12;
+    for (i, c) in cap.iter_mut().enumerate() {
+        let mut demand = [0.0; 3];
+        demand[i] = big;
+        let a = alloc.allocate(model, &demand, &[0.0; MAX_THRUSTERS]);
+        *c = a.achieved[i].abs();
+    }
+    cap
+}
+
+fn check_scenario(s: &Scenario) -> Result<(), CoreError> {
+    let pos = |field: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(CoreError::invalid(field, v, "a positive finite number"))
+        }
+    };
+    pos("duration_s", s.duration_s)?;
+    pos("dt_s", s.dt_s)?;
+    pos("truth_window_s", s.truth_window_s)?;
+    if let Control::OpenLoop { segments } = &s.control {
+        for (i, seg) in segments.iter().enumerate() {
+            if seg.commands.len() != s.vessel.thrusters.len() {
+                return Err(CoreError::invalid(
+                    format!("control.segments[{i}].commands"),
+                    seg.commands.len(),
+                    format!("one command per thruster ({})", s.vessel.thrusters.len()),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs one scenario to its end. Allocation happens only here, before the loop: every
+/// column is reserved for the whole run.
+pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
+    check_scenario(scn)?;
+    let model = Model::new(scn.vessel.clone())?;
+    let alloc = Allocator::new(&model);
+    let dt = scn.dt_s;
+    let n_steps = (scn.duration_s / dt).round() as usize;
+    let log_every = steps_per("sensors.log_rate_hz", scn.sensors.log_rate_hz, dt)?;
+    let sens = &scn.sensors;
+    let channels: [(&str, &Channel); 4] = [
+        ("sensors.gnss_position.rate_hz", &sens.gnss_position),
+        ("sensors.velocity.rate_hz", &sens.velocity),
+        ("sensors.heading.rate_hz", &sens.heading),
+        ("sensors.yaw_rate.rate_hz", &sens.yaw_rate),
+    ];
+    let mut every = [0usize; 4];
+    for (k, (field, ch)) in channels.iter().enumerate() {
+        every[k] = steps_per(field, ch.rate_hz, dt)?;
+        if every[k] % log_every != 0 {
+            return Err(CoreError::invalid(*field, ch.rate_hz, "a rate that divides sensors.log_rate_hz"));
+        }
+    }
+    let nt = model.n_thrusters;
+    let thrusters = &model.vessel.thrusters;
+
+    let mut rng_weather = ChaCha8Rng::seed_from_u64(scn.seed);
+    rng_weather.set_stream(1);
+    let mut rng_sensors = ChaCha8Rng::seed_from_u64(scn.seed);
+    rng_sensors.set_stream(2);
+    let mut weather = WeatherState::new(scn.weather, dt, &mut rng_weather);
+    let mut noise = [Noise::default(); 7]; // north, east, u, v, psi, r (6 used)
+    let chan_of = [0usize, 0, 1, 1, 2, 3];
+    for (j, nz) in noise.iter_mut().enumerate().take(6) {
+        let ch = channels[chan_of[j]].1;
+        *nz = Noise::new(ch, every[chan_of[j]] as f64 * dt, &mut rng_sensors);
+    }
+
+    // controller
+    let (ctrl, setpoints): (Option<(ControllerParams, usize)>, &[Setpoint]) = match &scn.control {
+        Control::StationKeeping { controller, setpoints } => {
+            let every_c = steps_per("controller.rate_hz", controller.rate_hz, dt)?;
+            let cap = axis_capacity(&model, &alloc);
+            (Some((ControllerParams::from_model(&model, controller, cap), every_c)), setpoints.as_slice())
+        }
+        Control::OpenLoop { .. } => (None, &[]),
+    };
+    let segments: &[Segment] = match &scn.control {
+        Control::OpenLoop { segments } => segments.as_slice(),
+        _ => &[],
+    };
+
+    let names = column_names(&model.vessel);
+    let n_rows = n_steps / log_every + 1;
+    let mut columns: Vec<Vec<f64>> = (0..names.len()).map(|_| Vec::with_capacity(n_rows)).collect();
+    let mut row = vec![0.0; names.len()];
+
+    let init = &scn.initial;
+    let mut x = State {
+        eta: [init.north_m, init.east_m, init.heading_rad],
+        nu: [init.u_mps, init.v_mps, init.r_radps],
+        thrust_n: [0.0; MAX_THRUSTERS],
+    };
+    let mut cstate = ControllerState {
+        eta_r: x.eta,
+        ..ControllerState::default()
+    };
+    let mut meas = Measured { eta: x.eta, nu: x.nu };
+    let mut sample = [f64::NAN; 6];
+    let mut cmd = [ThrusterCommand::default(); MAX_THRUSTERS];
+    let mut angle = [0.0; MAX_THRUSTERS]; // actual helm angles
+    let mut input = StepInput::default();
+    let mut demand = [f64::NAN; 3];
+    let mut saturated = false;
+    let mut sp_idx = 0usize;
+    let mut seg_idx = 0usize;
+    let mut seg_active = false;
+    let mut setpoint = [f64::NAN; 3];
+
+    for k in 0..=n_steps {
+        let t = k as f64 * dt;
+        let w = weather.step(&mut rng_weather);
+        input.weather = w.input;
+        // 2. sensors
+        let truth = [x.eta[0], x.eta[1], x.eta[2], x.nu[0], x.nu[1], x.nu[2]];
+        let truth_order = [0usize, 1, 3, 4, 2, 5]; // noise index -> truth index
+        for j in 0..6 {
+            let ch_idx = chan_of[j];
+            if k % every[ch_idx] == 0 {
+                let ch = channels[ch_idx].1;
+                let v = noise[j].measure(ch, truth[truth_order[j]], &mut rng_sensors);
+                sample[j] = v;
+                if v.is_finite() {
+                    match j {
+                        0 => meas.eta[0] = v,
+                        1 => meas.eta[1] = v,
+                        2 => meas.nu[0] = v,
+                        3 => meas.nu[1] = v,
+                        4 => meas.eta[2] = v,
+                        _ => meas.nu[2] = v,
+                    }
+                }
+            } else {
+                sample[j] = f64::NAN;
+            }
+        }
+        // 3. control
+        if let Some((params, every_c)) = &ctrl {
+            while sp_idx < setpoints.len() && setpoints[sp_idx].time_s <= t + 1e-9 {
+                let s = &setpoints[sp_idx];
+                setpoint = [s.north_m, s.east_m, s.heading_rad];
+                sp_idx += 1;
+            }
+            if k % every_c == 0 && setpoint[0].is_finite() {
+                let dt_c = *every_c as f64 * dt;
+                let (next, tau) = controller::step(params, &cstate, &meas, &setpoint, saturated, dt_c);
+                cstate = next;
+                let mut prev_alpha = [0.0; MAX_THRUSTERS];
+                for i in 0..nt {
+                    prev_alpha[i] = thrusters[i].thrust_direction_rad(cmd[i].angle_rad);
+                }
+                let a = alloc.allocate(&model, &tau, &prev_alpha);
+                saturated = a.saturated;
+                demand = tau;
+                for i in 0..nt {
+                    let th = &thrusters[i];
+                    cmd[i] = th.command_from_thrust(a.thrust_n[i], th.angle_for_direction(a.alpha_rad[i]));
+                    input.thrust_cmd_n[i] = th.thrust_from_command(&cmd[i]);
+                }
+            }
+        } else {
+            while seg_idx < segments.len() && segments[seg_idx].time_s <= t + 1e-9 {
+                seg_idx += 1;
+                seg_active = true;
+            }
+            if seg_active {
+                let seg = &segments[seg_idx - 1];
+                for i in 0..nt {
+                    let c = &seg.commands[i];
+                    cmd[i] = ThrusterCommand {
+                        throttle: c.throttle,
+                        gear: c.gear,
+                        shaft_rpm: c.shaft_rpm,
+                        angle_rad: c.angle_rad,
+                    };
+                    input.thrust_cmd_n[i] = thrusters[i].thrust_from_command(&cmd[i]);
+                }
+            }
+        }
+        // 4. drive angles
+        for i in 0..nt {
+            angle[i] = thrusters[i].slew_angle(angle[i], cmd[i].angle_rad, dt);
+            input.alpha_rad[i] = thrusters[i].thrust_direction_rad(angle[i]);
+        }
+        // 5. log row
+        if k % log_every == 0 {
+            let mut c = 0usize;
+            let mut put = |v: f64| {
+                row[c] = v;
+                c += 1;
+            };
+            put(t);
+            put(sample[0]);
+            put(sample[1]);
+            put(if sample[4].is_finite() { compass_deg(sample[4]) } else { f64::NAN });
+            put(sample[2]);
+            put(sample[3]);
+            put(sample[5].to_degrees());
+            for (i, th) in thrusters.iter().enumerate() {
+                match th.map {
+                    ThrustMap::Linear { .. } => {
+                        put(100.0 * cmd[i].throttle);
+                        put(cmd[i].gear as f64);
+                    }
+                    ThrustMap::Quadratic { .. } => put(cmd[i].shaft_rpm),
+                }
+                match th.mount {
+                    Mount::Fixed { .. } => {}
+                    _ => put(angle[i].to_degrees()),
+                }
+            }
+            put(setpoint[0]);
+            put(setpoint[1]);
+            put(if setpoint[2].is_finite() { compass_deg(setpoint[2]) } else { f64::NAN });
+            put(demand[0]);
+            put(demand[1]);
+            put(demand[2]);
+            put(if saturated { 1.0 } else { 0.0 });
+            put(x.eta[0]);
+            put(x.eta[1]);
+            put(compass_deg(x.eta[2]));
+            put(x.nu[0]);
+            put(x.nu[1]);
+            put(x.nu[2].to_degrees());
+            for i in 0..nt {
+                put(x.thrust_n[i]);
+            }
+            let tau = model.tau_thrusters(&x.thrust_n, &input.alpha_rad);
+            put(tau[0]);
+            put(tau[1]);
+            put(tau[2]);
+            let (s, co) = x.eta[2].sin_cos();
+            let env = model.env_forces(co, s, &x.nu, &w.input);
+            let total = [
+                env.wind[0] + env.wave[0] + env.current[0],
+                env.wind[1] + env.wave[1] + env.current[1],
+                env.wind[2] + env.wave[2] + env.current[2],
+            ];
+            for f in [env.wind, env.wave, env.current, total] {
+                let (fn_, fe) = to_earth(co, s, f[0], f[1]);
+                put(f[0]);
+                put(f[1]);
+                put(f[2]);
+                put(fn_);
+                put(fe);
+            }
+            put(w.wind_speed_mps);
+            put(compass_deg(w.wind_from_rad));
+            put(w.current_speed_mps);
+            put(compass_deg(w.current_to_rad));
+            put(w.wave_force_n);
+            put(compass_deg(scn.weather.waves.from_rad));
+            put(f64::NAN); // true_weather_from_deg, after the run
+            put(f64::NAN); // true_weather_force_n, after the run
+            for (col, v) in columns.iter_mut().zip(row.iter()) {
+                col.push(*v);
+            }
+        }
+        if k == n_steps {
+            break;
+        }
+        // 6. integrate
+        x = rk4_step(&model, &x, &input, dt);
+    }
+
+    let mut log = SimLog { names, columns };
+    fill_weather_truth(&mut log, scn.truth_window_s * scn.sensors.log_rate_hz);
+    Ok(log)
+}
+
+/// Centred moving average of the NED environmental force, then its "from" direction.
+fn fill_weather_truth(log: &mut SimLog, window_rows: f64) {
+    let idx = |name: &str| log.names.iter().position(|n| n == name).expect("column");
+    let (i_n, i_e) = (idx("true_env_north_n"), idx("true_env_east_n"));
+    let (i_dir, i_mag) = (idx("true_weather_from_deg"), idx("true_weather_force_n"));
+    let n = log.len();
+    let prefix = |col: &[f64]| {
+        let mut p = Vec::with_capacity(n + 1);
+        p.push(0.0);
+        let mut acc = 0.0;
+        for v in col {
+            acc += v;
+            p.push(acc);
+        }
+        p
+    };
+    let pn = prefix(&log.columns[i_n]);
+    let pe = prefix(&log.columns[i_e]);
+    let half = (window_rows / 2.0).round() as usize;
+    for k in 0..n {
+        let lo = k.saturating_sub(half);
+        let hi = (k + half + 1).min(n);
+        let m = (hi - lo) as f64;
+        let fn_ = (pn[hi] - pn[lo]) / m;
+        let fe = (pe[hi] - pe[lo]) / m;
+        log.columns[i_dir][k] = compass_deg(from_direction_rad(fn_, fe));
+        log.columns[i_mag][k] = (fn_ * fn_ + fe * fe).sqrt();
+    }
+}
+
+/// Runs many scenarios in parallel on `workers` threads (all cores when `None`); each run
+/// is single-threaded and deterministic for its seed.
+pub fn run_many(scenarios: &[Scenario], workers: Option<usize>) -> Vec<Result<SimLog, CoreError>> {
+    let go = || scenarios.par_iter().map(run).collect();
+    match workers {
+        Some(n) if n > 0 => match rayon::ThreadPoolBuilder::new().num_threads(n).build() {
+            Ok(pool) => pool.install(go),
+            Err(_) => go(),
+        },
+        _ => go(),
+    }
+}

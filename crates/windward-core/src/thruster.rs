@@ -1,0 +1,281 @@
+//! Thrusters: where they sit, how they turn, and how a helm command becomes thrust.
+//!
+//! Theory: thesis eq. 3.15-3.16 (linear throttle map with reverse-gear factor and idle
+//! thrust in gear), Fossen 2021 §11.2 (T = K n|n| for a propeller at low speed).
+//! eq. 3.16 is generalised to any number of thrusters: thruster i at (x_i, y_i) with thrust
+//! T_i along the body-frame direction alpha_i contributes
+//! `tau_i = T_i [cos alpha_i, sin alpha_i, x_i sin alpha_i - y_i cos alpha_i]`.
+//!
+//! Steering-angle sign: the helm's steering angle `delta` of a steerable drive follows the
+//! rudder convention (positive = drive's trailing end to starboard = the boat turns to
+//! starboard when the drive sits aft), so the thrust of positive T points along
+//! `alpha = -delta` (thesis eq. 3.16: tau_y = -sin(alpha) K kappa). An azimuth's angle *is*
+//! the thrust direction alpha; a fixed thruster has a constant alpha (tunnel: +90 deg
+//! pushes to starboard).
+use serde::Deserialize;
+
+/// How the thruster's thrust direction can move.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Mount {
+    /// Outboard or sterndrive: steering angle within +-max, rate-limited.
+    Steerable {
+        max_steering_rad: f64,
+        steering_rate_radps: f64,
+    },
+    /// Full-circle azimuth thruster, rate-limited.
+    Azimuth { azimuth_rate_radps: f64 },
+    /// Fixed direction alpha in the body frame (main propeller 0, tunnel thruster pi/2).
+    Fixed { angle_rad: f64 },
+}
+
+/// Map from the helm's command to thrust.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ThrustMap {
+    /// Thesis eq. 3.15: ahead `T = idle_ahead + gain kappa`, astern
+    /// `T = -(idle_astern + reverse_factor gain kappa)`, neutral 0; throttle kappa in [0, 1].
+    Linear {
+        gain_n: f64,
+        reverse_factor: f64,
+        idle_ahead_n: f64,
+        idle_astern_n: f64,
+    },
+    /// `T = k n|n|` with separate k ahead and astern, n the shaft speed in rpm.
+    Quadratic {
+        k_ahead_n_per_rpm2: f64,
+        k_astern_n_per_rpm2: f64,
+        max_rpm: f64,
+    },
+}
+
+/// A thruster of the vessel.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Thruster {
+    pub id: String,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub mount: Mount,
+    pub map: ThrustMap,
+    /// First-order lag from commanded to produced thrust.
+    pub time_constant_s: f64,
+}
+
+/// One helm command to one thruster, as a boat's control system logs it.
+///
+/// Fields a thruster does not use stay zero: `throttle` and `gear` for a linear map,
+/// `shaft_rpm` for a quadratic map, `angle_rad` (steering angle delta, or azimuth alpha)
+/// for a movable mount.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ThrusterCommand {
+    pub throttle: f64,
+    pub gear: i8,
+    pub shaft_rpm: f64,
+    pub angle_rad: f64,
+}
+
+impl Thruster {
+    /// Largest thrust ahead, newtons (positive).
+    pub fn max_thrust_ahead_n(&self) -> f64 {
+        match self.map {
+            ThrustMap::Linear {
+                gain_n, idle_ahead_n, ..
+            } => idle_ahead_n + gain_n,
+            ThrustMap::Quadratic {
+                k_ahead_n_per_rpm2,
+                max_rpm,
+                ..
+            } => k_ahead_n_per_rpm2 * max_rpm * max_rpm,
+        }
+    }
+
+    /// Largest thrust astern, newtons (positive magnitude).
+    pub fn max_thrust_astern_n(&self) -> f64 {
+        match self.map {
+            ThrustMap::Linear {
+                gain_n,
+                reverse_factor,
+                idle_astern_n,
+                ..
+            } => idle_astern_n + reverse_factor * gain_n,
+            ThrustMap::Quadratic {
+                k_astern_n_per_rpm2,
+                max_rpm,
+                ..
+            } => k_astern_n_per_rpm2 * max_rpm * max_rpm,
+        }
+    }
+
+    /// Thrust the command asks for (before the lag), newtons; eq. 3.15.
+    #[inline]
+    pub fn thrust_from_command(&self, cmd: &ThrusterCommand) -> f64 {
+        match self.map {
+            ThrustMap::Linear {
+                gain_n,
+                reverse_factor,
+                idle_ahead_n,
+                idle_astern_n,
+            } => {
+                let kappa = cmd.throttle.clamp(0.0, 1.0);
+                match cmd.gear {
+                    g if g > 0 => idle_ahead_n + gain_n * kappa,
+                    g if g < 0 => -(idle_astern_n + reverse_factor * gain_n * kappa),
+                    _ => 0.0,
+                }
+            }
+            ThrustMap::Quadratic {
+                k_ahead_n_per_rpm2,
+                k_astern_n_per_rpm2,
+                max_rpm,
+            } => {
+                let n = cmd.shaft_rpm.clamp(-max_rpm, max_rpm);
+                if n >= 0.0 {
+                    k_ahead_n_per_rpm2 * n * n
+                } else {
+                    -k_astern_n_per_rpm2 * n * n
+                }
+            }
+        }
+    }
+
+    /// The command a helm gives for a desired thrust (the inverse of eq. 3.15).
+    ///
+    /// With a linear map, a thrust below half the idle thrust in gear is given in neutral;
+    /// between that and idle, the drive is put in gear at zero throttle, as a joystick
+    /// system's gear logic does. The angle is passed through unchanged.
+    #[inline]
+    pub fn command_from_thrust(&self, thrust_n: f64, angle_rad: f64) -> ThrusterCommand {
+        let mut cmd = ThrusterCommand {
+            angle_rad,
+            ..ThrusterCommand::default()
+        };
+        match self.map {
+            ThrustMap::Linear {
+                gain_n,
+                reverse_factor,
+                idle_ahead_n,
+                idle_astern_n,
+            } => {
+                if thrust_n >= 0.5 * idle_ahead_n && thrust_n > 0.0 {
+                    cmd.gear = 1;
+                    cmd.throttle = ((thrust_n - idle_ahead_n) / gain_n).clamp(0.0, 1.0);
+                } else if -thrust_n >= 0.5 * idle_astern_n && thrust_n < 0.0 {
+                    cmd.gear = -1;
+                    cmd.throttle =
+                        ((-thrust_n - idle_astern_n) / (reverse_factor * gain_n)).clamp(0.0, 1.0);
+                }
+            }
+            ThrustMap::Quadratic {
+                k_ahead_n_per_rpm2,
+                k_astern_n_per_rpm2,
+                max_rpm,
+            } => {
+                let n = if thrust_n >= 0.0 {
+                    (thrust_n / k_ahead_n_per_rpm2).sqrt()
+                } else {
+                    -(-thrust_n / k_astern_n_per_rpm2).sqrt()
+                };
+                cmd.shaft_rpm = n.clamp(-max_rpm, max_rpm);
+            }
+        }
+        cmd
+    }
+
+    /// Body-frame thrust direction alpha for the thruster's (steering or azimuth) angle.
+    #[inline]
+    pub fn thrust_direction_rad(&self, angle_rad: f64) -> f64 {
+        match self.mount {
+            Mount::Steerable { .. } => -angle_rad,
+            Mount::Azimuth { .. } => angle_rad,
+            Mount::Fixed { angle_rad: a } => a,
+        }
+    }
+
+    /// Helm angle (steering delta or azimuth) that gives the thrust direction alpha.
+    #[inline]
+    pub fn angle_for_direction(&self, alpha_rad: f64) -> f64 {
+        match self.mount {
+            Mount::Steerable { .. } => -alpha_rad,
+            Mount::Azimuth { .. } => alpha_rad,
+            Mount::Fixed { .. } => 0.0,
+        }
+    }
+
+    /// Moves the actual angle towards the commanded one within the rate (and steering) limits.
+    #[inline]
+    pub fn slew_angle(&self, actual_rad: f64, commanded_rad: f64, dt_s: f64) -> f64 {
+        match self.mount {
+            Mount::Steerable {
+                max_steering_rad,
+                steering_rate_radps,
+            } => {
+                let target = commanded_rad.clamp(-max_steering_rad, max_steering_rad);
+                let step = steering_rate_radps * dt_s;
+                actual_rad + (target - actual_rad).clamp(-step, step)
+            }
+            Mount::Azimuth { azimuth_rate_radps } => {
+                let step = azimuth_rate_radps * dt_s;
+                crate::angle::ssa(
+                    actual_rad + crate::angle::ssa(commanded_rad - actual_rad).clamp(-step, step),
+                )
+            }
+            Mount::Fixed { .. } => 0.0,
+        }
+    }
+
+    /// Generalised eq. 3.16: the force and moment [X, Y, N] of thrust T along alpha.
+    #[inline]
+    pub fn tau(&self, thrust_n: f64, alpha_rad: f64) -> [f64; 3] {
+        let (s, c) = alpha_rad.sin_cos();
+        let fx = thrust_n * c;
+        let fy = thrust_n * s;
+        [fx, fy, self.x_m * fy - self.y_m * fx]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outboard() -> Thruster {
+        Thruster {
+            id: "port".into(),
+            x_m: -4.0,
+            y_m: -0.4,
+            mount: Mount::Steerable {
+                max_steering_rad: 0.5,
+                steering_rate_radps: 0.6,
+            },
+            map: ThrustMap::Linear {
+                gain_n: 4000.0,
+                reverse_factor: 0.6,
+                idle_ahead_n: 300.0,
+                idle_astern_n: 250.0,
+            },
+            time_constant_s: 0.5,
+        }
+    }
+
+    #[test]
+    fn linear_map_round_trips_above_idle() {
+        let t = outboard();
+        for thrust in [-2000.0, -300.0, 350.0, 1500.0, 4300.0] {
+            let cmd = t.command_from_thrust(thrust, 0.0);
+            assert!((t.thrust_from_command(&cmd) - thrust).abs() < 1e-9, "{thrust}");
+        }
+        assert_eq!(t.command_from_thrust(100.0, 0.0).gear, 0);
+        assert!((t.max_thrust_astern_n() - (250.0 + 0.6 * 4000.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn positive_steering_at_stern_turns_to_starboard() {
+        let t = outboard();
+        let alpha = t.thrust_direction_rad(0.3);
+        let tau = t.tau(1000.0, alpha);
+        assert!(tau[1] < 0.0, "thrust points to port");
+        // drive at port side: ahead thrust alone also turns to starboard; subtract it
+        let straight = t.tau(1000.0, 0.0);
+        assert!(tau[2] - straight[2] * alpha.cos() > 0.0);
+    }
+}

@@ -1,0 +1,216 @@
+//! Weather: wind with gusts, second-order wave drift, and a slowly varying current.
+//!
+//! * Gusts, wind direction and current variations are first-order Gauss-Markov processes
+//!   `x_dot = -x / T + w`, stepped exactly: `x_{k+1} = a x_k + sigma sqrt(1 - a^2) n_k`,
+//!   `a = exp(-dt/T)`, so `sigma` is the stationary standard deviation (Fossen 2021 §10.3).
+//! * Second-order wave drift (thesis eq. 3.10): the drift force magnitude is
+//!   `F = F_mean + o + y`, with `y = K_w s / (s^2 + 2 lambda omega_e s + omega_e^2) w`
+//!   (K_w chosen so that y has the stated standard deviation) and `o` integrated white noise
+//!   for slow change, reflected at `+-slow_bound` so that it stays physical.
+//!   The force points along the wave propagation direction (from `from_rad` + pi).
+//!
+//! Directions: wind and waves by where they come *from*, the current by where it flows *to*.
+use crate::model::WeatherInput;
+use rand::{Rng, RngExt};
+use rand_distr::StandardNormal;
+use serde::Deserialize;
+
+/// Mean wind and its variability.
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Wind {
+    pub speed_mps: f64,
+    pub from_rad: f64,
+    pub gust_std_mps: f64,
+    pub gust_time_constant_s: f64,
+    pub direction_std_rad: f64,
+    pub direction_time_constant_s: f64,
+    pub air_density_kgpm3: f64,
+}
+
+/// Second-order wave drift (eq. 3.10).
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Waves {
+    pub mean_force_n: f64,
+    pub from_rad: f64,
+    pub oscillation_std_n: f64,
+    pub peak_frequency_radps: f64,
+    pub damping_ratio: f64,
+    pub slow_std_n_per_sqrt_s: f64,
+    pub slow_bound_n: f64,
+    pub yaw_coefficient: f64,
+}
+
+/// Current, by the direction it flows to (its set).
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Current {
+    pub speed_mps: f64,
+    pub to_rad: f64,
+    pub speed_std_mps: f64,
+    pub speed_time_constant_s: f64,
+    pub direction_std_rad: f64,
+    pub direction_time_constant_s: f64,
+}
+
+/// All weather of a scenario.
+#[derive(Debug, Clone, Copy, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Weather {
+    pub wind: Wind,
+    pub waves: Waves,
+    pub current: Current,
+}
+
+/// A first-order Gauss-Markov process stepped exactly.
+#[derive(Debug, Clone, Copy, Default)]
+struct GaussMarkov {
+    a: f64,
+    b: f64,
+    x: f64,
+}
+
+impl GaussMarkov {
+    fn new<R: Rng>(std: f64, time_constant_s: f64, dt_s: f64, rng: &mut R) -> Self {
+        if std <= 0.0 || time_constant_s <= 0.0 {
+            return GaussMarkov::default();
+        }
+        let a = (-dt_s / time_constant_s).exp();
+        let n: f64 = rng.sample(StandardNormal);
+        GaussMarkov {
+            a,
+            b: std * (1.0 - a * a).sqrt(),
+            x: std * n, // start in the stationary distribution
+        }
+    }
+
+    #[inline]
+    fn step<R: Rng>(&mut self, rng: &mut R) -> f64 {
+        if self.b != 0.0 {
+            let n: f64 = rng.sample(StandardNormal);
+            self.x = self.a * self.x + self.b * n;
+        }
+        self.x
+    }
+}
+
+/// The weather's random state, advanced once per integration step.
+#[derive(Debug, Clone)]
+pub struct WeatherState {
+    cfg: Weather,
+    dt_s: f64,
+    gust: GaussMarkov,
+    wind_dir: GaussMarkov,
+    cur_speed: GaussMarkov,
+    cur_dir: GaussMarkov,
+    // wave filter states: x1, x2 (y = K_w x2) and the slow part o
+    wave_x1: f64,
+    wave_x2: f64,
+    wave_gain: f64,
+    wave_slow: f64,
+}
+
+/// The weather at one instant, for the log's truth columns.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WeatherSample {
+    pub wind_speed_mps: f64,
+    pub wind_from_rad: f64,
+    pub current_speed_mps: f64,
+    pub current_to_rad: f64,
+    pub wave_force_n: f64,
+    pub input: WeatherInput,
+}
+
+impl WeatherState {
+    pub fn new<R: Rng>(cfg: Weather, dt_s: f64, rng: &mut R) -> Self {
+        let w = cfg.wind;
+        let c = cfg.current;
+        let v = cfg.waves;
+        let gust = GaussMarkov::new(w.gust_std_mps, w.gust_time_constant_s, dt_s, rng);
+        let wind_dir = GaussMarkov::new(w.direction_std_rad, w.direction_time_constant_s, dt_s, rng);
+        let cur_speed = GaussMarkov::new(c.speed_std_mps, c.speed_time_constant_s, dt_s, rng);
+        let cur_dir = GaussMarkov::new(c.direction_std_rad, c.direction_time_constant_s, dt_s, rng);
+        // y = K x2 with var(x2) = q / (4 lambda omega) for unit white-noise intensity q = 1
+        let (mut x1, mut x2, mut gain) = (0.0, 0.0, 0.0);
+        if v.oscillation_std_n > 0.0 && v.peak_frequency_radps > 0.0 && v.damping_ratio > 0.0 {
+            let var_x2 = 1.0 / (4.0 * v.damping_ratio * v.peak_frequency_radps);
+            gain = v.oscillation_std_n / var_x2.sqrt();
+            let n1: f64 = rng.sample(StandardNormal);
+            let n2: f64 = rng.sample(StandardNormal);
+            x2 = var_x2.sqrt() * n2;
+            x1 = var_x2.sqrt() / v.peak_frequency_radps * n1;
+        }
+        WeatherState {
+            cfg,
+            dt_s,
+            gust,
+            wind_dir,
+            cur_speed,
+            cur_dir,
+            wave_x1: x1,
+            wave_x2: x2,
+            wave_gain: gain,
+            wave_slow: 0.0,
+        }
+    }
+
+    /// Advances every process by one step and returns the weather to hold over it.
+    #[inline]
+    pub fn step<R: Rng>(&mut self, rng: &mut R) -> WeatherSample {
+        let cfg = &self.cfg;
+        let dt = self.dt_s;
+        let wind_speed = (cfg.wind.speed_mps + self.gust.step(rng)).max(0.0);
+        let wind_from = cfg.wind.from_rad + self.wind_dir.step(rng);
+        let cur_speed = (cfg.current.speed_mps + self.cur_speed.step(rng)).max(0.0);
+        let cur_to = cfg.current.to_rad + self.cur_dir.step(rng);
+        let v = &cfg.waves;
+        let mut wave_f = v.mean_force_n;
+        if self.wave_gain != 0.0 {
+            // semi-implicit Euler-Maruyama of the second-order filter
+            let n: f64 = rng.sample(StandardNormal);
+            let w = v.peak_frequency_radps;
+            self.wave_x2 += dt * (-w * w * self.wave_x1 - 2.0 * v.damping_ratio * w * self.wave_x2)
+                + dt.sqrt() * n;
+            self.wave_x1 += dt * self.wave_x2;
+            wave_f += self.wave_gain * self.wave_x2;
+        }
+        if v.slow_std_n_per_sqrt_s > 0.0 {
+            let n: f64 = rng.sample(StandardNormal);
+            let mut o = self.wave_slow + v.slow_std_n_per_sqrt_s * dt.sqrt() * n;
+            let b = v.slow_bound_n;
+            if b > 0.0 {
+                // reflect at the bounds: a bounded random walk
+                if o > b {
+                    o = 2.0 * b - o;
+                } else if o < -b {
+                    o = -2.0 * b - o;
+                }
+                o = o.clamp(-b, b);
+            }
+            self.wave_slow = o;
+            wave_f += o;
+        }
+        let (sw, cw) = wind_from.sin_cos();
+        let (sc, cc) = cur_to.sin_cos();
+        let (sv, cv) = v.from_rad.sin_cos();
+        WeatherSample {
+            wind_speed_mps: wind_speed,
+            wind_from_rad: wind_from,
+            current_speed_mps: cur_speed,
+            current_to_rad: cur_to,
+            wave_force_n: wave_f,
+            input: WeatherInput {
+                // the air moves away from where the wind comes from
+                wind_north_mps: -wind_speed * cw,
+                wind_east_mps: -wind_speed * sw,
+                air_density_kgpm3: cfg.wind.air_density_kgpm3,
+                current_north_mps: cur_speed * cc,
+                current_east_mps: cur_speed * sc,
+                wave_north_n: -wave_f * cv,
+                wave_east_n: -wave_f * sv,
+                wave_yaw_coefficient: v.yaw_coefficient,
+            },
+        }
+    }
+}

@@ -1,0 +1,635 @@
+"""Vessel and scenario descriptions: the one place where their schemas live.
+
+Files are TOML. Each schema is a pydantic model that rejects unknown keys, NaN and
+infinities, and physically impossible values; every error becomes a one-line
+:class:`~windward.errors.ConfigError` naming the field, the value and what was expected.
+Degrees in files, radians in the core: :meth:`Vessel.to_core` and :meth:`Scenario.to_core`
+convert at this edge and produce the JSON the Rust core reads.
+
+Frames and signs are those of ``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from windward.errors import ConfigError
+
+_PRESETS = resources.files("windward") / "presets"
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+Probability = Annotated[float, Field(ge=0, lt=1)]
+Matrix3 = Annotated[list[Annotated[list[float], Field(min_length=3, max_length=3)]],
+                    Field(min_length=3, max_length=3)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+# ----------------------------------------------------------------------------- vessel
+
+
+class MassProperties(_Strict):
+    """Rigid-body and added mass (thesis eq. 3.5).
+
+    Either the physical parameters (``inertia_z_kgm2`` and the added-mass terms, all given
+    as positive magnitudes of -X_udot, -Y_vdot, -Y_rdot, -N_rdot) or a full ``matrix``.
+    ``mass_kg`` and ``x_g_m`` are needed in both cases: they set C_RB (eq. 3.6).
+    """
+
+    mass_kg: PositiveFloat
+    x_g_m: float = 0.0
+    inertia_z_kgm2: PositiveFloat | None = Field(
+        None, description="yaw inertia about the body origin")
+    added_mass_surge_kg: NonNegFloat = 0.0
+    added_mass_sway_kg: NonNegFloat = 0.0
+    added_mass_sway_yaw_kgm: float = 0.0
+    added_mass_yaw_kgm2: NonNegFloat = 0.0
+    matrix: Matrix3 | None = Field(None, description="full M, rigid body plus added mass")
+
+    @model_validator(mode="after")
+    def _one_form(self) -> MassProperties:
+        if self.matrix is None and self.inertia_z_kgm2 is None:
+            raise ValueError("give either inertia_z_kgm2 (with the added-mass terms) or matrix")
+        if self.matrix is not None and self.inertia_z_kgm2 is not None:
+            raise ValueError("give inertia_z_kgm2 or matrix, not both")
+        m = np.asarray(self.mass_matrix())
+        if not np.allclose(m, m.T, rtol=1e-9, atol=0.0):
+            raise ValueError(f"mass matrix {m.tolist()} is not symmetric; expected M = M^T")
+        if np.linalg.eigvalsh(m).min() <= 0:
+            raise ValueError(f"mass matrix {m.tolist()} is not positive definite")
+        return self
+
+    def mass_matrix(self) -> list[list[float]]:
+        """M of eq. 3.5."""
+        if self.matrix is not None:
+            return [list(r) for r in self.matrix]
+        m, xg = self.mass_kg, self.x_g_m
+        c = m * xg + self.added_mass_sway_yaw_kgm
+        return [
+            [m + self.added_mass_surge_kg, 0.0, 0.0],
+            [0.0, m + self.added_mass_sway_kg, c],
+            [0.0, c, self.inertia_z_kgm2 + self.added_mass_yaw_kgm2],
+        ]
+
+
+class DampingCoefficients(_Strict):
+    """Linear plus quadratic damping (eq. 3.8 in Fossen's form), positive magnitudes.
+
+    Units: linear surge and sway N/(m/s), linear yaw N m/(rad/s), cross terms accordingly;
+    quadratic surge and sway N/(m/s)^2, yaw N m/(rad/s)^2.
+    """
+
+    surge_linear_ahead: NonNegFloat
+    surge_linear_astern: NonNegFloat
+    sway_linear: NonNegFloat
+    yaw_linear: NonNegFloat
+    sway_yaw_linear: float = 0.0
+    yaw_sway_linear: float = 0.0
+    surge_quadratic_ahead: NonNegFloat = 0.0
+    surge_quadratic_astern: NonNegFloat = 0.0
+    sway_quadratic: NonNegFloat = 0.0
+    yaw_quadratic: NonNegFloat = 0.0
+
+    def to_core(self) -> dict[str, Any]:
+        return {
+            "linear": [
+                [self.surge_linear_ahead, 0.0, 0.0],
+                [0.0, self.sway_linear, self.sway_yaw_linear],
+                [0.0, self.yaw_sway_linear, self.yaw_linear],
+            ],
+            "surge_linear_astern": self.surge_linear_astern,
+            "surge_quadratic_ahead": self.surge_quadratic_ahead,
+            "surge_quadratic_astern": self.surge_quadratic_astern,
+            "sway_quadratic": self.sway_quadratic,
+            "yaw_quadratic": self.yaw_quadratic,
+        }
+
+
+class Windage(_Strict):
+    """Wind areas and coefficients (eq. 3.11-3.14; Blendermann 1994)."""
+
+    frontal_area_m2: NonNegFloat
+    lateral_area_m2: NonNegFloat
+    c_x: NonNegFloat = 0.55
+    c_y: NonNegFloat = 0.90
+    c_n: float = 0.10
+
+
+class SteerableMount(_Strict):
+    """Outboard or sterndrive: steering angle within +-max, rate-limited."""
+
+    kind: Literal["steerable"]
+    max_steering_deg: Annotated[float, Field(gt=0, le=90)]
+    steering_rate_dps: PositiveFloat
+
+
+class AzimuthMount(_Strict):
+    """Full-circle azimuth thruster."""
+
+    kind: Literal["azimuth"]
+    azimuth_rate_dps: PositiveFloat
+
+
+class FixedMount(_Strict):
+    """Fixed thrust direction: 0 for a main propeller, 90 for a tunnel thruster."""
+
+    kind: Literal["fixed"]
+    angle_deg: float = 0.0
+
+
+class LinearMap(_Strict):
+    """Thesis eq. 3.15: ahead idle + gain * throttle; astern -(idle + reverse * gain * throttle)."""
+
+    kind: Literal["linear"]
+    gain_n: PositiveFloat
+    reverse_factor: Annotated[float, Field(gt=0, le=1.5)]
+    idle_ahead_n: NonNegFloat
+    idle_astern_n: NonNegFloat
+
+
+class QuadraticMap(_Strict):
+    """T = k n|n| with n the shaft speed in rpm; separate k ahead and astern."""
+
+    kind: Literal["quadratic"]
+    k_ahead_n_per_rpm2: PositiveFloat
+    k_astern_n_per_rpm2: PositiveFloat
+    max_rpm: PositiveFloat
+
+
+_ID = re.compile(r"^[a-z][a-z0-9_]*$")
+
+
+class Thruster(_Strict):
+    """One thruster: where it sits (body frame), how it turns, how its command maps to thrust."""
+
+    id: str
+    x_m: float
+    y_m: float
+    mount: Annotated[SteerableMount | AzimuthMount | FixedMount, Field(discriminator="kind")]
+    map: Annotated[LinearMap | QuadraticMap, Field(discriminator="kind")]
+    time_constant_s: PositiveFloat = 0.5
+
+    @model_validator(mode="after")
+    def _id_ok(self) -> Thruster:
+        if not _ID.match(self.id):
+            raise ValueError(
+                f"id {self.id!r} is not a column-safe name; expected lower case letters, "
+                "digits and _")
+        return self
+
+    def to_core(self) -> dict[str, Any]:
+        mount: dict[str, Any]
+        if isinstance(self.mount, SteerableMount):
+            mount = {"kind": "steerable",
+                     "max_steering_rad": math.radians(self.mount.max_steering_deg),
+                     "steering_rate_radps": math.radians(self.mount.steering_rate_dps)}
+        elif isinstance(self.mount, AzimuthMount):
+            mount = {"kind": "azimuth",
+                     "azimuth_rate_radps": math.radians(self.mount.azimuth_rate_dps)}
+        else:
+            mount = {"kind": "fixed", "angle_rad": math.radians(self.mount.angle_deg)}
+        return {"id": self.id, "x_m": self.x_m, "y_m": self.y_m, "mount": mount,
+                "map": self.map.model_dump(), "time_constant_s": self.time_constant_s}
+
+
+class Vessel(_Strict):
+    """A vessel description (the schema of the files in ``presets/vessels``)."""
+
+    name: str
+    description: str = ""
+    length_m: PositiveFloat = Field(description="length overall, L_oa")
+    beam_m: PositiveFloat | None = None
+    mass: MassProperties
+    damping: DampingCoefficients
+    windage: Windage
+    thrusters: Annotated[list[Thruster], Field(min_length=1, max_length=8)]
+    sources: dict[str, str] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _unique_ids(self) -> Vessel:
+        ids = [t.id for t in self.thrusters]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"thruster ids {dup} appear more than once; expected unique ids")
+        return self
+
+    def to_core(self) -> dict[str, Any]:
+        """The vessel in the Rust core's form (SI, radians)."""
+        return {
+            "name": self.name,
+            "length_m": self.length_m,
+            "mass_kg": self.mass.mass_kg,
+            "x_g_m": self.mass.x_g_m,
+            "mass_matrix": self.mass.mass_matrix(),
+            "damping": self.damping.to_core(),
+            "windage": self.windage.model_dump(),
+            "thrusters": [t.to_core() for t in self.thrusters],
+        }
+
+    def to_core_json(self) -> str:
+        return json.dumps(self.to_core())
+
+
+# ----------------------------------------------------------------------------- scenario
+
+
+class Initial(_Strict):
+    north_m: float = 0.0
+    east_m: float = 0.0
+    heading_deg: float = 0.0
+    u_mps: float = 0.0
+    v_mps: float = 0.0
+    r_dps: float = 0.0
+
+
+class WindConfig(_Strict):
+    """Mean wind from ``from_deg`` with Gauss-Markov gusts and direction changes."""
+
+    speed_mps: NonNegFloat = 0.0
+    from_deg: float = 0.0
+    gust_std_mps: NonNegFloat = 0.0
+    gust_time_constant_s: PositiveFloat = 10.0
+    direction_std_deg: NonNegFloat = 0.0
+    direction_time_constant_s: PositiveFloat = 120.0
+    air_density_kgpm3: PositiveFloat = 1.224
+
+
+class WavesConfig(_Strict):
+    """Second-order wave drift (thesis eq. 3.10) from ``from_deg``."""
+
+    mean_force_n: float = 0.0
+    from_deg: float = 0.0
+    oscillation_std_n: NonNegFloat = 0.0
+    peak_frequency_radps: PositiveFloat = 0.8
+    damping_ratio: PositiveFloat = 0.1
+    slow_std_n_per_sqrt_s: NonNegFloat = 0.0
+    slow_bound_n: NonNegFloat = 0.0
+    yaw_coefficient: float = 0.05
+
+
+class CurrentConfig(_Strict):
+    """Current flowing *to* ``to_deg`` (its set), with Gauss-Markov variations."""
+
+    speed_mps: NonNegFloat = 0.0
+    to_deg: float = 0.0
+    speed_std_mps: NonNegFloat = 0.0
+    speed_time_constant_s: PositiveFloat = 300.0
+    direction_std_deg: NonNegFloat = 0.0
+    direction_time_constant_s: PositiveFloat = 300.0
+
+
+class ControllerConfig(_Strict):
+    """Nonlinear PID station keeper; bandwidths default from the vessel's length."""
+
+    bandwidth_radps: tuple[PositiveFloat, PositiveFloat, PositiveFloat] | None = None
+    damping_ratio: PositiveFloat = 1.0
+    reference_bandwidth_radps: tuple[PositiveFloat, PositiveFloat, PositiveFloat] | None = None
+    reference_speed_mps: PositiveFloat = 0.5
+    reference_yaw_rate_dps: PositiveFloat = 5.0
+    integral_limit_fraction: Annotated[float, Field(gt=0, le=1)] = 0.7
+    rate_hz: PositiveFloat = 10.0
+
+    def to_core(self, length_m: float) -> dict[str, Any]:
+        # w_n = 0.3 sqrt(g / L): 0.31 rad/s at 9 m, 0.11 rad/s at 76 m (docs/conventions.md)
+        w = 0.3 * math.sqrt(9.81 / length_m)
+        bw = self.bandwidth_radps or (w, w, 1.5 * w)
+        rbw = self.reference_bandwidth_radps or tuple(0.5 * b for b in bw)
+        return {
+            "bandwidth_radps": list(bw),
+            "damping_ratio": self.damping_ratio,
+            "reference_bandwidth_radps": list(rbw),
+            "reference_speed_limit": [self.reference_speed_mps, self.reference_speed_mps,
+                                      math.radians(self.reference_yaw_rate_dps)],
+            "integral_limit_fraction": self.integral_limit_fraction,
+            "rate_hz": self.rate_hz,
+        }
+
+
+class SetpointConfig(_Strict):
+    """From ``time_s`` on, hold this position and heading; omitted fields keep their value."""
+
+    time_s: NonNegFloat = 0.0
+    north_m: float | None = None
+    east_m: float | None = None
+    heading_deg: float | None = None
+
+
+class ThrusterCommandConfig(_Strict):
+    """One thruster's helm command in an open-loop segment."""
+
+    throttle_pct: Annotated[float, Field(ge=0, le=100)] = 0.0
+    gear: Literal[-1, 0, 1] = 0
+    shaft_rpm: float = 0.0
+    steering_deg: float = 0.0
+    azimuth_deg: float = 0.0
+
+
+class SegmentConfig(_Strict):
+    """Open-loop helm commands from ``time_s`` on; a thruster left out is idle (neutral)."""
+
+    time_s: NonNegFloat = 0.0
+    commands: dict[str, ThrusterCommandConfig] = Field(default_factory=dict)
+
+
+def _channel(rate_hz: float, std: float, bias: float, tc: float, p: float) -> dict[str, float]:
+    return {"rate_hz": rate_hz, "noise_std": std, "bias": bias, "time_constant_s": tc,
+            "dropout_probability": p}
+
+
+class GnssConfig(_Strict):
+    """GNSS position: Gauss-Markov error (white when time_constant_s is 0)."""
+
+    rate_hz: PositiveFloat = 10.0
+    noise_std_m: NonNegFloat = 0.3
+    time_constant_s: NonNegFloat = 30.0
+    dropout_probability: Probability = 0.0
+
+
+class VelocityConfig(_Strict):
+    """Surge and sway velocity over ground (from GNSS and heading)."""
+
+    rate_hz: PositiveFloat = 10.0
+    noise_std_mps: NonNegFloat = 0.03
+    dropout_probability: Probability = 0.0
+
+
+class HeadingConfig(_Strict):
+    rate_hz: PositiveFloat = 10.0
+    noise_std_deg: NonNegFloat = 0.3
+    bias_deg: float = 0.0
+    dropout_probability: Probability = 0.0
+
+
+class YawRateConfig(_Strict):
+    rate_hz: PositiveFloat = 10.0
+    noise_std_dps: NonNegFloat = 0.2
+    bias_dps: float = 0.0
+    dropout_probability: Probability = 0.0
+
+
+class SensorsConfig(_Strict):
+    """Each sensor samples at its own rate; the log has a row at ``log_rate_hz``."""
+
+    log_rate_hz: PositiveFloat = 10.0
+    gnss_position: GnssConfig = GnssConfig()
+    velocity: VelocityConfig = VelocityConfig()
+    heading: HeadingConfig = HeadingConfig()
+    yaw_rate: YawRateConfig = YawRateConfig()
+
+    @model_validator(mode="after")
+    def _rates(self) -> SensorsConfig:
+        for name in ("gnss_position", "velocity", "heading", "yaw_rate"):
+            rate = getattr(self, name).rate_hz
+            ratio = self.log_rate_hz / rate
+            if rate > self.log_rate_hz * (1 + 1e-9) or abs(ratio - round(ratio)) > 1e-6:
+                raise ValueError(
+                    f"{name}.rate_hz = {rate} does not divide log_rate_hz = {self.log_rate_hz}; "
+                    "expected log_rate_hz / rate_hz to be a whole number")
+        return self
+
+    def to_core(self) -> dict[str, Any]:
+        g, v, h, y = self.gnss_position, self.velocity, self.heading, self.yaw_rate
+        return {
+            "log_rate_hz": self.log_rate_hz,
+            "gnss_position": _channel(g.rate_hz, g.noise_std_m, 0.0, g.time_constant_s,
+                                      g.dropout_probability),
+            "velocity": _channel(v.rate_hz, v.noise_std_mps, 0.0, 0.0, v.dropout_probability),
+            "heading": _channel(h.rate_hz, math.radians(h.noise_std_deg),
+                                math.radians(h.bias_deg), 0.0, h.dropout_probability),
+            "yaw_rate": _channel(y.rate_hz, math.radians(y.noise_std_dps),
+                                 math.radians(y.bias_dps), 0.0, y.dropout_probability),
+        }
+
+
+class Scenario(_Strict):
+    """A scenario (the schema of the files in ``presets/scenarios``).
+
+    ``vessel`` is a preset name or a path to a vessel TOML (relative to the scenario file),
+    or an inline vessel table. A ``controller`` table means station keeping (with
+    ``setpoints``, by default holding the initial pose); ``open_loop`` segments instead
+    give the helm commands directly. One of the two, not both.
+    """
+
+    name: str
+    description: str = ""
+    vessel: Vessel
+    duration_s: PositiveFloat
+    dt_s: Annotated[float, Field(gt=0, le=0.5)] = 0.02
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    truth_window_s: PositiveFloat = 60.0
+    initial: Initial = Initial()
+    wind: WindConfig = WindConfig()
+    waves: WavesConfig = WavesConfig()
+    current: CurrentConfig = CurrentConfig()
+    controller: ControllerConfig | None = None
+    setpoints: list[SetpointConfig] = Field(default_factory=list)
+    open_loop: list[SegmentConfig] | None = None
+    sensors: SensorsConfig = SensorsConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _resolve_vessel(cls, data: Any) -> Any:
+        if isinstance(data, dict) and isinstance(data.get("vessel"), str | Path):
+            data = dict(data)
+            data["vessel"] = _vessel_data(str(data["vessel"]), data.pop("_base_dir", None))
+        elif isinstance(data, dict):
+            data = {k: v for k, v in data.items() if k != "_base_dir"}
+        return data
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        if self.open_loop is not None and self.controller is not None:
+            raise ValueError("give controller (station keeping) or open_loop, not both")
+        if self.open_loop is not None and self.setpoints:
+            raise ValueError("setpoints need a controller, but the scenario is open_loop")
+        ids = {t.id for t in self.vessel.thrusters}
+        for i, seg in enumerate(self.open_loop or []):
+            unknown = sorted(set(seg.commands) - ids)
+            if unknown:
+                raise ValueError(
+                    f"open_loop[{i}].commands names thrusters {unknown}; expected ids of "
+                    f"vessel {self.vessel.name!r}: {sorted(ids)}")
+        for name, seq in (("setpoints", self.setpoints), ("open_loop", self.open_loop or [])):
+            times = [s.time_s for s in seq]
+            if times != sorted(times):
+                raise ValueError(f"{name} times {times} are not in increasing order")
+        return self
+
+    def core_setpoints(self) -> list[dict[str, float]]:
+        i = self.initial
+        cur = [i.north_m, i.east_m, i.heading_deg]
+        out = []
+        for sp in self.setpoints or [SetpointConfig()]:
+            cur = [sp.north_m if sp.north_m is not None else cur[0],
+                   sp.east_m if sp.east_m is not None else cur[1],
+                   sp.heading_deg if sp.heading_deg is not None else cur[2]]
+            out.append({"time_s": sp.time_s, "north_m": cur[0], "east_m": cur[1],
+                        "heading_rad": math.radians(cur[2])})
+        return out
+
+    def to_core(self) -> dict[str, Any]:
+        """The scenario in the Rust core's form (SI, radians)."""
+        w, v, c = self.wind, self.waves, self.current
+        if self.open_loop is not None:
+            segments = []
+            for seg in self.open_loop:
+                cmds = []
+                for t in self.vessel.thrusters:
+                    cc = seg.commands.get(t.id, ThrusterCommandConfig())
+                    angle = cc.steering_deg if t.mount.kind == "steerable" else cc.azimuth_deg
+                    cmds.append({"throttle": cc.throttle_pct / 100.0, "gear": cc.gear,
+                                 "shaft_rpm": cc.shaft_rpm, "angle_rad": math.radians(angle)})
+                segments.append({"time_s": seg.time_s, "commands": cmds})
+            control: dict[str, Any] = {"kind": "open_loop", "segments": segments}
+        else:
+            ctrl = self.controller or ControllerConfig()
+            control = {"kind": "station_keeping",
+                       "controller": ctrl.to_core(self.vessel.length_m),
+                       "setpoints": self.core_setpoints()}
+        i = self.initial
+        return {
+            "name": self.name,
+            "vessel": self.vessel.to_core(),
+            "weather": {
+                "wind": {"speed_mps": w.speed_mps, "from_rad": math.radians(w.from_deg),
+                         "gust_std_mps": w.gust_std_mps,
+                         "gust_time_constant_s": w.gust_time_constant_s,
+                         "direction_std_rad": math.radians(w.direction_std_deg),
+                         "direction_time_constant_s": w.direction_time_constant_s,
+                         "air_density_kgpm3": w.air_density_kgpm3},
+                "waves": {"mean_force_n": v.mean_force_n, "from_rad": math.radians(v.from_deg),
+                          "oscillation_std_n": v.oscillation_std_n,
+                          "peak_frequency_radps": v.peak_frequency_radps,
+                          "damping_ratio": v.damping_ratio,
+                          "slow_std_n_per_sqrt_s": v.slow_std_n_per_sqrt_s,
+                          "slow_bound_n": v.slow_bound_n, "yaw_coefficient": v.yaw_coefficient},
+                "current": {"speed_mps": c.speed_mps, "to_rad": math.radians(c.to_deg),
+                            "speed_std_mps": c.speed_std_mps,
+                            "speed_time_constant_s": c.speed_time_constant_s,
+                            "direction_std_rad": math.radians(c.direction_std_deg),
+                            "direction_time_constant_s": c.direction_time_constant_s},
+            },
+            "control": control,
+            "sensors": self.sensors.to_core(),
+            "initial": {"north_m": i.north_m, "east_m": i.east_m,
+                        "heading_rad": math.radians(i.heading_deg), "u_mps": i.u_mps,
+                        "v_mps": i.v_mps, "r_radps": math.radians(i.r_dps)},
+            "duration_s": self.duration_s,
+            "dt_s": self.dt_s,
+            "seed": self.seed,
+            "truth_window_s": self.truth_window_s,
+        }
+
+    def to_core_json(self) -> str:
+        return json.dumps(self.to_core())
+
+    def with_changes(self, **changes: Any) -> Scenario:
+        """A validated copy with top-level fields replaced (nested tables as dicts or models)."""
+        data = self.model_dump()
+        for k, val in changes.items():
+            data[k] = val.model_dump() if isinstance(val, BaseModel) else val
+        return _validate(Scenario, data, f"scenario {self.name!r}")
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def _format_error(err: ValidationError, source: str) -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(p) for p in first["loc"] if not str(p).startswith("function-after"))
+    msg = first["msg"].removeprefix("Value error, ")
+    kind = first["type"]
+    if kind == "missing":
+        text = f"{loc}: missing; expected a value"
+    elif kind == "extra_forbidden":
+        text = f"{loc}: unknown key (value {first['input']!r}); expected one of the documented keys"
+    elif loc:
+        text = f"{loc}: got {first['input']!r}; expected: {msg}" if "input" in first and not \
+            isinstance(first["input"], dict) else f"{loc}: {msg}"
+    else:
+        text = msg
+    more = len(err.errors()) - 1
+    suffix = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
+    return f"{source}: {text}{suffix}"
+
+
+def _validate(model: type[BaseModel], data: Any, source: str) -> Any:
+    try:
+        return model.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(_format_error(e, source)) from None
+    except ConfigError as e:
+        raise ConfigError(f"{source}: {e}") from None
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+
+
+def vessel_presets() -> list[str]:
+    """Names of the built-in vessels."""
+    return sorted(p.name.removesuffix(".toml") for p in (_PRESETS / "vessels").iterdir()
+                  if p.name.endswith(".toml"))
+
+
+def scenario_presets() -> list[str]:
+    """Names of the built-in scenarios."""
+    return sorted(p.name.removesuffix(".toml") for p in (_PRESETS / "scenarios").iterdir()
+                  if p.name.endswith(".toml"))
+
+
+def _vessel_data(ref: str, base_dir: str | None) -> dict[str, Any]:
+    if ref in vessel_presets():
+        return tomllib.loads((_PRESETS / "vessels" / f"{ref}.toml").read_text())
+    path = Path(ref)
+    if base_dir is not None and not path.is_absolute():
+        path = Path(base_dir) / path
+    if path.suffix != ".toml" or not path.exists():
+        raise ConfigError(
+            f"vessel: got {ref!r}; expected a preset ({', '.join(vessel_presets())}) "
+            "or the path of a vessel .toml file")
+    return _read_toml(path)
+
+
+def load_vessel(ref: str | Path | dict[str, Any]) -> Vessel:
+    """A vessel from a preset name, a TOML path or a dict; raises :class:`ConfigError`."""
+    if isinstance(ref, dict):
+        return _validate(Vessel, ref, "vessel")
+    return _validate(Vessel, _vessel_data(str(ref), None), f"vessel {str(ref)!r}")
+
+
+def load_scenario(ref: str | Path | dict[str, Any]) -> Scenario:
+    """A scenario from a preset name, a TOML path or a dict; raises :class:`ConfigError`."""
+    if isinstance(ref, Scenario):
+        return ref
+    if isinstance(ref, dict):
+        return _validate(Scenario, ref, "scenario")
+    name = str(ref)
+    if name in scenario_presets():
+        data = tomllib.loads((_PRESETS / "scenarios" / f"{name}.toml").read_text())
+        return _validate(Scenario, data, f"scenario {name!r}")
+    path = Path(name)
+    if path.suffix != ".toml" or not path.exists():
+        raise ConfigError(
+            f"scenario: got {name!r}; expected a built-in scenario "
+            f"({', '.join(scenario_presets())}) or the path of a scenario .toml file")
+    data = _read_toml(path)
+    data["_base_dir"] = str(path.parent)
+    return _validate(Scenario, data, str(path))

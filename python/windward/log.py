@@ -1,0 +1,105 @@
+"""Logs: a table of samples in the schema of ``docs/log-format.md`` plus its metadata.
+
+Simulated and real logs share the schema; estimators and identification read it.
+Parquet keeps the metadata (scenario, vessel) in the file's schema metadata; CSV keeps
+only the table.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from windward.errors import LogError
+
+_META_KEY = b"windward"
+
+
+@dataclass
+class Log:
+    """One log: ``frame`` holds a row per sample, ``metadata`` what produced it."""
+
+    frame: pd.DataFrame
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    def __getitem__(self, column: str) -> pd.Series:
+        return self.frame[column]
+
+    @property
+    def columns(self) -> list[str]:
+        return list(self.frame.columns)
+
+    def to_pandas(self) -> pd.DataFrame:
+        return self.frame
+
+    def without_truth(self) -> Log:
+        """The log as a boat would have it: no ``true_*`` columns."""
+        keep = [c for c in self.frame.columns if not c.startswith("true_")]
+        return Log(self.frame[keep].copy(), dict(self.metadata))
+
+    def write(self, path: str | Path) -> Path:
+        """Writes ``.parquet`` (with metadata) or ``.csv``, by the file's suffix."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            table = pa.Table.from_pandas(self.frame, preserve_index=False)
+            meta = dict(table.schema.metadata or {})
+            meta[_META_KEY] = json.dumps(self.metadata).encode()
+            pq.write_table(table.replace_schema_metadata(meta), path)
+        elif path.suffix == ".csv":
+            self.frame.to_csv(path, index=False, float_format="%.10g")
+        else:
+            raise LogError(f"output {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
+        return path
+
+    @classmethod
+    def read(cls, path: str | Path) -> Log:
+        """Reads a log written by :meth:`write` (or any CSV/Parquet in the log schema)."""
+        path = Path(path)
+        if not path.exists():
+            raise LogError(f"log {str(path)!r}: no such file")
+        try:
+            if path.suffix == ".parquet":
+                import pyarrow.parquet as pq
+
+                table = pq.read_table(path)
+                raw = (table.schema.metadata or {}).get(_META_KEY)
+                meta = json.loads(raw) if raw else {}
+                return cls(table.to_pandas(), meta)
+            if path.suffix == ".csv":
+                return cls(pd.read_csv(path), {})
+        except (OSError, ValueError) as e:
+            raise LogError(f"log {str(path)!r}: cannot be read ({e})") from None
+        raise LogError(f"log {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
+
+    def summary(self) -> dict[str, float]:
+        """Hold radius and weather truth, for the demo and the command line."""
+        f = self.frame
+        out: dict[str, float] = {"duration_s": float(f["time_s"].iloc[-1] - f["time_s"].iloc[0])}
+        if "true_north_m" in f:
+            sp_n = f.get("setpoint_north_m", pd.Series(np.zeros(len(f)))).fillna(0.0)
+            sp_e = f.get("setpoint_east_m", pd.Series(np.zeros(len(f)))).fillna(0.0)
+            dist = np.hypot(f["true_north_m"] - sp_n, f["true_east_m"] - sp_e)
+            late = f["time_s"] >= f["time_s"].iloc[0] + 0.2 * out["duration_s"]
+            out["hold_radius_p95_m"] = float(np.percentile(dist[late], 95))
+            out["hold_radius_max_m"] = float(dist[late].max())
+            out["weather_from_deg"] = float(_circular_mean_deg(f["true_weather_from_deg"]))
+            out["weather_force_n"] = float(f["true_weather_force_n"].mean())
+            out["saturated_share"] = float(f["alloc_saturated"].mean())
+        return out
+
+
+def _circular_mean_deg(angles_deg: pd.Series) -> float:
+    a = np.radians(np.asarray(angles_deg, dtype=float))
+    return float(np.degrees(np.arctan2(np.sin(a).mean(), np.cos(a).mean())) % 360.0)
