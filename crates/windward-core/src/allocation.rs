@@ -9,6 +9,13 @@
 //! that cannot make every direction (the Otter has no sway force). B is constant, so the
 //! whole map is one 3-column matrix computed once.
 //!
+//! A steerable drive can only push within its steering limit. Where the first answer asks a
+//! drive for more sideways force than its limit allows, the allocation is solved once more
+//! with that drive's F_y weighted by `1 / (T_max |F_x| tan(delta_max))`: sideways force then
+//! goes to the drives in proportion to the lengthwise force they make, which gives twin
+//! stern drives the "toed" angles of a joystick system (equal steering angles, thrust lines
+//! through the pivot) whenever the demand is feasible at all.
+//!
 //! Then per thruster: `T = |f|`, `alpha = atan2(f_y, f_x)`; a steerable drive beyond its
 //! steering limit runs astern (alpha + pi, T < 0) when that is within the limit, otherwise
 //! its angle is clamped and f projected on it. When any thruster would exceed its largest
@@ -18,7 +25,7 @@ use crate::angle::ssa;
 use crate::model::Model;
 use crate::thruster::Mount;
 use crate::MAX_THRUSTERS;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Matrix3, Vector3};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Column {
@@ -37,6 +44,10 @@ pub struct Allocator {
     pinv: [[f64; 3]; 2 * MAX_THRUSTERS],
     max_ahead_n: [f64; MAX_THRUSTERS],
     max_astern_n: [f64; MAX_THRUSTERS],
+    /// columns of B and the constant W^-1 of each virtual thruster
+    b_cols: [[f64; 3]; 2 * MAX_THRUSTERS],
+    w_inv: [f64; 2 * MAX_THRUSTERS],
+    n_cols: usize,
 }
 
 /// The result of one allocation.
@@ -86,6 +97,12 @@ impl Allocator {
         let tol = 1e-10 * bwb.abs().max();
         let bwb_pinv = bwb.pseudo_inverse(tol).expect("SVD of a 3x3 matrix");
         let p = w_inv * b.transpose() * bwb_pinv;
+        let mut b_cols = [[0.0; 3]; 2 * MAX_THRUSTERS];
+        let mut w_arr = [0.0; 2 * MAX_THRUSTERS];
+        for j in 0..m {
+            b_cols[j] = cols[j];
+            w_arr[j] = weight_inv[j];
+        }
         let mut pinv = [[0.0; 3]; 2 * MAX_THRUSTERS];
         for (r, row) in pinv.iter_mut().enumerate().take(m) {
             for (c, v) in row.iter_mut().enumerate() {
@@ -98,7 +115,50 @@ impl Allocator {
             pinv,
             max_ahead_n,
             max_astern_n,
+            b_cols,
+            w_inv: w_arr,
+            n_cols: m,
         }
+    }
+
+    /// True when some steerable drive is asked for a direction beyond its limit, ahead and astern.
+    fn beyond_steering_limit(&self, model: &Model, fx: &[f64; MAX_THRUSTERS], fy: &[f64; MAX_THRUSTERS]) -> bool {
+        (0..self.n).any(|i| match model.vessel.thrusters[i].mount {
+            Mount::Steerable { max_steering_rad, .. } => {
+                fy[i].abs() > 1e-9 * self.max_ahead_n[i] && fy[i].abs() > max_steering_rad.tan() * fx[i].abs() * (1.0 + 1e-9)
+            }
+            _ => false,
+        })
+    }
+
+    /// Second solve with each steerable drive's F_y weighted by its lengthwise force.
+    /// Returns false (and leaves f alone) when the reweighted problem is singular.
+    fn reweighted(&self, model: &Model, tau: &[f64; 3], fx: &mut [f64; MAX_THRUSTERS], fy: &mut [f64; MAX_THRUSTERS]) -> bool {
+        let mut w_inv = self.w_inv;
+        for i in 0..self.n {
+            if let (Column::Movable(c), Mount::Steerable { max_steering_rad, .. }) = (self.column[i], model.vessel.thrusters[i].mount) {
+                let t_max = self.max_ahead_n[i].max(self.max_astern_n[i]);
+                w_inv[c + 1] = t_max * (fx[i].abs() * max_steering_rad.tan()).max(1e-6 * t_max);
+            }
+        }
+        let mut bwb = Matrix3::<f64>::zeros();
+        for j in 0..self.n_cols {
+            let b = Vector3::from(self.b_cols[j]);
+            bwb += w_inv[j] * b * b.transpose();
+        }
+        let Some(inv) = bwb.try_inverse() else { return false };
+        let lambda = inv * Vector3::from(*tau);
+        let f = |j: usize| w_inv[j] * Vector3::from(self.b_cols[j]).dot(&lambda);
+        for i in 0..self.n {
+            match self.column[i] {
+                Column::Fixed(c) => fx[i] = f(c),
+                Column::Movable(c) => {
+                    fx[i] = f(c);
+                    fy[i] = f(c + 1);
+                }
+            }
+        }
+        true
     }
 
     /// Allocates `tau_demand` = [X, Y, N]; `previous_alpha_rad` keeps a direction when a
@@ -110,8 +170,6 @@ impl Allocator {
             let p = &self.pinv[row];
             p[0] * tau_demand[0] + p[1] * tau_demand[1] + p[2] * tau_demand[2]
         };
-        // thrust and direction per thruster from the virtual forces
-        let mut utilisation: f64 = 0.0;
         let mut fx = [0.0; MAX_THRUSTERS];
         let mut fy = [0.0; MAX_THRUSTERS];
         for i in 0..self.n {
@@ -124,6 +182,13 @@ impl Allocator {
                     fy[i] = f(c + 1);
                 }
             }
+        }
+        if self.beyond_steering_limit(model, &fx, &fy) {
+            self.reweighted(model, tau_demand, &mut fx, &mut fy);
+        }
+        // thrust and direction per thruster from the virtual forces
+        let mut utilisation: f64 = 0.0;
+        for i in 0..self.n {
             let (t, _) = self.thrust_direction(i, fx[i], fy[i], previous_alpha_rad[i], model);
             let limit = if t >= 0.0 { self.max_ahead_n[i] } else { self.max_astern_n[i] };
             utilisation = utilisation.max(t.abs() / limit);

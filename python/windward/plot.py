@@ -1,0 +1,73 @@
+"""Pictures of a log: track, heading, forces and the weather's direction over time."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from windward.log import Log  # noqa: E402
+
+
+def plot_log(log: Log, path: str | Path, title: str | None = None) -> Path:
+    """Writes a four-panel picture of a simulated log (it needs the ``true_*`` columns)."""
+    f = log.frame
+    t = f["time_s"].to_numpy()
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
+    a = ax[0, 0]
+    a.plot(f["east_m"], f["north_m"], ".", ms=1.5, alpha=0.35, label="GNSS")
+    a.plot(f["true_east_m"], f["true_north_m"], "-", lw=1.2, label="true track")
+    if "setpoint_north_m" in f and f["setpoint_north_m"].notna().any():
+        a.plot(f["setpoint_east_m"], f["setpoint_north_m"], "k+", ms=12, label="setpoint")
+    a.set_xlabel("east [m]")
+    a.set_ylabel("north [m]")
+    a.set_aspect("equal", adjustable="datalim")
+    a.set_title("track (NED)")
+    a.legend(loc="best", fontsize=8)
+
+    a = ax[0, 1]
+    a.plot(t, f["heading_deg"], ".", ms=1.5, alpha=0.35, label="compass")
+    a.plot(t, f["true_heading_deg"], "-", lw=1.2, label="true heading")
+    if "setpoint_heading_deg" in f and f["setpoint_heading_deg"].notna().any():
+        a.plot(t, f["setpoint_heading_deg"], "k--", lw=1, label="setpoint")
+    a.set_xlabel("time [s]")
+    a.set_ylabel("heading [deg]")
+    a.set_title("heading")
+    a.legend(loc="best", fontsize=8)
+
+    a = ax[1, 0]
+    psi = np.radians(f["true_heading_deg"].to_numpy())
+    c, s = np.cos(psi), np.sin(psi)
+    tau_n = c * f["true_tau_x_n"] - s * f["true_tau_y_n"]
+    tau_e = s * f["true_tau_x_n"] + c * f["true_tau_y_n"]
+    a.plot(t, tau_n, lw=0.8, label="actuators north")
+    a.plot(t, tau_e, lw=0.8, label="actuators east")
+    a.plot(t, f["true_env_north_n"], lw=0.8, label="weather north")
+    a.plot(t, f["true_env_east_n"], lw=0.8, label="weather east")
+    a.set_xlabel("time [s]")
+    a.set_ylabel("force [N]")
+    a.set_title("actuator and weather forces (NED)")
+    a.legend(loc="best", fontsize=8, ncol=2)
+
+    a = ax[1, 1]
+    a.plot(t, f["true_weather_from_deg"], lw=1.2, label="lumped force from (60 s mean)")
+    a.plot(t, f["true_wind_from_deg"], lw=0.6, alpha=0.6, label="wind from")
+    a.plot(t, (f["true_current_to_deg"] + 180.0) % 360.0, lw=0.6, alpha=0.6,
+           label="current from")
+    a.set_ylim(0, 360)
+    a.set_yticks(range(0, 361, 45))
+    a.set_xlabel("time [s]")
+    a.set_ylabel("direction [deg, from]")
+    a.set_title("where the weather comes from (truth)")
+    a.legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
