@@ -138,7 +138,7 @@ impl Allocator {
         for i in 0..self.n {
             if let (Column::Movable(c), Mount::Steerable { max_steering_rad, .. }) = (self.column[i], model.vessel.thrusters[i].mount) {
                 let t_max = self.max_ahead_n[i].max(self.max_astern_n[i]);
-                w_inv[c + 1] = t_max * (fx[i].abs() * max_steering_rad.tan()).max(1e-6 * t_max);
+                w_inv[c + 1] = t_max * (fx[i].abs() * max_steering_rad.tan()).max(1e-9 * t_max);
             }
         }
         let mut bwb = Matrix3::<f64>::zeros();
@@ -202,8 +202,8 @@ impl Allocator {
             if let Mount::Steerable { max_steering_rad, .. } = thrusters[i].mount {
                 let (s, c) = alpha.sin_cos();
                 let ideal = (fx[i] * scale - t * c).abs() + (fy[i] * scale - t * s).abs();
-                let size = (fx[i] * fx[i] + fy[i] * fy[i]).sqrt() * scale;
-                if ssa(alpha).abs() >= max_steering_rad - 1e-12 && ideal > 1e-6 * size.max(1.0) {
+                // force lost to the steering limit, beyond a millionth of the drive's capacity
+                if ssa(alpha).abs() >= max_steering_rad - 1e-12 && ideal > 1e-6 * self.max_ahead_n[i] {
                     out.saturated = true;
                 }
             }
