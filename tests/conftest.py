@@ -32,4 +32,5 @@ def facing_log() -> ww.Log:
 
 def rotate_ne(north, east, theta_rad):
     c, s = math.cos(theta_rad), math.sin(theta_rad)
-    return c * np.asarray(north) - s * np.asarray(east), s * np.asarray(north) + c * np.asarray(east)
+    n, e = np.asarray(north), np.asarray(east)
+    return c * n - s * e, s * n + c * e

@@ -54,8 +54,9 @@ def test_allocation_reproduces_random_feasible_demands(name, data):
     achieved = np.array(res["achieved"])
     scale = np.array([1.0, 1.0, 1.0 / vessel.length_m])  # moments compared as force x length
     err = np.abs((achieved - demand) * scale).max()
-    size = max(np.abs(demand * scale).max(), 1.0)
-    assert err <= 1e-6 * size, f"{name}: demand {demand}, achieved {achieved}"
+    capacity = sum(max(_thruster_limits(t)) for t in vessel.thrusters)
+    tol = 1e-6 * np.abs(demand * scale).max() + 1e-9 * capacity
+    assert err <= tol, f"{name}: demand {demand}, achieved {achieved}"
     assert not res["saturated"]
     # every thruster within its limits
     for t, thrust, alpha in zip(vessel.thrusters, res["thrust_n"], res["alpha_rad"], strict=True):

@@ -1,4 +1,4 @@
-"""Bad vessel and scenario descriptions give one-line messages naming field, value and expectation."""
+"""Bad vessel and scenario files: one-line messages naming field, value and expectation."""
 
 from __future__ import annotations
 

@@ -35,8 +35,9 @@ def _fail(e: Exception) -> None:
 @app.command()
 def simulate(
     scenario: Annotated[str, typer.Argument(help="built-in scenario name or scenario .toml")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="log file, .parquet or .csv")] = Path(
-        "log.parquet"),
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="log file, .parquet or .csv")
+    ] = Path("log.parquet"),
     seed: Annotated[int | None, typer.Option(help="override the scenario's seed")] = None,
 ) -> None:
     """Run a scenario and write its log (with truth columns)."""
@@ -99,7 +100,9 @@ def vessels(
 
 @app.command()
 def scenarios(
-    name: Annotated[str | None, typer.Argument(help="show this built-in (or .toml) in full")] = None,
+    name: Annotated[
+        str | None, typer.Argument(help="show this built-in (or .toml) in full")
+    ] = None,
 ) -> None:
     """List the built-in scenarios, or show one."""
     try:
@@ -121,8 +124,9 @@ def scenarios(
 
 @app.command()
 def demo(
-    output: Annotated[Path, typer.Option("-o", "--output", help="folder for the log and picture")] = Path(
-        "windward-demo"),
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="folder for the log and picture")
+    ] = Path("windward-demo"),
     scenario: Annotated[str, typer.Option(help="scenario to run")] = "thesis-quarter-turn",
 ) -> None:
     """Simulate a built-in station-keeping scenario, summarise it and draw it."""

@@ -60,7 +60,8 @@ class Log:
         elif path.suffix == ".csv":
             self.frame.to_csv(path, index=False, float_format="%.10g")
         else:
-            raise LogError(f"output {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
+            raise LogError(
+                f"output {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
         return path
 
     @classmethod

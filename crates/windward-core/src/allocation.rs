@@ -22,7 +22,7 @@
 //! thrust, all virtual forces are scaled down together, which keeps the direction of the
 //! demanded force. Either event marks the allocation as saturated.
 use crate::angle::ssa;
-use crate::model::Model;
+use crate::model::{directions, Model};
 use crate::thruster::Mount;
 use crate::MAX_THRUSTERS;
 use nalgebra::{DMatrix, Matrix3, Vector3};
@@ -99,10 +99,8 @@ impl Allocator {
         let p = w_inv * b.transpose() * bwb_pinv;
         let mut b_cols = [[0.0; 3]; 2 * MAX_THRUSTERS];
         let mut w_arr = [0.0; 2 * MAX_THRUSTERS];
-        for j in 0..m {
-            b_cols[j] = cols[j];
-            w_arr[j] = weight_inv[j];
-        }
+        b_cols[..m].copy_from_slice(&cols);
+        w_arr[..m].copy_from_slice(&weight_inv);
         let mut pinv = [[0.0; 3]; 2 * MAX_THRUSTERS];
         for (r, row) in pinv.iter_mut().enumerate().take(m) {
             for (c, v) in row.iter_mut().enumerate() {
@@ -122,10 +120,18 @@ impl Allocator {
     }
 
     /// True when some steerable drive is asked for a direction beyond its limit, ahead and astern.
-    fn beyond_steering_limit(&self, model: &Model, fx: &[f64; MAX_THRUSTERS], fy: &[f64; MAX_THRUSTERS]) -> bool {
+    fn beyond_steering_limit(
+        &self,
+        model: &Model,
+        fx: &[f64; MAX_THRUSTERS],
+        fy: &[f64; MAX_THRUSTERS],
+    ) -> bool {
         (0..self.n).any(|i| match model.vessel.thrusters[i].mount {
-            Mount::Steerable { max_steering_rad, .. } => {
-                fy[i].abs() > 1e-9 * self.max_ahead_n[i] && fy[i].abs() > max_steering_rad.tan() * fx[i].abs() * (1.0 + 1e-9)
+            Mount::Steerable {
+                max_steering_rad, ..
+            } => {
+                fy[i].abs() > 1e-9 * self.max_ahead_n[i]
+                    && fy[i].abs() > max_steering_rad.tan() * fx[i].abs() * (1.0 + 1e-9)
             }
             _ => false,
         })
@@ -133,20 +139,34 @@ impl Allocator {
 
     /// Second solve with each steerable drive's F_y weighted by its lengthwise force.
     /// Returns false (and leaves f alone) when the reweighted problem is singular.
-    fn reweighted(&self, model: &Model, tau: &[f64; 3], fx: &mut [f64; MAX_THRUSTERS], fy: &mut [f64; MAX_THRUSTERS]) -> bool {
+    fn reweighted(
+        &self,
+        model: &Model,
+        tau: &[f64; 3],
+        fx: &mut [f64; MAX_THRUSTERS],
+        fy: &mut [f64; MAX_THRUSTERS],
+    ) -> bool {
         let mut w_inv = self.w_inv;
-        for i in 0..self.n {
-            if let (Column::Movable(c), Mount::Steerable { max_steering_rad, .. }) = (self.column[i], model.vessel.thrusters[i].mount) {
+        for (i, fx_i) in fx.iter().enumerate().take(self.n) {
+            if let (
+                Column::Movable(c),
+                Mount::Steerable {
+                    max_steering_rad, ..
+                },
+            ) = (self.column[i], model.vessel.thrusters[i].mount)
+            {
                 let t_max = self.max_ahead_n[i].max(self.max_astern_n[i]);
-                w_inv[c + 1] = t_max * (fx[i].abs() * max_steering_rad.tan()).max(1e-9 * t_max);
+                w_inv[c + 1] = t_max * (fx_i.abs() * max_steering_rad.tan()).max(1e-9 * t_max);
             }
         }
         let mut bwb = Matrix3::<f64>::zeros();
-        for j in 0..self.n_cols {
-            let b = Vector3::from(self.b_cols[j]);
-            bwb += w_inv[j] * b * b.transpose();
+        for (w, col) in w_inv.iter().zip(&self.b_cols).take(self.n_cols) {
+            let b = Vector3::from(*col);
+            bwb += *w * b * b.transpose();
         }
-        let Some(inv) = bwb.try_inverse() else { return false };
+        let Some(inv) = bwb.try_inverse() else {
+            return false;
+        };
         let lambda = inv * Vector3::from(*tau);
         let f = |j: usize| w_inv[j] * Vector3::from(self.b_cols[j]).dot(&lambda);
         for i in 0..self.n {
@@ -163,7 +183,12 @@ impl Allocator {
 
     /// Allocates `tau_demand` = [X, Y, N]; `previous_alpha_rad` keeps a direction when a
     /// movable thruster is asked for no force. Pure and allocation-free.
-    pub fn allocate(&self, model: &Model, tau_demand: &[f64; 3], previous_alpha_rad: &[f64; MAX_THRUSTERS]) -> Allocation {
+    pub fn allocate(
+        &self,
+        model: &Model,
+        tau_demand: &[f64; 3],
+        previous_alpha_rad: &[f64; MAX_THRUSTERS],
+    ) -> Allocation {
         let thrusters = &model.vessel.thrusters;
         let mut out = Allocation::default();
         let f = |row: usize| -> f64 {
@@ -190,33 +215,59 @@ impl Allocator {
         let mut utilisation: f64 = 0.0;
         for i in 0..self.n {
             let (t, _) = self.thrust_direction(i, fx[i], fy[i], previous_alpha_rad[i], model);
-            let limit = if t >= 0.0 { self.max_ahead_n[i] } else { self.max_astern_n[i] };
+            let limit = if t >= 0.0 {
+                self.max_ahead_n[i]
+            } else {
+                self.max_astern_n[i]
+            };
             utilisation = utilisation.max(t.abs() / limit);
         }
-        let scale = if utilisation > 1.0 { 1.0 / utilisation } else { 1.0 };
+        let scale = if utilisation > 1.0 {
+            1.0 / utilisation
+        } else {
+            1.0
+        };
         out.saturated = utilisation > 1.0 + 1e-9;
         for i in 0..self.n {
-            let (mut t, alpha) = self.thrust_direction(i, fx[i] * scale, fy[i] * scale, previous_alpha_rad[i], model);
+            let (mut t, alpha) = self.thrust_direction(
+                i,
+                fx[i] * scale,
+                fy[i] * scale,
+                previous_alpha_rad[i],
+                model,
+            );
             // angle clamping can only shrink T, but keep the bounds exact
             t = t.clamp(-self.max_astern_n[i], self.max_ahead_n[i]);
-            if let Mount::Steerable { max_steering_rad, .. } = thrusters[i].mount {
+            if let Mount::Steerable {
+                max_steering_rad, ..
+            } = thrusters[i].mount
+            {
                 let (s, c) = alpha.sin_cos();
                 let ideal = (fx[i] * scale - t * c).abs() + (fy[i] * scale - t * s).abs();
                 // force lost to the steering limit, beyond a millionth of the drive's capacity
-                if ssa(alpha).abs() >= max_steering_rad - 1e-12 && ideal > 1e-6 * self.max_ahead_n[i] {
+                if ssa(alpha).abs() >= max_steering_rad - 1e-12
+                    && ideal > 1e-6 * self.max_ahead_n[i]
+                {
                     out.saturated = true;
                 }
             }
             out.thrust_n[i] = t;
             out.alpha_rad[i] = alpha;
         }
-        out.achieved = model.tau_thrusters(&out.thrust_n, &out.alpha_rad);
+        out.achieved = model.tau_thrusters(&out.thrust_n, &directions(&out.alpha_rad));
         out
     }
 
     /// Thrust and body direction of thruster i giving the virtual force (f_x, f_y).
     #[inline]
-    fn thrust_direction(&self, i: usize, fx: f64, fy: f64, previous_alpha: f64, model: &Model) -> (f64, f64) {
+    fn thrust_direction(
+        &self,
+        i: usize,
+        fx: f64,
+        fy: f64,
+        previous_alpha: f64,
+        model: &Model,
+    ) -> (f64, f64) {
         let t = &model.vessel.thrusters[i];
         match t.mount {
             Mount::Fixed { angle_rad } => (fx, angle_rad),
@@ -228,7 +279,9 @@ impl Allocator {
                     (mag, fy.atan2(fx))
                 }
             }
-            Mount::Steerable { max_steering_rad, .. } => {
+            Mount::Steerable {
+                max_steering_rad, ..
+            } => {
                 let mag = (fx * fx + fy * fy).sqrt();
                 if mag < 1e-9 * self.max_ahead_n[i] {
                     return (0.0, previous_alpha);

@@ -96,7 +96,11 @@ pub fn step(
     let mut next = *s;
     // reference filter (critically damped), heading through ssa
     for i in 0..3 {
-        let err = if i == 2 { ssa(setpoint[2] - s.eta_r[2]) } else { setpoint[i] - s.eta_r[i] };
+        let err = if i == 2 {
+            ssa(setpoint[2] - s.eta_r[2])
+        } else {
+            setpoint[i] - s.eta_r[i]
+        };
         let w = p.ref_omega[i];
         let acc = w * w * err - 2.0 * w * s.eta_r_dot[i];
         let lim = p.ref_speed_limit[i];
@@ -126,7 +130,11 @@ pub fn step(
             next.z[i] = next.z[i].clamp(-zmax, zmax);
         }
     }
-    let z_b = [cp * next.z[0] + sp * next.z[1], -sp * next.z[0] + cp * next.z[1], next.z[2]];
+    let z_b = [
+        cp * next.z[0] + sp * next.z[1],
+        -sp * next.z[0] + cp * next.z[1],
+        next.z[2],
+    ];
     let mut tau = [0.0; 3];
     for i in 0..3 {
         tau[i] = -p.kp[i] * e_b[i] - p.kd[i] * (meas.nu[i] - v_r[i]) - p.ki[i] * z_b[i];

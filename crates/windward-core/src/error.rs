@@ -16,7 +16,11 @@ pub enum CoreError {
 }
 
 impl CoreError {
-    pub fn invalid(field: impl Into<String>, value: impl ToString, expected: impl Into<String>) -> Self {
+    pub fn invalid(
+        field: impl Into<String>,
+        value: impl ToString,
+        expected: impl Into<String>,
+    ) -> Self {
         CoreError::InvalidParameter {
             field: field.into(),
             value: value.to_string(),

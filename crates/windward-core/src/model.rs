@@ -76,7 +76,22 @@ pub struct WeatherInput {
     /// Second-order wave drift force in NED and its yaw moment about the body origin.
     pub wave_north_n: f64,
     pub wave_east_n: f64,
-    pub wave_yaw_coefficient: f64,
+    /// `-2 c_wave / |F_wave|` (0 without waves): the yaw moment is this times L X Y.
+    pub wave_yaw_factor_per_n: f64,
+}
+
+impl WeatherInput {
+    /// Sets the wave drift force (NED) and the yaw coefficient of its moment.
+    pub fn set_wave(&mut self, north_n: f64, east_n: f64, yaw_coefficient: f64) {
+        self.wave_north_n = north_n;
+        self.wave_east_n = east_n;
+        let f = (north_n * north_n + east_n * east_n).sqrt();
+        self.wave_yaw_factor_per_n = if f > 0.0 {
+            -2.0 * yaw_coefficient / f
+        } else {
+            0.0
+        };
+    }
 }
 
 /// Model data ready for stepping: the vessel plus what is computed from it once.
@@ -85,6 +100,8 @@ pub struct Model {
     pub vessel: Vessel,
     pub m_inv: Matrix3<f64>,
     pub n_thrusters: usize,
+    /// 1 / time constant of each thruster's lag
+    lag_inv_per_s: [f64; MAX_THRUSTERS],
 }
 
 /// Forces of each environmental source in the body frame, [X, Y, N].
@@ -109,26 +126,58 @@ impl Model {
         pos("vessel.mass_kg", vessel.mass_kg)?;
         let m = Matrix3::from_fn(|i, j| vessel.mass_matrix[i][j]);
         if m.iter().any(|x| !x.is_finite()) {
-            return Err(CoreError::invalid("vessel.mass_matrix", "NaN", "finite numbers"));
+            return Err(CoreError::invalid(
+                "vessel.mass_matrix",
+                "NaN",
+                "finite numbers",
+            ));
         }
         if (m - m.transpose()).abs().max() > 1e-9 * m.abs().max() {
-            return Err(CoreError::invalid("vessel.mass_matrix", format!("{:?}", vessel.mass_matrix), "a symmetric matrix"));
+            return Err(CoreError::invalid(
+                "vessel.mass_matrix",
+                format!("{:?}", vessel.mass_matrix),
+                "a symmetric matrix",
+            ));
         }
         if m.cholesky().is_none() {
-            return Err(CoreError::invalid("vessel.mass_matrix", format!("{:?}", vessel.mass_matrix), "a positive definite matrix"));
+            return Err(CoreError::invalid(
+                "vessel.mass_matrix",
+                format!("{:?}", vessel.mass_matrix),
+                "a positive definite matrix",
+            ));
         }
         let n = vessel.thrusters.len();
         if n == 0 || n > MAX_THRUSTERS {
-            return Err(CoreError::invalid("vessel.thrusters", n, format!("1 to {MAX_THRUSTERS} thrusters")));
+            return Err(CoreError::invalid(
+                "vessel.thrusters",
+                n,
+                format!("1 to {MAX_THRUSTERS} thrusters"),
+            ));
         }
         for (i, t) in vessel.thrusters.iter().enumerate() {
-            pos(&format!("vessel.thrusters[{i}].time_constant_s"), t.time_constant_s)?;
+            pos(
+                &format!("vessel.thrusters[{i}].time_constant_s"),
+                t.time_constant_s,
+            )?;
             if t.max_thrust_ahead_n() <= 0.0 || !t.max_thrust_ahead_n().is_finite() {
-                return Err(CoreError::invalid(format!("vessel.thrusters[{i}].map"), t.max_thrust_ahead_n(), "a positive largest thrust ahead"));
+                return Err(CoreError::invalid(
+                    format!("vessel.thrusters[{i}].map"),
+                    t.max_thrust_ahead_n(),
+                    "a positive largest thrust ahead",
+                ));
             }
         }
         let m_inv = m.try_inverse().ok_or(CoreError::SingularMass)?;
-        Ok(Model { vessel, m_inv, n_thrusters: n })
+        let mut lag_inv_per_s = [0.0; MAX_THRUSTERS];
+        for (l, t) in lag_inv_per_s.iter_mut().zip(&vessel.thrusters) {
+            *l = 1.0 / t.time_constant_s;
+        }
+        Ok(Model {
+            vessel,
+            m_inv,
+            n_thrusters: n,
+            lag_inv_per_s,
+        })
     }
 
     /// Damping force d(nu_r) (eq. 3.8), body frame, positive opposing motion.
@@ -167,18 +216,18 @@ impl Model {
     pub fn wave_force(&self, cos_psi: f64, sin_psi: f64, w: &WeatherInput) -> [f64; 3] {
         let x = cos_psi * w.wave_north_n + sin_psi * w.wave_east_n;
         let y = -sin_psi * w.wave_north_n + cos_psi * w.wave_east_n;
-        let f = (x * x + y * y).sqrt();
-        // the same sin(2 gamma) shape as the wind moment: -2 X Y / |F|
-        let n = if f > 0.0 {
-            -w.wave_yaw_coefficient * self.vessel.length_m * 2.0 * x * y / f
-        } else {
-            0.0
-        };
-        [x, y, n]
+        // the same sin(2 gamma) shape as the wind moment: -2 c L X Y / |F|
+        [x, y, w.wave_yaw_factor_per_n * self.vessel.length_m * x * y]
     }
 
     /// Every environmental force on the vessel in the body frame, given psi and nu.
-    pub fn env_forces(&self, cos_psi: f64, sin_psi: f64, nu: &[f64; 3], w: &WeatherInput) -> EnvForces {
+    pub fn env_forces(
+        &self,
+        cos_psi: f64,
+        sin_psi: f64,
+        nu: &[f64; 3],
+        w: &WeatherInput,
+    ) -> EnvForces {
         let (c, s) = (cos_psi, sin_psi);
         let (u_c, v_c) = to_body(c, s, w.current_north_mps, w.current_east_mps);
         let (u_w, v_w) = to_body(c, s, w.wind_north_mps, w.wind_east_mps);
@@ -197,15 +246,24 @@ impl Model {
         let m = self.vessel.mass_kg;
         let xg = self.vessel.x_g_m;
         let (u, v, r) = (nu[0], nu[1], nu[2]);
-        [-m * (xg * r + v) * r, m * u * r, m * (xg * r + v) * u - m * u * v]
+        [
+            -m * (xg * r + v) * r,
+            m * u * r,
+            m * (xg * r + v) * u - m * u * v,
+        ]
     }
 
-    /// Actuator force tau = sum over thrusters (generalised eq. 3.16).
+    /// Actuator force tau = sum over thrusters (generalised eq. 3.16); `dir[i]` is
+    /// [cos alpha_i, sin alpha_i] (see [`directions`]), so the step pays no trigonometry.
     #[inline]
-    pub fn tau_thrusters(&self, thrust_n: &[f64; MAX_THRUSTERS], alpha_rad: &[f64; MAX_THRUSTERS]) -> [f64; 3] {
+    pub fn tau_thrusters(
+        &self,
+        thrust_n: &[f64; MAX_THRUSTERS],
+        dir: &[[f64; 2]; MAX_THRUSTERS],
+    ) -> [f64; 3] {
         let mut tau = [0.0; 3];
         for (i, t) in self.vessel.thrusters.iter().enumerate() {
-            let ti = t.tau(thrust_n[i], alpha_rad[i]);
+            let ti = t.tau_cs(thrust_n[i], dir[i]);
             tau[0] += ti[0];
             tau[1] += ti[1];
             tau[2] += ti[2];
@@ -218,7 +276,11 @@ impl Model {
     pub fn nu_dot(&self, nu: &[f64; 3], tau_total: &[f64; 3], u_c: f64, v_c: f64) -> [f64; 3] {
         let c = self.coriolis(nu);
         let d = self.damping(nu[0] - u_c, nu[1] - v_c, nu[2]);
-        let rhs = Vector3::new(tau_total[0] - c[0] - d[0], tau_total[1] - c[1] - d[1], tau_total[2] - c[2] - d[2]);
+        let rhs = Vector3::new(
+            tau_total[0] - c[0] - d[0],
+            tau_total[1] - c[1] - d[1],
+            tau_total[2] - c[2] - d[2],
+        );
         let a = self.m_inv * rhs;
         [a[0], a[1], a[2]]
     }
@@ -239,7 +301,10 @@ impl Model {
 /// An earth-frame vector in the body frame: R(psi)^T [north, east].
 #[inline]
 pub fn to_body(cos_psi: f64, sin_psi: f64, north: f64, east: f64) -> (f64, f64) {
-    (cos_psi * north + sin_psi * east, -sin_psi * north + cos_psi * east)
+    (
+        cos_psi * north + sin_psi * east,
+        -sin_psi * north + cos_psi * east,
+    )
 }
 
 /// A body-frame vector in the earth frame: R(psi) [x, y].
@@ -258,24 +323,61 @@ pub struct State {
     pub thrust_n: [f64; MAX_THRUSTERS],
 }
 
+/// [cos alpha, sin alpha] of each thruster direction.
+#[inline]
+pub fn directions(alpha_rad: &[f64; MAX_THRUSTERS]) -> [[f64; 2]; MAX_THRUSTERS] {
+    let mut dir = [[1.0, 0.0]; MAX_THRUSTERS];
+    for (d, a) in dir.iter_mut().zip(alpha_rad) {
+        let (s, c) = a.sin_cos();
+        *d = [c, s];
+    }
+    dir
+}
+
 /// What is held constant over one RK4 step.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub struct StepInput {
     pub thrust_cmd_n: [f64; MAX_THRUSTERS],
-    pub alpha_rad: [f64; MAX_THRUSTERS],
+    /// [cos alpha, sin alpha] of each thruster's direction; set with [`StepInput::set_alpha`].
+    pub alpha_dir: [[f64; 2]; MAX_THRUSTERS],
     pub weather: WeatherInput,
+}
+
+impl Default for StepInput {
+    fn default() -> Self {
+        StepInput {
+            thrust_cmd_n: [0.0; MAX_THRUSTERS],
+            alpha_dir: [[1.0, 0.0]; MAX_THRUSTERS],
+            weather: WeatherInput::default(),
+        }
+    }
+}
+
+impl StepInput {
+    /// Sets thruster i's body-frame direction alpha.
+    #[inline]
+    pub fn set_alpha(&mut self, i: usize, alpha_rad: f64) {
+        let (s, c) = alpha_rad.sin_cos();
+        self.alpha_dir[i] = [c, s];
+    }
 }
 
 /// Time derivative of the state (eq. 3.3, 3.4 and the first-order thrust lag).
 #[inline]
 pub fn derivative(model: &Model, x: &State, input: &StepInput) -> State {
     let (s, c) = x.eta[2].sin_cos();
+    derivative_sc(model, x, input, s, c)
+}
+
+/// [`derivative`] with sin and cos of the state's heading already known.
+#[inline]
+fn derivative_sc(model: &Model, x: &State, input: &StepInput, s: f64, c: f64) -> State {
     let w = &input.weather;
     let (u_c, v_c) = to_body(c, s, w.current_north_mps, w.current_east_mps);
     let (u_w, v_w) = to_body(c, s, w.wind_north_mps, w.wind_east_mps);
     let wind = model.wind_force(x.nu[0] - u_w, x.nu[1] - v_w, w.air_density_kgpm3);
     let wave = model.wave_force(c, s, w);
-    let tau = model.tau_thrusters(&x.thrust_n, &input.alpha_rad);
+    let tau = model.tau_thrusters(&x.thrust_n, &input.alpha_dir);
     // the current enters through d(nu_r); wind and waves as external forces
     let total = [
         tau[0] + wind[0] + wave[0],
@@ -285,8 +387,8 @@ pub fn derivative(model: &Model, x: &State, input: &StepInput) -> State {
     let nu_dot = model.nu_dot(&x.nu, &total, u_c, v_c);
     let (u, v, r) = (x.nu[0], x.nu[1], x.nu[2]);
     let mut thrust_dot = [0.0; MAX_THRUSTERS];
-    for (i, t) in model.vessel.thrusters.iter().enumerate() {
-        thrust_dot[i] = (input.thrust_cmd_n[i] - x.thrust_n[i]) / t.time_constant_s;
+    for i in 0..model.n_thrusters {
+        thrust_dot[i] = (input.thrust_cmd_n[i] - x.thrust_n[i]) * model.lag_inv_per_s[i];
     }
     State {
         eta: [c * u - s * v, s * u + c * v, r],
@@ -308,14 +410,35 @@ fn axpy(x: &State, h: f64, k: &State, n: usize) -> State {
     out
 }
 
+/// sin and cos of psi + delta from those of psi; a Taylor series for a small delta
+/// (truncation below 1e-20 for |delta| < 0.02 rad), libm otherwise.
+#[inline]
+fn sin_cos_near(s0: f64, c0: f64, delta: f64) -> (f64, f64) {
+    if delta.abs() >= 0.02 {
+        let (sd, cd) = delta.sin_cos();
+        return (s0 * cd + c0 * sd, c0 * cd - s0 * sd);
+    }
+    let d2 = delta * delta;
+    let sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))));
+    let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
+    (s0 * cd + c0 * sd, c0 * cd - s0 * sd)
+}
+
 /// One classical fourth-order Runge-Kutta step of length `dt_s`: pure, allocation-free.
 #[inline]
 pub fn rk4_step(model: &Model, x: &State, input: &StepInput, dt_s: f64) -> State {
     let n = model.n_thrusters;
-    let k1 = derivative(model, x, input);
-    let k2 = derivative(model, &axpy(x, 0.5 * dt_s, &k1, n), input);
-    let k3 = derivative(model, &axpy(x, 0.5 * dt_s, &k2, n), input);
-    let k4 = derivative(model, &axpy(x, dt_s, &k3, n), input);
+    // one sin_cos per step: the stages' headings differ from psi by a small angle
+    let (s0, c0) = x.eta[2].sin_cos();
+    let stage = |h: f64, k: &State| {
+        let xs = axpy(x, h, k, n);
+        let (s, c) = sin_cos_near(s0, c0, h * k.eta[2]);
+        derivative_sc(model, &xs, input, s, c)
+    };
+    let k1 = derivative_sc(model, x, input, s0, c0);
+    let k2 = stage(0.5 * dt_s, &k1);
+    let k3 = stage(0.5 * dt_s, &k2);
+    let k4 = stage(dt_s, &k3);
     let mut out = *x;
     let h6 = dt_s / 6.0;
     for i in 0..3 {
@@ -323,7 +446,8 @@ pub fn rk4_step(model: &Model, x: &State, input: &StepInput, dt_s: f64) -> State
         out.nu[i] += h6 * (k1.nu[i] + 2.0 * k2.nu[i] + 2.0 * k3.nu[i] + k4.nu[i]);
     }
     for i in 0..n {
-        out.thrust_n[i] += h6 * (k1.thrust_n[i] + 2.0 * k2.thrust_n[i] + 2.0 * k3.thrust_n[i] + k4.thrust_n[i]);
+        out.thrust_n[i] +=
+            h6 * (k1.thrust_n[i] + 2.0 * k2.thrust_n[i] + 2.0 * k3.thrust_n[i] + k4.thrust_n[i]);
     }
     out
 }

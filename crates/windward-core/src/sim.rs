@@ -2,7 +2,8 @@
 //! weather, sensors, the controller and the allocation, writing a log with its truth.
 //!
 //! Order within step k (time t_k = k dt):
-//! 1. the weather processes advance and are held over [t_k, t_k+1);
+//! 1. every 0.1 s (`WEATHER_PERIOD_S`) the weather processes advance; they are held in
+//!    between (their time constants are seconds to minutes);
 //! 2. sensors due at t_k measure the true state;
 //! 3. when the controller is due, it acts on the latest measurements, the allocation turns
 //!    its demand into thrust and direction, and the command map into helm commands
@@ -106,7 +107,10 @@ pub struct SimLog {
 
 impl SimLog {
     pub fn column(&self, name: &str) -> Option<&[f64]> {
-        self.names.iter().position(|n| n == name).map(|i| self.columns[i].as_slice())
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| self.columns[i].as_slice())
     }
     pub fn len(&self) -> usize {
         self.columns.first().map_or(0, |c| c.len())
@@ -117,6 +121,34 @@ impl SimLog {
 }
 
 const SOURCES: [&str; 4] = ["wind", "wave", "current", "env"];
+
+/// Update interval of the weather processes, seconds.
+pub const WEATHER_PERIOD_S: f64 = 0.1;
+
+/// A clock that is due every `period` steps, starting with step 0 (no division per step).
+#[derive(Debug, Clone, Copy)]
+struct Every {
+    period: usize,
+    left: usize,
+}
+
+impl Every {
+    fn new(period: usize) -> Self {
+        Every { period, left: 0 }
+    }
+
+    /// Called once per step: true on steps 0, period, 2 period, ...
+    #[inline]
+    fn due(&mut self) -> bool {
+        if self.left == 0 {
+            self.left = self.period - 1;
+            true
+        } else {
+            self.left -= 1;
+            false
+        }
+    }
+}
 
 /// Every step count that rates imply, checked to divide the integration step.
 fn steps_per(field: &str, rate_hz: f64, dt_s: f64) -> Result<usize, CoreError> {
@@ -136,10 +168,18 @@ fn steps_per(field: &str, rate_hz: f64, dt_s: f64) -> Result<usize, CoreError> {
 }
 
 fn column_names(vessel: &Vessel) -> Vec<String> {
-    let mut n: Vec<String> = ["time_s", "north_m", "east_m", "heading_deg", "u_mps", "v_mps", "r_dps"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let mut n: Vec<String> = [
+        "time_s",
+        "north_m",
+        "east_m",
+        "heading_deg",
+        "u_mps",
+        "v_mps",
+        "r_dps",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     for t in &vessel.thrusters {
         match t.map {
             ThrustMap::Linear { .. } => {
@@ -255,7 +295,11 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
     for (k, (field, ch)) in channels.iter().enumerate() {
         every[k] = steps_per(field, ch.rate_hz, dt)?;
         if every[k] % log_every != 0 {
-            return Err(CoreError::invalid(*field, ch.rate_hz, "a rate that divides sensors.log_rate_hz"));
+            return Err(CoreError::invalid(
+                *field,
+                ch.rate_hz,
+                "a rate that divides sensors.log_rate_hz",
+            ));
         }
     }
     let nt = model.n_thrusters;
@@ -265,7 +309,14 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
     rng_weather.set_stream(1);
     let mut rng_sensors = ChaCha8Rng::seed_from_u64(scn.seed);
     rng_sensors.set_stream(2);
-    let mut weather = WeatherState::new(scn.weather, dt, &mut rng_weather);
+    // weather processes (time constants of seconds and more) advance at 10 Hz and are
+    // held in between, or every step when the step is longer
+    let weather_every = ((WEATHER_PERIOD_S / dt).round() as usize).max(1);
+    let mut weather = WeatherState::new(scn.weather, weather_every as f64 * dt, &mut rng_weather);
+    let mut w = weather.step(&mut rng_weather);
+    let mut weather_clock = Every::new(weather_every);
+    let mut log_clock = Every::new(log_every);
+    let mut sensor_clock = every.map(Every::new);
     let mut noise = [Noise::default(); 7]; // north, east, u, v, psi, r (6 used)
     let chan_of = [0usize, 0, 1, 1, 2, 3];
     for (j, nz) in noise.iter_mut().enumerate().take(6) {
@@ -275,10 +326,19 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
 
     // controller
     let (ctrl, setpoints): (Option<(ControllerParams, usize)>, &[Setpoint]) = match &scn.control {
-        Control::StationKeeping { controller, setpoints } => {
+        Control::StationKeeping {
+            controller,
+            setpoints,
+        } => {
             let every_c = steps_per("controller.rate_hz", controller.rate_hz, dt)?;
             let cap = axis_capacity(&model, &alloc);
-            (Some((ControllerParams::from_model(&model, controller, cap), every_c)), setpoints.as_slice())
+            (
+                Some((
+                    ControllerParams::from_model(&model, controller, cap),
+                    every_c,
+                )),
+                setpoints.as_slice(),
+            )
         }
         Control::OpenLoop { .. } => (None, &[]),
     };
@@ -287,9 +347,12 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
         _ => &[],
     };
 
+    let mut control_clock = Every::new(ctrl.as_ref().map_or(1, |c| c.1));
     let names = column_names(&model.vessel);
     let n_rows = n_steps / log_every + 1;
-    let mut columns: Vec<Vec<f64>> = (0..names.len()).map(|_| Vec::with_capacity(n_rows)).collect();
+    let mut columns: Vec<Vec<f64>> = (0..names.len())
+        .map(|_| Vec::with_capacity(n_rows))
+        .collect();
     let mut row = vec![0.0; names.len()];
 
     let init = &scn.initial;
@@ -302,7 +365,10 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
         eta_r: x.eta,
         ..ControllerState::default()
     };
-    let mut meas = Measured { eta: x.eta, nu: x.nu };
+    let mut meas = Measured {
+        eta: x.eta,
+        nu: x.nu,
+    };
     let mut sample = [f64::NAN; 6];
     let mut cmd = [ThrusterCommand::default(); MAX_THRUSTERS];
     let mut angle = [0.0; MAX_THRUSTERS]; // actual helm angles
@@ -316,14 +382,20 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
 
     for k in 0..=n_steps {
         let t = k as f64 * dt;
-        let w = weather.step(&mut rng_weather);
+        if weather_clock.due() && k > 0 {
+            w = weather.step(&mut rng_weather);
+        }
         input.weather = w.input;
         // 2. sensors
         let truth = [x.eta[0], x.eta[1], x.eta[2], x.nu[0], x.nu[1], x.nu[2]];
         let truth_order = [0usize, 1, 3, 4, 2, 5]; // noise index -> truth index
+        let mut due = [false; 4];
+        for (d, clock) in due.iter_mut().zip(sensor_clock.iter_mut()) {
+            *d = clock.due();
+        }
         for j in 0..6 {
             let ch_idx = chan_of[j];
-            if k % every[ch_idx] == 0 {
+            if due[ch_idx] {
                 let ch = channels[ch_idx].1;
                 let v = noise[j].measure(ch, truth[truth_order[j]], &mut rng_sensors);
                 sample[j] = v;
@@ -348,9 +420,10 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
                 setpoint = [s.north_m, s.east_m, s.heading_rad];
                 sp_idx += 1;
             }
-            if k % every_c == 0 && setpoint[0].is_finite() {
+            if control_clock.due() && setpoint[0].is_finite() {
                 let dt_c = *every_c as f64 * dt;
-                let (next, tau) = controller::step(params, &cstate, &meas, &setpoint, saturated, dt_c);
+                let (next, tau) =
+                    controller::step(params, &cstate, &meas, &setpoint, saturated, dt_c);
                 cstate = next;
                 let mut prev_alpha = [0.0; MAX_THRUSTERS];
                 for i in 0..nt {
@@ -361,7 +434,8 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
                 demand = tau;
                 for i in 0..nt {
                     let th = &thrusters[i];
-                    cmd[i] = th.command_from_thrust(a.thrust_n[i], th.angle_for_direction(a.alpha_rad[i]));
+                    cmd[i] = th
+                        .command_from_thrust(a.thrust_n[i], th.angle_for_direction(a.alpha_rad[i]));
                     input.thrust_cmd_n[i] = th.thrust_from_command(&cmd[i]);
                 }
             }
@@ -386,11 +460,14 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
         }
         // 4. drive angles
         for i in 0..nt {
-            angle[i] = thrusters[i].slew_angle(angle[i], cmd[i].angle_rad, dt);
-            input.alpha_rad[i] = thrusters[i].thrust_direction_rad(angle[i]);
+            let a = thrusters[i].slew_angle(angle[i], cmd[i].angle_rad, dt);
+            if a != angle[i] || k == 0 {
+                input.set_alpha(i, thrusters[i].thrust_direction_rad(a));
+            }
+            angle[i] = a;
         }
         // 5. log row
-        if k % log_every == 0 {
+        if log_clock.due() {
             let mut c = 0usize;
             let mut put = |v: f64| {
                 row[c] = v;
@@ -399,7 +476,11 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             put(t);
             put(sample[0]);
             put(sample[1]);
-            put(if sample[4].is_finite() { compass_deg(sample[4]) } else { f64::NAN });
+            put(if sample[4].is_finite() {
+                compass_deg(sample[4])
+            } else {
+                f64::NAN
+            });
             put(sample[2]);
             put(sample[3]);
             put(sample[5].to_degrees());
@@ -418,7 +499,11 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             }
             put(setpoint[0]);
             put(setpoint[1]);
-            put(if setpoint[2].is_finite() { compass_deg(setpoint[2]) } else { f64::NAN });
+            put(if setpoint[2].is_finite() {
+                compass_deg(setpoint[2])
+            } else {
+                f64::NAN
+            });
             put(demand[0]);
             put(demand[1]);
             put(demand[2]);
@@ -432,7 +517,7 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             for i in 0..nt {
                 put(x.thrust_n[i]);
             }
-            let tau = model.tau_thrusters(&x.thrust_n, &input.alpha_rad);
+            let tau = model.tau_thrusters(&x.thrust_n, &input.alpha_dir);
             put(tau[0]);
             put(tau[1]);
             put(tau[2]);

@@ -80,7 +80,9 @@ impl Thruster {
     pub fn max_thrust_ahead_n(&self) -> f64 {
         match self.map {
             ThrustMap::Linear {
-                gain_n, idle_ahead_n, ..
+                gain_n,
+                idle_ahead_n,
+                ..
             } => idle_ahead_n + gain_n,
             ThrustMap::Quadratic {
                 k_ahead_n_per_rpm2,
@@ -228,8 +230,14 @@ impl Thruster {
     #[inline]
     pub fn tau(&self, thrust_n: f64, alpha_rad: f64) -> [f64; 3] {
         let (s, c) = alpha_rad.sin_cos();
-        let fx = thrust_n * c;
-        let fy = thrust_n * s;
+        self.tau_cs(thrust_n, [c, s])
+    }
+
+    /// As [`Thruster::tau`], with the direction given as [cos alpha, sin alpha].
+    #[inline]
+    pub fn tau_cs(&self, thrust_n: f64, dir: [f64; 2]) -> [f64; 3] {
+        let fx = thrust_n * dir[0];
+        let fy = thrust_n * dir[1];
         [fx, fy, self.x_m * fy - self.y_m * fx]
     }
 }
@@ -262,7 +270,10 @@ mod tests {
         let t = outboard();
         for thrust in [-2000.0, -300.0, 350.0, 1500.0, 4300.0] {
             let cmd = t.command_from_thrust(thrust, 0.0);
-            assert!((t.thrust_from_command(&cmd) - thrust).abs() < 1e-9, "{thrust}");
+            assert!(
+                (t.thrust_from_command(&cmd) - thrust).abs() < 1e-9,
+                "{thrust}"
+            );
         }
         assert_eq!(t.command_from_thrust(100.0, 0.0).gear, 0);
         assert!((t.max_thrust_astern_n() - (250.0 + 0.6 * 4000.0)).abs() < 1e-12);

@@ -109,6 +109,20 @@ pub struct WeatherState {
     wave_x2: f64,
     wave_gain: f64,
     wave_slow: f64,
+    // sin_cos of the last direction of each source, recomputed only when it changes
+    wind_dir_cache: (f64, f64, f64),
+    cur_dir_cache: (f64, f64, f64),
+    wave_dir_sc: (f64, f64),
+}
+
+/// (sin, cos) of `angle`, reusing the cache when the angle has not changed.
+#[inline]
+fn sin_cos_cached(cache: &mut (f64, f64, f64), angle: f64) -> (f64, f64) {
+    if cache.0 != angle {
+        let (s, c) = angle.sin_cos();
+        *cache = (angle, s, c);
+    }
+    (cache.1, cache.2)
 }
 
 /// The weather at one instant, for the log's truth columns.
@@ -128,7 +142,8 @@ impl WeatherState {
         let c = cfg.current;
         let v = cfg.waves;
         let gust = GaussMarkov::new(w.gust_std_mps, w.gust_time_constant_s, dt_s, rng);
-        let wind_dir = GaussMarkov::new(w.direction_std_rad, w.direction_time_constant_s, dt_s, rng);
+        let wind_dir =
+            GaussMarkov::new(w.direction_std_rad, w.direction_time_constant_s, dt_s, rng);
         let cur_speed = GaussMarkov::new(c.speed_std_mps, c.speed_time_constant_s, dt_s, rng);
         let cur_dir = GaussMarkov::new(c.direction_std_rad, c.direction_time_constant_s, dt_s, rng);
         // y = K x2 with var(x2) = q / (4 lambda omega) for unit white-noise intensity q = 1
@@ -152,6 +167,9 @@ impl WeatherState {
             wave_x2: x2,
             wave_gain: gain,
             wave_slow: 0.0,
+            wind_dir_cache: (f64::NAN, 0.0, 1.0),
+            cur_dir_cache: (f64::NAN, 0.0, 1.0),
+            wave_dir_sc: v.from_rad.sin_cos(),
         }
     }
 
@@ -191,25 +209,27 @@ impl WeatherState {
             self.wave_slow = o;
             wave_f += o;
         }
-        let (sw, cw) = wind_from.sin_cos();
-        let (sc, cc) = cur_to.sin_cos();
-        let (sv, cv) = v.from_rad.sin_cos();
+        let (sw, cw) = sin_cos_cached(&mut self.wind_dir_cache, wind_from);
+        let (sc, cc) = sin_cos_cached(&mut self.cur_dir_cache, cur_to);
+        let (sv, cv) = self.wave_dir_sc;
         WeatherSample {
             wind_speed_mps: wind_speed,
             wind_from_rad: wind_from,
             current_speed_mps: cur_speed,
             current_to_rad: cur_to,
             wave_force_n: wave_f,
-            input: WeatherInput {
-                // the air moves away from where the wind comes from
-                wind_north_mps: -wind_speed * cw,
-                wind_east_mps: -wind_speed * sw,
-                air_density_kgpm3: cfg.wind.air_density_kgpm3,
-                current_north_mps: cur_speed * cc,
-                current_east_mps: cur_speed * sc,
-                wave_north_n: -wave_f * cv,
-                wave_east_n: -wave_f * sv,
-                wave_yaw_coefficient: v.yaw_coefficient,
+            input: {
+                let mut input = WeatherInput {
+                    // the air moves away from where the wind comes from
+                    wind_north_mps: -wind_speed * cw,
+                    wind_east_mps: -wind_speed * sw,
+                    air_density_kgpm3: cfg.wind.air_density_kgpm3,
+                    current_north_mps: cur_speed * cc,
+                    current_east_mps: cur_speed * sc,
+                    ..WeatherInput::default()
+                };
+                input.set_wave(-wave_f * cv, -wave_f * sv, v.yaw_coefficient);
+                input
             },
         }
     }

@@ -1,6 +1,8 @@
 //! Physics of the model and the simulator: analytic cases, dissipation, convergence order,
 //! determinism. Each test names what it checks.
-use windward_core::model::{rk4_step, Damping, Model, State, StepInput, Vessel, WeatherInput, Windage};
+use windward_core::model::{
+    rk4_step, Damping, Model, State, StepInput, Vessel, WeatherInput, Windage,
+};
 use windward_core::sensors::{Channel, Sensors};
 use windward_core::sim::{self, CommandSpec, Control, Initial, Scenario, Segment};
 use windward_core::thruster::{Mount, ThrustMap, Thruster};
@@ -33,7 +35,11 @@ fn boat() -> Vessel {
         length_m: 9.1,
         mass_kg: 5000.0,
         x_g_m: 0.3,
-        mass_matrix: [[5500.0, 0.0, 0.0], [0.0, 9000.0, 1500.0], [0.0, 1500.0, 41400.0]],
+        mass_matrix: [
+            [5500.0, 0.0, 0.0],
+            [0.0, 9000.0, 1500.0],
+            [0.0, 1500.0, 41400.0],
+        ],
         damping: Damping {
             linear: [[275.0, 0.0, 0.0], [0.0, 900.0, 50.0], [0.0, 30.0, 8300.0]],
             surge_linear_astern: 410.0,
@@ -63,13 +69,21 @@ fn quiet_channel() -> Channel {
     }
 }
 
-fn open_loop(vessel: Vessel, weather: Weather, commands: Vec<CommandSpec>, duration_s: f64) -> Scenario {
+fn open_loop(
+    vessel: Vessel,
+    weather: Weather,
+    commands: Vec<CommandSpec>,
+    duration_s: f64,
+) -> Scenario {
     Scenario {
         name: "test".into(),
         vessel,
         weather,
         control: Control::OpenLoop {
-            segments: vec![Segment { time_s: 0.0, commands }],
+            segments: vec![Segment {
+                time_s: 0.0,
+                commands,
+            }],
         },
         sensors: Sensors {
             log_rate_hz: 10.0,
@@ -106,11 +120,21 @@ fn drifts_with_current_when_idle() {
     let (u, v) = (last(&log, "true_u_mps"), last(&log, "true_v_mps"));
     let v_n = psi.cos() * u - psi.sin() * v;
     let v_e = psi.sin() * u + psi.cos() * v;
-    assert!((v_n - 0.6 * 60f64.to_radians().cos()).abs() < 1e-4, "v_n = {v_n}");
-    assert!((v_e - 0.6 * 60f64.to_radians().sin()).abs() < 1e-4, "v_e = {v_e}");
+    assert!(
+        (v_n - 0.6 * 60f64.to_radians().cos()).abs() < 1e-4,
+        "v_n = {v_n}"
+    );
+    assert!(
+        (v_e - 0.6 * 60f64.to_radians().sin()).abs() < 1e-4,
+        "v_e = {v_e}"
+    );
     // the lumped force of the current is what a still-water model's damping d(nu) would
     // need: M nu_dot + C nu + d(nu) = tau_env with nu_dot = 0, r = 0
-    let (x_u, x_uu) = if u >= 0.0 { (275.0, 270.0) } else { (410.0, 540.0) };
+    let (x_u, x_uu) = if u >= 0.0 {
+        (275.0, 270.0)
+    } else {
+        (410.0, 540.0)
+    };
     let x_expected = x_u * u + x_uu * u.abs() * u;
     let y_expected = 900.0 * v + 2300.0 * v.abs() * v;
     assert!((last(&log, "true_current_x_n") - x_expected).abs() < 1e-3 * x_expected.abs().max(1.0));
@@ -132,7 +156,10 @@ fn constant_thrust_reaches_analytic_terminal_speed() {
     let (a, b): (f64, f64) = (270.0, 275.0);
     let u_terminal = (-b + (b * b + 4.0 * a * thrust).sqrt()) / (2.0 * a);
     let u = last(&log, "true_u_mps");
-    assert!((u - u_terminal).abs() < 1e-6 * u_terminal, "u = {u}, analytic {u_terminal}");
+    assert!(
+        (u - u_terminal).abs() < 1e-6 * u_terminal,
+        "u = {u}, analytic {u_terminal}"
+    );
     assert!(last(&log, "true_v_mps").abs() < 1e-9);
     // astern in gear at zero throttle: idle astern thrust against the astern damping
     let cmd = CommandSpec {
@@ -143,7 +170,10 @@ fn constant_thrust_reaches_analytic_terminal_speed() {
     let (a, b, t): (f64, f64, f64) = (540.0, 410.0, 800.0);
     let u_astern = -(-b + (b * b + 4.0 * a * t).sqrt()) / (2.0 * a);
     let u = last(&log, "true_u_mps");
-    assert!((u - u_astern).abs() < 1e-6 * u_astern.abs(), "u = {u}, analytic {u_astern}");
+    assert!(
+        (u - u_astern).abs() < 1e-6 * u_astern.abs(),
+        "u = {u}, analytic {u_astern}"
+    );
 }
 
 #[test]
@@ -160,10 +190,16 @@ fn kinetic_energy_never_increases_without_input_or_weather() {
     for _ in 0..20_000 {
         x = rk4_step(&model, &x, &input, 0.02);
         let e = model.kinetic_energy_j(&x.nu);
-        assert!(e <= e_prev * (1.0 + 1e-12), "energy rose from {e_prev} to {e}");
+        assert!(
+            e <= e_prev * (1.0 + 1e-12),
+            "energy rose from {e_prev} to {e}"
+        );
         e_prev = e;
     }
-    assert!(e_prev < 1e-3 * e0, "damping dissipates: {e_prev} of {e0} left");
+    assert!(
+        e_prev < 1e-3 * e0,
+        "damping dissipates: {e_prev} of {e0} left"
+    );
 }
 
 #[test]
@@ -172,18 +208,17 @@ fn rk4_error_shrinks_sixteenfold_when_step_halves() {
     let mut input = StepInput::default();
     input.thrust_cmd_n[0] = 3000.0;
     input.thrust_cmd_n[1] = -1500.0;
-    input.alpha_rad[0] = 0.2;
-    input.alpha_rad[1] = -0.1;
+    input.set_alpha(0, 0.2);
+    input.set_alpha(1, -0.1);
     input.weather = WeatherInput {
         wind_north_mps: -6.0,
         wind_east_mps: 2.0,
         air_density_kgpm3: 1.224,
         current_north_mps: 0.3,
         current_east_mps: -0.4,
-        wave_north_n: -200.0,
-        wave_east_n: 80.0,
-        wave_yaw_coefficient: 0.05,
+        ..WeatherInput::default()
     };
+    input.weather.set_wave(-200.0, 80.0, 0.05);
     let x0 = State {
         eta: [0.0, 0.0, 0.4],
         nu: [1.0, 0.5, -0.1],
@@ -201,14 +236,23 @@ fn rk4_error_shrinks_sixteenfold_when_step_halves() {
     let err = |x: State| {
         let mut e: f64 = 0.0;
         for i in 0..3 {
-            e = e.max((x.eta[i] - reference.eta[i]).abs()).max((x.nu[i] - reference.nu[i]).abs());
+            e = e
+                .max((x.eta[i] - reference.eta[i]).abs())
+                .max((x.nu[i] - reference.nu[i]).abs());
         }
         e
     };
-    let (e1, e2, e3) = (err(integrate(0.2)), err(integrate(0.1)), err(integrate(0.05)));
+    let (e1, e2, e3) = (
+        err(integrate(0.2)),
+        err(integrate(0.1)),
+        err(integrate(0.05)),
+    );
     for (coarse, fine) in [(e1, e2), (e2, e3)] {
         let ratio = coarse / fine;
-        assert!((12.0..20.0).contains(&ratio), "error ratio {ratio} ({coarse} / {fine})");
+        assert!(
+            (12.0..20.0).contains(&ratio),
+            "error ratio {ratio} ({coarse} / {fine})"
+        );
     }
 }
 
@@ -260,9 +304,15 @@ fn same_seed_gives_the_same_log_bit_for_bit_and_parallel_equals_serial() {
     let mut other = scn.clone();
     other.seed = 8;
     let many = sim::run_many(&[scn.clone(), other.clone()], Some(2));
-    assert_eq!(many[0].as_ref().unwrap().column("true_north_m"), a.column("true_north_m"));
+    assert_eq!(
+        many[0].as_ref().unwrap().column("true_north_m"),
+        a.column("true_north_m")
+    );
     let c = sim::run(&other).unwrap();
-    assert_eq!(many[1].as_ref().unwrap().column("true_north_m"), c.column("true_north_m"));
+    assert_eq!(
+        many[1].as_ref().unwrap().column("true_north_m"),
+        c.column("true_north_m")
+    );
     assert_ne!(a.column("true_north_m"), c.column("true_north_m"));
     // dropouts are NaN, about at the stated rate
     let h = a.column("heading_deg").unwrap();
@@ -298,11 +348,19 @@ fn impossible_parameters_are_rejected_with_the_field_named() {
     v.mass_matrix[2][2] = -1.0;
     let e = Model::new(v).unwrap_err().to_string();
     assert!(e.contains("positive definite"), "{e}");
-    let mut scn = open_loop(boat(), Weather::default(), vec![CommandSpec::default(); 2], 10.0);
+    let mut scn = open_loop(
+        boat(),
+        Weather::default(),
+        vec![CommandSpec::default(); 2],
+        10.0,
+    );
     scn.sensors.velocity.rate_hz = 3.0;
     let e = sim::run(&scn).unwrap_err().to_string();
     assert!(e.contains("sensors.velocity.rate_hz"), "{e}");
     scn.sensors.velocity.rate_hz = 10.0;
     scn.duration_s = -1.0;
-    assert!(sim::run(&scn).unwrap_err().to_string().contains("duration_s"));
+    assert!(sim::run(&scn)
+        .unwrap_err()
+        .to_string()
+        .contains("duration_s"));
 }

@@ -39,7 +39,11 @@ fn simulate<'py>(py: Python<'py>, scenario_json: &str) -> PyResult<Bound<'py, Py
 /// Runs many scenarios in parallel on `workers` threads (all cores by default).
 #[pyfunction]
 #[pyo3(signature = (scenario_jsons, workers=None))]
-fn simulate_many<'py>(py: Python<'py>, scenario_jsons: Vec<String>, workers: Option<usize>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+fn simulate_many<'py>(
+    py: Python<'py>,
+    scenario_jsons: Vec<String>,
+    workers: Option<usize>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let scns = scenario_jsons
         .iter()
         .enumerate()
@@ -50,7 +54,10 @@ fn simulate_many<'py>(py: Python<'py>, scenario_jsons: Vec<String>, workers: Opt
         .enumerate()
         .map(|(i, r)| match r {
             Ok(log) => log_to_dict(py, log),
-            Err(e) => Err(PyValueError::new_err(format!("scenarios[{i}] ({}): {e}", scns[i].name))),
+            Err(e) => Err(PyValueError::new_err(format!(
+                "scenarios[{i}] ({}): {e}",
+                scns[i].name
+            ))),
         })
         .collect()
 }
@@ -59,7 +66,11 @@ fn simulate_many<'py>(py: Python<'py>, scenario_jsons: Vec<String>, workers: Opt
 ///
 /// Returns a dict with `thrust_n`, `alpha_rad` (one per thruster), `achieved` and `saturated`.
 #[pyfunction]
-fn allocate<'py>(py: Python<'py>, vessel_json: &str, demand: [f64; 3]) -> PyResult<Bound<'py, PyDict>> {
+fn allocate<'py>(
+    py: Python<'py>,
+    vessel_json: &str,
+    demand: [f64; 3],
+) -> PyResult<Bound<'py, PyDict>> {
     let vessel: Vessel = parse("vessel", vessel_json)?;
     let model = Model::new(vessel).map_err(core_err)?;
     let alloc = Allocator::new(&model);

@@ -1,0 +1,81 @@
+"""The command line: it works, and bad input gives one line on stderr and exit code 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+import windward as ww
+
+
+def run(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "windward.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def test_simulate_writes_parquet_and_csv(tmp_path):
+    for name in ("log.parquet", "log.csv"):
+        r = run("simulate", "thesis-facing", "-o", str(tmp_path / name), "--seed", "5")
+        assert r.returncode == 0, r.stderr
+        assert "hold radius" in r.stdout
+    pq = ww.Log.read(tmp_path / "log.parquet")
+    csv = ww.Log.read(tmp_path / "log.csv")
+    assert pq.metadata["scenario"]["seed"] == 5
+    assert list(pq.frame.columns) == list(csv.frame.columns)
+    pd.testing.assert_frame_equal(pq.frame, csv.frame, check_dtype=False, rtol=1e-9)
+
+
+def test_vessels_and_scenarios_list_and_show():
+    r = run("vessels")
+    assert r.returncode == 0 and all(n in r.stdout for n in ww.vessel_presets())
+    r = run("vessels", "supply")
+    assert r.returncode == 0 and "main_port" in r.stdout
+    r = run("scenarios")
+    assert r.returncode == 0 and "thesis-quarter-turn" in r.stdout
+    r = run("scenarios", "thesis-away")
+    assert r.returncode == 0 and "210" in r.stdout
+
+
+def test_demo_writes_log_and_picture(tmp_path):
+    r = run("demo", "-o", str(tmp_path / "demo"))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "demo" / "thesis-quarter-turn.png").stat().st_size > 10_000
+    assert (tmp_path / "demo" / "thesis-quarter-turn.parquet").exists()
+    assert "weather from" in r.stdout
+
+
+BAD_SCENARIOS = {
+    "missing.toml": ('name = "x"\nvessel = "thesis-30ft"\n', "duration_s: missing"),
+    "unknown.toml": ('name = "x"\nvessel = "thesis-30ft"\nduration_s = 5.0\nspeed = 3\n',
+                     "speed: unknown key"),
+    "negative.toml": ('name = "x"\nvessel = "thesis-30ft"\nduration_s = -5.0\n', "duration_s"),
+    "broken.toml": ('name = "x\n', "not valid TOML"),
+    "vessel.toml": ('name = "x"\nvessel = "nope.toml"\nduration_s = 5.0\n', "vessel"),
+}
+
+
+@pytest.mark.parametrize("fname", sorted(BAD_SCENARIOS))
+def test_bad_scenario_exits_2_with_one_line_and_no_traceback(tmp_path, fname):
+    text, expected = BAD_SCENARIOS[fname]
+    (tmp_path / fname).write_text(text)
+    r = run("simulate", str(tmp_path / fname), "-o", str(tmp_path / "o.parquet"))
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr + r.stdout
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    assert expected in lines[0]
+
+
+def test_bad_vessel_in_scenario_names_the_vessel_field(tmp_path):
+    (tmp_path / "v.toml").write_text("name = 'v'\nlength_m = 5\n")
+    (tmp_path / "s.toml").write_text('name = "s"\nvessel = "v.toml"\nduration_s = 5.0\n')
+    r = run("simulate", str(tmp_path / "s.toml"))
+    assert r.returncode == 2 and "vessel.mass: missing" in r.stderr
+
+
+def test_unknown_output_suffix_exits_2(tmp_path):
+    r = run("simulate", "thesis-facing", "-o", str(tmp_path / "o.txt"))
+    assert r.returncode == 2 and ".parquet or .csv" in r.stderr
