@@ -387,8 +387,14 @@ fn derivative_sc(model: &Model, x: &State, input: &StepInput, s: f64, c: f64) ->
     let nu_dot = model.nu_dot(&x.nu, &total, u_c, v_c);
     let (u, v, r) = (x.nu[0], x.nu[1], x.nu[2]);
     let mut thrust_dot = [0.0; MAX_THRUSTERS];
-    for i in 0..model.n_thrusters {
-        thrust_dot[i] = (input.thrust_cmd_n[i] - x.thrust_n[i]) * model.lag_inv_per_s[i];
+    let n = model.n_thrusters;
+    for (((d, cmd), t), inv) in thrust_dot[..n]
+        .iter_mut()
+        .zip(&input.thrust_cmd_n[..n])
+        .zip(&x.thrust_n[..n])
+        .zip(&model.lag_inv_per_s[..n])
+    {
+        *d = (cmd - t) * inv;
     }
     State {
         eta: [c * u - s * v, s * u + c * v, r],
