@@ -175,3 +175,24 @@ def test_log_has_units_in_every_column_name(facing_log):
              "_rpm")
     for c in facing_log.columns:
         assert c.endswith(units), c
+
+
+def test_moves_to_another_point_and_holds_it():
+    scn = ww.load_scenario("thesis-facing").with_changes(
+        duration_s=240.0,
+        setpoints=[{"time_s": 0.0}, {"time_s": 30.0, "north_m": 15.0, "east_m": -10.0}])
+    f = ww.simulate(scn).frame
+    late = f[f["time_s"] > 180]
+    dist = np.hypot(late["true_north_m"] - 15.0, late["true_east_m"] + 10.0)
+    assert dist.max() < 1.5
+    assert (f["setpoint_north_m"].iloc[-1], f["setpoint_east_m"].iloc[-1]) == (15.0, -10.0)
+    # the reference filter moves the boat smoothly: no faster than its speed limit and a margin
+    speed = np.hypot(f["true_u_mps"], f["true_v_mps"])
+    assert speed.max() < 0.5 * 1.6
+
+
+def test_sensor_bias_shifts_the_measurement_only():
+    scn = ww.load_scenario("thesis-facing").with_changes(duration_s=30.0)
+    biased = scn.with_changes(sensors={"heading": {"bias_deg": 2.0, "noise_std_deg": 0.0}})
+    f = ww.simulate(biased).frame
+    assert np.allclose(circular_diff_deg(f["heading_deg"], f["true_heading_deg"]), 2.0)

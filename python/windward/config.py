@@ -362,6 +362,7 @@ class VelocityConfig(_Strict):
 
     rate_hz: PositiveFloat = 10.0
     noise_std_mps: NonNegFloat = 0.03
+    bias_mps: float = 0.0
     dropout_probability: Probability = 0.0
 
 
@@ -405,7 +406,8 @@ class SensorsConfig(_Strict):
             "log_rate_hz": self.log_rate_hz,
             "gnss_position": _channel(g.rate_hz, g.noise_std_m, 0.0, g.time_constant_s,
                                       g.dropout_probability),
-            "velocity": _channel(v.rate_hz, v.noise_std_mps, 0.0, 0.0, v.dropout_probability),
+            "velocity": _channel(v.rate_hz, v.noise_std_mps, v.bias_mps, 0.0,
+                                 v.dropout_probability),
             "heading": _channel(h.rate_hz, math.radians(h.noise_std_deg),
                                 math.radians(h.bias_deg), 0.0, h.dropout_probability),
             "yaw_rate": _channel(y.rate_hz, math.radians(y.noise_std_dps),
