@@ -14,11 +14,13 @@ from windward.config import (
     vessel_presets,
 )
 from windward.errors import ConfigError, LogError, WindwardError
+from windward.estimate import EstimateResult, estimate, streaming
 from windward.log import Log
 from windward.sim import simulate, simulate_many
 
 __all__ = [
     "ConfigError",
+    "EstimateResult",
     "Log",
     "LogError",
     "Scenario",
@@ -27,8 +29,10 @@ __all__ = [
     "load_scenario",
     "load_vessel",
     "scenario_presets",
+    "estimate",
     "simulate",
     "simulate_many",
+    "streaming",
     "vessel_presets",
 ]
 __version__ = "0.1.0"

@@ -12,6 +12,7 @@ pub mod allocation;
 pub mod angle;
 pub mod controller;
 pub mod error;
+pub mod estimators;
 pub mod model;
 pub mod sensors;
 pub mod sim;

@@ -3,11 +3,12 @@
 //! Scenarios and vessels cross the boundary as JSON in the core's form, produced by the
 //! Python configuration layer (the one place where the schema and its validation live).
 //! Long runs release the GIL.
-use numpy::IntoPyArray;
+use numpy::{IntoPyArray, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use windward_core::allocation::Allocator;
+use windward_core::estimators::{self, Method, MethodConfig, Pipeline, Sample};
 use windward_core::model::{Model, Vessel};
 use windward_core::sim::{self, Scenario, SimLog};
 use windward_core::{CoreError, MAX_THRUSTERS};
@@ -91,8 +92,263 @@ fn check_vessel(vessel_json: &str) -> PyResult<()> {
     Model::new(vessel).map(|_| ()).map_err(core_err)
 }
 
+/// Log columns in the core's form (SI, radians), each thruster's signals as a list of arrays.
+struct Columns {
+    time_s: Vec<f64>,
+    north_m: Vec<f64>,
+    east_m: Vec<f64>,
+    heading_rad: Vec<f64>,
+    u_mps: Vec<f64>,
+    v_mps: Vec<f64>,
+    r_radps: Vec<f64>,
+    throttle: Vec<Vec<f64>>,
+    gear: Vec<Vec<f64>>,
+    shaft_rpm: Vec<Vec<f64>>,
+    angle_rad: Vec<Vec<f64>>,
+}
+
+fn column(d: &Bound<'_, PyDict>, name: &str) -> PyResult<Vec<f64>> {
+    let item = d
+        .get_item(name)?
+        .ok_or_else(|| PyValueError::new_err(format!("columns: missing {name}")))?;
+    let arr: PyReadonlyArray1<f64> = item.extract()?;
+    Ok(arr.as_slice()?.to_vec())
+}
+
+fn per_thruster(d: &Bound<'_, PyDict>, name: &str) -> PyResult<Vec<Vec<f64>>> {
+    let item = d
+        .get_item(name)?
+        .ok_or_else(|| PyValueError::new_err(format!("columns: missing {name}")))?;
+    let list: Vec<PyReadonlyArray1<f64>> = item.extract()?;
+    list.iter().map(|a| Ok(a.as_slice()?.to_vec())).collect()
+}
+
+impl Columns {
+    fn from_dict(d: &Bound<'_, PyDict>, n_thrusters: usize) -> PyResult<Self> {
+        let c = Columns {
+            time_s: column(d, "time_s")?,
+            north_m: column(d, "north_m")?,
+            east_m: column(d, "east_m")?,
+            heading_rad: column(d, "heading_rad")?,
+            u_mps: column(d, "u_mps")?,
+            v_mps: column(d, "v_mps")?,
+            r_radps: column(d, "r_radps")?,
+            throttle: per_thruster(d, "throttle")?,
+            gear: per_thruster(d, "gear")?,
+            shaft_rpm: per_thruster(d, "shaft_rpm")?,
+            angle_rad: per_thruster(d, "angle_rad")?,
+        };
+        let n = c.time_s.len();
+        let lens = [
+            c.north_m.len(),
+            c.east_m.len(),
+            c.heading_rad.len(),
+            c.u_mps.len(),
+            c.v_mps.len(),
+            c.r_radps.len(),
+        ];
+        if lens.iter().any(|&l| l != n) {
+            return Err(PyValueError::new_err(
+                "columns: every column must have the same length",
+            ));
+        }
+        for (name, v) in [
+            ("throttle", &c.throttle),
+            ("gear", &c.gear),
+            ("shaft_rpm", &c.shaft_rpm),
+            ("angle_rad", &c.angle_rad),
+        ] {
+            if v.len() != n_thrusters || v.iter().any(|a| a.len() != n) {
+                return Err(PyValueError::new_err(format!(
+                    "columns: {name} needs {n_thrusters} arrays (one per thruster) of {n} samples"
+                )));
+            }
+        }
+        Ok(c)
+    }
+
+    fn sample(&self, k: usize) -> Sample {
+        let mut s = Sample {
+            time_s: self.time_s[k],
+            north_m: self.north_m[k],
+            east_m: self.east_m[k],
+            heading_rad: self.heading_rad[k],
+            u_mps: self.u_mps[k],
+            v_mps: self.v_mps[k],
+            r_radps: self.r_radps[k],
+            ..Sample::default()
+        };
+        for i in 0..self.throttle.len() {
+            s.throttle[i] = self.throttle[i][k];
+            s.gear[i] = self.gear[i][k];
+            s.shaft_rpm[i] = self.shaft_rpm[i][k];
+            s.angle_rad[i] = self.angle_rad[i][k];
+        }
+        s
+    }
+}
+
+fn pipeline(method_json: &str, vessel_json: &str) -> PyResult<(Pipeline, usize)> {
+    let cfg: MethodConfig = parse("method", method_json)?;
+    let vessel: Vessel = parse("vessel", vessel_json)?;
+    let n = vessel.thrusters.len();
+    Model::new(vessel.clone()).map_err(core_err)?;
+    Ok((Pipeline::new(&cfg, &vessel).map_err(core_err)?, n))
+}
+
+fn estimates_to_dict<'py>(
+    py: Python<'py>,
+    est: &[estimators::Estimate],
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let col = |f: fn(&estimators::Estimate) -> f64| est.iter().map(f).collect::<Vec<f64>>();
+    d.set_item(
+        "weather_from_rad",
+        col(|e| e.weather_from_rad).into_pyarray(py),
+    )?;
+    d.set_item("relative_rad", col(|e| e.relative_rad).into_pyarray(py))?;
+    d.set_item("force_n", col(|e| e.force_n).into_pyarray(py))?;
+    d.set_item("sigma_rad", col(|e| e.sigma_rad).into_pyarray(py))?;
+    let status: Vec<u8> = est.iter().map(|e| e.status as u8).collect();
+    d.set_item("status", status.into_pyarray(py))?;
+    let skipped: Vec<bool> = est.iter().map(|e| e.skipped).collect();
+    d.set_item("skipped", skipped.into_pyarray(py))?;
+    Ok(d)
+}
+
+/// Runs a method (core-form JSON) over a whole log's columns; returns arrays per output.
+#[pyfunction]
+fn estimate<'py>(
+    py: Python<'py>,
+    method_json: &str,
+    vessel_json: &str,
+    columns: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (pipe, n) = pipeline(method_json, vessel_json)?;
+    let cols = Columns::from_dict(columns, n)?;
+    let est = py.detach(|| {
+        let samples: Vec<Sample> = (0..cols.time_s.len()).map(|k| cols.sample(k)).collect();
+        estimators::run(&pipe, &samples)
+    });
+    estimates_to_dict(py, &est)
+}
+
+/// The actuator force [X, Y, N] (body) the estimators' thruster model gives for a log.
+#[pyfunction]
+fn actuator_tau<'py>(
+    py: Python<'py>,
+    vessel_json: &str,
+    columns: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let vessel: Vessel = parse("vessel", vessel_json)?;
+    let n = vessel.thrusters.len();
+    let cols = Columns::from_dict(columns, n)?;
+    let act = estimators::ActuatorModel::new(&vessel, false);
+    let mut state = estimators::ActuatorState::default();
+    let mut out = [Vec::new(), Vec::new(), Vec::new()];
+    let mut prev = f64::NAN;
+    for k in 0..cols.time_s.len() {
+        let s = cols.sample(k);
+        let dt = estimators::time_step(prev, s.time_s);
+        match act.tau(&state, &s, dt) {
+            Some((st, tau)) => {
+                state = st;
+                prev = s.time_s;
+                for i in 0..3 {
+                    out[i].push(tau[i]);
+                }
+            }
+            None => {
+                for o in out.iter_mut() {
+                    o.push(f64::NAN);
+                }
+            }
+        }
+    }
+    let d = PyDict::new(py);
+    let [x, y, nn] = out;
+    d.set_item("x_n", x.into_pyarray(py))?;
+    d.set_item("y_n", y.into_pyarray(py))?;
+    d.set_item("n_nm", nn.into_pyarray(py))?;
+    Ok(d)
+}
+
+/// A streaming estimator: `update(sample)` takes one sample (a dict of floats, per-thruster
+/// signals as lists) and returns one estimate (a dict).
+#[pyclass]
+struct Estimator {
+    pipe: Pipeline,
+    state: <Pipeline as Method>::State,
+    n: usize,
+}
+
+#[pymethods]
+impl Estimator {
+    #[new]
+    fn new(method_json: &str, vessel_json: &str) -> PyResult<Self> {
+        let (pipe, n) = pipeline(method_json, vessel_json)?;
+        let state = pipe.init();
+        Ok(Estimator { pipe, state, n })
+    }
+
+    fn update<'py>(
+        &mut self,
+        py: Python<'py>,
+        sample: &Bound<'py, PyDict>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let get = |k: &str| -> PyResult<f64> {
+            Ok(match sample.get_item(k)? {
+                Some(v) => v.extract()?,
+                None => f64::NAN,
+            })
+        };
+        let list = |k: &str| -> PyResult<Vec<f64>> {
+            Ok(match sample.get_item(k)? {
+                Some(v) => v.extract()?,
+                None => vec![f64::NAN; self.n],
+            })
+        };
+        let mut s = Sample {
+            time_s: get("time_s")?,
+            north_m: get("north_m")?,
+            east_m: get("east_m")?,
+            heading_rad: get("heading_rad")?,
+            u_mps: get("u_mps")?,
+            v_mps: get("v_mps")?,
+            r_radps: get("r_radps")?,
+            ..Sample::default()
+        };
+        let (th, ge, rpm, ang) = (
+            list("throttle")?,
+            list("gear")?,
+            list("shaft_rpm")?,
+            list("angle_rad")?,
+        );
+        for i in 0..self.n {
+            s.throttle[i] = *th.get(i).unwrap_or(&f64::NAN);
+            s.gear[i] = *ge.get(i).unwrap_or(&f64::NAN);
+            s.shaft_rpm[i] = *rpm.get(i).unwrap_or(&f64::NAN);
+            s.angle_rad[i] = *ang.get(i).unwrap_or(&f64::NAN);
+        }
+        let (next, e) = self.pipe.step(&self.state, &s);
+        self.state = next;
+        let d = PyDict::new(py);
+        d.set_item("weather_from_rad", e.weather_from_rad)?;
+        d.set_item("relative_rad", e.relative_rad)?;
+        d.set_item("force_n", e.force_n)?;
+        d.set_item("sigma_rad", e.sigma_rad)?;
+        d.set_item("status", e.status as u8)?;
+        d.set_item("skipped", e.skipped)?;
+        Ok(d)
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(estimate, m)?)?;
+    m.add_function(wrap_pyfunction!(actuator_tau, m)?)?;
+    m.add_class::<Estimator>()?;
+    m.add("METHOD_NAMES", estimators::METHOD_NAMES.to_vec())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(allocate, m)?)?;

@@ -1,0 +1,116 @@
+//! `baseline`: the mean actuator force over a sliding window (thesis §5.1, §4.6).
+//!
+//! Holding station, mean acceleration and velocity are near zero, so the mean lumped weather
+//! force is minus the mean actuator force (thesis eq. 4.1 averaged). The actuator force
+//! tau = [X, Y, N] comes from the vessel's thruster model (eq. 3.15-3.16) and is turned to
+//! NED with the measured heading before averaging, so heading changes inside the window are
+//! handled. The thesis adds 180 deg to the actuator force's heading to get where the weather
+//! force points; the weather therefore comes *from* the actuator force's own direction:
+//! `weather_from = atan2(mean tau_E, mean tau_N)`.
+//!
+//! Uncertainty: batch means over the window's blocks (see [`super::BlockMeans`]).
+//! The gain-free variant (`gain_free = true`, thesis Fig. 5.2) uses throttle times geometry
+//! with unit gain and no idle thrust: a direction only, no force.
+//!
+//! The thesis' sanity check (§4.6) is reported beside it: the window's mean yaw moment of the
+//! actuators, near zero when the bow or the stern is into the weather.
+use super::{
+    finish, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample,
+};
+use crate::model::Vessel;
+
+/// Parameters of the baseline.
+#[derive(Debug, Clone)]
+pub struct Baseline {
+    pub actuators: ActuatorModel,
+    /// window length = blocks x block_s
+    pub block_s: f64,
+    pub blocks: usize,
+    pub min_force_n: f64,
+}
+
+/// State: the lag of the thrust model, the window, the time of the previous sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaselineState {
+    pub actuators: ActuatorState,
+    pub window: BlockMeans,
+    pub yaw: BlockMeans,
+    pub prev_time_s: f64,
+    pub last: Estimate,
+}
+
+impl Baseline {
+    /// Default rule: a 60 s window of 12 blocks of 5 s.
+    pub fn new(vessel: &Vessel, gain_free: bool) -> Self {
+        Baseline {
+            actuators: ActuatorModel::new(vessel, gain_free),
+            block_s: 5.0,
+            blocks: 12,
+            min_force_n: if gain_free {
+                0.0
+            } else {
+                super::Scale::of(vessel).min_force_n
+            },
+        }
+    }
+
+    /// The sanity check of thesis §4.6: mean actuator yaw moment over the window, N m.
+    pub fn mean_yaw_moment_nm(&self, state: &BaselineState) -> f64 {
+        state
+            .yaw
+            .mean_cov(self.blocks)
+            .map_or(f64::NAN, |(m, _)| m[0])
+    }
+}
+
+impl Method for Baseline {
+    type State = BaselineState;
+
+    fn init(&self) -> BaselineState {
+        BaselineState {
+            actuators: ActuatorState::default(),
+            window: BlockMeans::default(),
+            yaw: BlockMeans::default(),
+            prev_time_s: f64::NAN,
+            last: Estimate::default(),
+        }
+    }
+
+    fn step(&self, state: &BaselineState, s: &Sample) -> (BaselineState, Estimate) {
+        let dt = time_step(state.prev_time_s, s.time_s);
+        let tau = if s.heading_rad.is_finite() {
+            self.actuators.tau(&state.actuators, s, dt)
+        } else {
+            None
+        };
+        let Some((act, tau)) = tau else {
+            let mut est = state.last;
+            est.skipped = true;
+            return (*state, est);
+        };
+        let mut next = *state;
+        next.actuators = act;
+        next.prev_time_s = s.time_s;
+        let (sp, cp) = s.heading_rad.sin_cos();
+        // tau in NED: R(psi) [X, Y]
+        let tau_ned = [cp * tau[0] - sp * tau[1], sp * tau[0] + cp * tau[1]];
+        // the first sample only starts the clock (dt = 0 carries no weight)
+        next.window.push(tau_ned, dt, self.block_s, self.blocks);
+        next.yaw.push([tau[2], 0.0], dt, self.block_s, self.blocks);
+        let est = match next.window.mean_cov(self.blocks) {
+            // the weather force is minus the actuator force
+            Some((m, cov)) => finish(
+                -m[0],
+                -m[1],
+                cov,
+                s.heading_rad,
+                next.window.complete() < 2,
+                self.min_force_n,
+                !self.actuators.gain_free,
+            ),
+            None => Estimate::default(),
+        };
+        next.last = est;
+        (next, est)
+    }
+}

@@ -1,0 +1,619 @@
+//! Weather-heading estimators: one module per method, one streaming interface.
+//!
+//! Every method is an immutable parameter struct implementing [`Method`]: a pure
+//! `step(&params, &state, &sample) -> (state, estimate)` that allocates nothing, with
+//! [`Streaming`] (a stateful `update`) and [`run`] (a batch over a whole log) on top, so
+//! that batch equals streaming by construction (and by test).
+//!
+//! The thesis' angles (atan2 of a bias, a force or a velocity difference) point where the
+//! weather *pushes*; each method reports that force vector (NED) and its covariance to
+//! [`finish`], the one place that turns it into `weather_from` (where it comes from), its
+//! bearing relative to the bow, a 1-sigma direction uncertainty and a status.
+//!
+//! Inputs are only what a boat has ([`Sample`]): helm signals per thruster, heading, GNSS
+//! position and velocity over ground, yaw rate if present. A NaN means missing: a sample
+//! that lacks what a method needs is skipped (its state is held) and marked.
+use crate::angle::{from_direction_rad, ssa};
+use crate::model::Vessel;
+use crate::thruster::{Mount, ThrustMap, Thruster, ThrusterCommand};
+use crate::MAX_THRUSTERS;
+use serde::Deserialize;
+
+pub mod arx;
+pub mod baseline;
+pub mod disturbance_velocity;
+pub mod kalman;
+pub mod passive_observer;
+pub mod rls;
+
+/// One sample of what a boat logs (SI units, radians; NaN = missing).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    pub time_s: f64,
+    pub north_m: f64,
+    pub east_m: f64,
+    pub heading_rad: f64,
+    pub u_mps: f64,
+    pub v_mps: f64,
+    pub r_radps: f64,
+    /// per thruster: throttle 0..1 and gear -1/0/1 (linear map), shaft rpm (quadratic map),
+    /// steering or azimuth angle (movable mounts)
+    pub throttle: [f64; MAX_THRUSTERS],
+    pub gear: [f64; MAX_THRUSTERS],
+    pub shaft_rpm: [f64; MAX_THRUSTERS],
+    pub angle_rad: [f64; MAX_THRUSTERS],
+}
+
+impl Default for Sample {
+    fn default() -> Self {
+        Sample {
+            time_s: 0.0,
+            north_m: f64::NAN,
+            east_m: f64::NAN,
+            heading_rad: f64::NAN,
+            u_mps: f64::NAN,
+            v_mps: f64::NAN,
+            r_radps: f64::NAN,
+            throttle: [0.0; MAX_THRUSTERS],
+            gear: [0.0; MAX_THRUSTERS],
+            shaft_rpm: [0.0; MAX_THRUSTERS],
+            angle_rad: [0.0; MAX_THRUSTERS],
+        }
+    }
+}
+
+/// Is the estimate to be trusted yet?
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Status {
+    /// Not enough data yet (the window or the filter has not settled).
+    #[default]
+    Converging,
+    Ok,
+    /// The force is too small for its direction to mean anything (1-sigma wider than ~30 deg).
+    Unobservable,
+}
+
+impl Status {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Status::Converging => "converging",
+            Status::Ok => "ok",
+            Status::Unobservable => "unobservable",
+        }
+    }
+}
+
+/// What every method says at every sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Compass direction the lumped force comes from, [0, 2 pi); NaN before the first estimate.
+    pub weather_from_rad: f64,
+    /// The same relative to the bow, [-pi, pi): 0 = from dead ahead, +pi/2 = from starboard.
+    pub relative_rad: f64,
+    /// Size of the lumped force, N (NaN where the method gives no force).
+    pub force_n: f64,
+    /// 1-sigma uncertainty of the direction.
+    pub sigma_rad: f64,
+    pub status: Status,
+    /// The sample lacked something the method needs; the state was held.
+    pub skipped: bool,
+}
+
+impl Default for Estimate {
+    fn default() -> Self {
+        Estimate {
+            weather_from_rad: f64::NAN,
+            relative_rad: f64::NAN,
+            force_n: f64::NAN,
+            sigma_rad: f64::NAN,
+            status: Status::Converging,
+            skipped: false,
+        }
+    }
+}
+
+/// A streaming estimator: immutable parameters, a pure step.
+pub trait Method {
+    type State: Clone;
+    fn init(&self) -> Self::State;
+    /// One sample in, one estimate out. Pure and allocation-free.
+    fn step(&self, state: &Self::State, sample: &Sample) -> (Self::State, Estimate);
+}
+
+/// A thin stateful wrapper: `update(sample)` keeps the state for the caller.
+#[derive(Debug, Clone)]
+pub struct Streaming<M: Method> {
+    pub method: M,
+    pub state: M::State,
+}
+
+impl<M: Method> Streaming<M> {
+    pub fn new(method: M) -> Self {
+        let state = method.init();
+        Streaming { method, state }
+    }
+
+    pub fn update(&mut self, sample: &Sample) -> Estimate {
+        let (next, est) = self.method.step(&self.state, sample);
+        self.state = next;
+        est
+    }
+}
+
+/// Batch run over a whole log: exactly the streaming steps in order.
+pub fn run<M: Method>(method: &M, samples: &[Sample]) -> Vec<Estimate> {
+    let mut state = method.init();
+    let mut out = Vec::with_capacity(samples.len());
+    for s in samples {
+        let (next, est) = method.step(&state, s);
+        state = next;
+        out.push(est);
+    }
+    out
+}
+
+/// Turns a force estimate (NED, where it pushes) and its 2x2 covariance into an [`Estimate`].
+///
+/// `sigma = sqrt(t^T P t) / |F|` with t the unit vector across F (first order); the status
+/// is `Unobservable` when that exceeds [`UNOBSERVABLE_SIGMA_RAD`] or |F| is below
+/// `min_force_n`.
+pub fn finish(
+    force_north_n: f64,
+    force_east_n: f64,
+    cov: [[f64; 2]; 2],
+    heading_rad: f64,
+    converging: bool,
+    min_force_n: f64,
+    force_known: bool,
+) -> Estimate {
+    let mag = (force_north_n * force_north_n + force_east_n * force_east_n).sqrt();
+    if !mag.is_finite() || mag == 0.0 {
+        return Estimate {
+            status: if converging {
+                Status::Converging
+            } else {
+                Status::Unobservable
+            },
+            force_n: if force_known { mag } else { f64::NAN },
+            ..Estimate::default()
+        };
+    }
+    let (tn, te) = (-force_east_n / mag, force_north_n / mag);
+    let var_perp = tn * tn * cov[0][0] + 2.0 * tn * te * cov[0][1] + te * te * cov[1][1];
+    let sigma = (var_perp.max(0.0).sqrt() / mag).min(core::f64::consts::PI);
+    let from = from_direction_rad(force_north_n, force_east_n);
+    let status = if converging {
+        Status::Converging
+    } else if sigma > UNOBSERVABLE_SIGMA_RAD || mag < min_force_n {
+        Status::Unobservable
+    } else {
+        Status::Ok
+    };
+    Estimate {
+        weather_from_rad: from,
+        relative_rad: if heading_rad.is_finite() {
+            ssa(from - heading_rad)
+        } else {
+            f64::NAN
+        },
+        force_n: if force_known { mag } else { f64::NAN },
+        sigma_rad: sigma,
+        status,
+        skipped: false,
+    }
+}
+
+/// 1-sigma direction uncertainty beyond which a direction means nothing (30 deg).
+pub const UNOBSERVABLE_SIGMA_RAD: f64 = 0.5235987755982988;
+
+/// The estimator's model of the thrusters: the helm's signals through the thrust map
+/// (thesis eq. 3.15), the first-order lag, and the geometry (eq. 3.16 generalised).
+#[derive(Debug, Clone)]
+pub struct ActuatorModel {
+    thrusters: [Option<ThrusterSpec>; MAX_THRUSTERS],
+    pub n: usize,
+    /// the thesis' gain-free variant: throttle (signed by gear) times geometry, no offsets
+    pub gain_free: bool,
+}
+
+#[derive(Debug, Clone)]
+struct ThrusterSpec {
+    thruster: Thruster,
+}
+
+/// Lagged thrust of each thruster and the previous command (held over the interval).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActuatorState {
+    pub thrust_n: [f64; MAX_THRUSTERS],
+    pub commanded_n: [f64; MAX_THRUSTERS],
+    pub started: bool,
+}
+
+impl Default for ActuatorState {
+    fn default() -> Self {
+        ActuatorState {
+            thrust_n: [0.0; MAX_THRUSTERS],
+            commanded_n: [0.0; MAX_THRUSTERS],
+            started: false,
+        }
+    }
+}
+
+impl ActuatorModel {
+    pub fn new(vessel: &Vessel, gain_free: bool) -> Self {
+        let mut thrusters: [Option<ThrusterSpec>; MAX_THRUSTERS] = Default::default();
+        for (slot, t) in thrusters.iter_mut().zip(&vessel.thrusters) {
+            *slot = Some(ThrusterSpec {
+                thruster: t.clone(),
+            });
+        }
+        ActuatorModel {
+            thrusters,
+            n: vessel.thrusters.len().min(MAX_THRUSTERS),
+            gain_free,
+        }
+    }
+
+    fn spec(&self, i: usize) -> &Thruster {
+        &self.thrusters[i]
+            .as_ref()
+            .expect("thruster within n")
+            .thruster
+    }
+
+    /// Thrust the sample's command asks for, or None when a needed signal is missing.
+    fn commanded(&self, i: usize, s: &Sample) -> Option<f64> {
+        let t = self.spec(i);
+        match t.map {
+            ThrustMap::Linear { .. } => {
+                let (kappa, gear) = (s.throttle[i], s.gear[i]);
+                if !(kappa.is_finite() && gear.is_finite()) {
+                    return None;
+                }
+                if self.gain_free {
+                    return Some(gear.signum() * kappa * (gear != 0.0) as i32 as f64);
+                }
+                let cmd = ThrusterCommand {
+                    throttle: kappa,
+                    gear: gear.round().clamp(-1.0, 1.0) as i8,
+                    ..ThrusterCommand::default()
+                };
+                Some(t.thrust_from_command(&cmd))
+            }
+            ThrustMap::Quadratic { .. } => {
+                let n = s.shaft_rpm[i];
+                if !n.is_finite() {
+                    return None;
+                }
+                if self.gain_free {
+                    return Some(n.signum() * n * n);
+                }
+                let cmd = ThrusterCommand {
+                    shaft_rpm: n,
+                    ..ThrusterCommand::default()
+                };
+                Some(t.thrust_from_command(&cmd))
+            }
+        }
+    }
+
+    /// Advances the thrust lag over `dt_s` and returns tau = [X, Y, N] in the body frame at the
+    /// sample, or None (state unchanged) when a helm signal is missing.
+    ///
+    /// The lag is stepped exactly with the previous command held over the interval:
+    /// `T_k = T_cmd,k-1 + (T_k-1 - T_cmd,k-1) exp(-dt / T_lag)`.
+    pub fn tau(
+        &self,
+        state: &ActuatorState,
+        s: &Sample,
+        dt_s: f64,
+    ) -> Option<(ActuatorState, [f64; 3])> {
+        let mut next = *state;
+        let mut cmd = [0.0; MAX_THRUSTERS];
+        for (i, c) in cmd.iter_mut().enumerate().take(self.n) {
+            *c = self.commanded(i, s)?;
+            if !matches!(self.spec(i).mount, Mount::Fixed { .. }) && !s.angle_rad[i].is_finite() {
+                return None;
+            }
+        }
+        let mut tau = [0.0; 3];
+        for (i, c) in cmd.iter().enumerate().take(self.n) {
+            let t = self.spec(i);
+            let thrust = if !state.started {
+                *c
+            } else if self.gain_free {
+                // the gain-free variant has no thrust dynamics: the throttle as logged
+                *c
+            } else {
+                let a = (-dt_s.max(0.0) / t.time_constant_s).exp();
+                state.commanded_n[i] + (state.thrust_n[i] - state.commanded_n[i]) * a
+            };
+            next.thrust_n[i] = thrust;
+            next.commanded_n[i] = *c;
+            let ti = t.tau(thrust, t.thrust_direction_rad(s.angle_rad[i]));
+            tau[0] += ti[0];
+            tau[1] += ti[1];
+            tau[2] += ti[2];
+        }
+        next.started = true;
+        Some((next, tau))
+    }
+}
+
+/// Sliding-window means of a 2-D signal by blocks, with the batch-means uncertainty.
+///
+/// Samples are weighted by their time step, so irregular sampling uses the timestamps. The
+/// window holds the last `blocks` complete blocks of `block_s` seconds plus the current one;
+/// the variance of the mean is estimated from the scatter of the complete blocks' means
+/// (batch means: blocks longer than the signal's correlation time are nearly independent).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlockMeans {
+    sums: [[f64; 2]; MAX_BLOCKS],
+    weights: [f64; MAX_BLOCKS],
+    count: usize,
+    head: usize,
+    cur: [f64; 2],
+    cur_w: f64,
+}
+
+/// Most blocks a window can hold.
+pub const MAX_BLOCKS: usize = 64;
+
+impl Default for BlockMeans {
+    fn default() -> Self {
+        BlockMeans {
+            sums: [[0.0; 2]; MAX_BLOCKS],
+            weights: [0.0; MAX_BLOCKS],
+            count: 0,
+            head: 0,
+            cur: [0.0; 2],
+            cur_w: 0.0,
+        }
+    }
+}
+
+impl BlockMeans {
+    /// Adds `value` held for `dt_s`; closes the current block when it reaches `block_s`.
+    #[inline]
+    pub fn push(&mut self, value: [f64; 2], dt_s: f64, block_s: f64, blocks: usize) {
+        self.cur[0] += value[0] * dt_s;
+        self.cur[1] += value[1] * dt_s;
+        self.cur_w += dt_s;
+        if self.cur_w >= block_s * (1.0 - 1e-9) {
+            self.sums[self.head] = self.cur;
+            self.weights[self.head] = self.cur_w;
+            self.head = (self.head + 1) % blocks;
+            self.count = (self.count + 1).min(blocks);
+            self.cur = [0.0; 2];
+            self.cur_w = 0.0;
+        }
+    }
+
+    /// Number of complete blocks in the window.
+    pub fn complete(&self) -> usize {
+        self.count
+    }
+
+    /// The window's mean and the covariance of that mean, or None before any data.
+    pub fn mean_cov(&self, blocks: usize) -> Option<([f64; 2], [[f64; 2]; 2])> {
+        let mut s = self.cur;
+        let mut w = self.cur_w;
+        for b in 0..self.count.min(blocks) {
+            s[0] += self.sums[b][0];
+            s[1] += self.sums[b][1];
+            w += self.weights[b];
+        }
+        if w <= 0.0 {
+            return None;
+        }
+        let mean = [s[0] / w, s[1] / w];
+        let k = self.count.min(blocks);
+        let mut cov = [[f64::MAX, 0.0], [0.0, f64::MAX]];
+        if k >= 2 {
+            let mut c = [[0.0; 2]; 2];
+            for b in 0..k {
+                let m = [
+                    self.sums[b][0] / self.weights[b],
+                    self.sums[b][1] / self.weights[b],
+                ];
+                let d = [m[0] - mean[0], m[1] - mean[1]];
+                c[0][0] += d[0] * d[0];
+                c[0][1] += d[0] * d[1];
+                c[1][1] += d[1] * d[1];
+            }
+            let scale = 1.0 / ((k - 1) as f64 * k as f64);
+            cov = [
+                [c[0][0] * scale, c[0][1] * scale],
+                [c[0][1] * scale, c[1][1] * scale],
+            ];
+        }
+        Some((mean, cov))
+    }
+}
+
+/// Time step since the previous sample; the first sample and a step backwards give 0.
+#[inline]
+pub fn time_step(prev_time_s: f64, time_s: f64) -> f64 {
+    if prev_time_s.is_finite() && time_s > prev_time_s {
+        time_s - prev_time_s
+    } else {
+        0.0
+    }
+}
+
+/// Vessel-scaled settings shared by the methods' default rules.
+#[derive(Debug, Clone, Copy, Deserialize)]
+pub struct Scale {
+    /// Smallest force whose direction is reported as meaningful, N.
+    pub min_force_n: f64,
+}
+
+impl Scale {
+    /// 0.5 % of the vessel's summed largest thrust ahead.
+    pub fn of(vessel: &Vessel) -> Self {
+        let total: f64 = vessel
+            .thrusters
+            .iter()
+            .map(|t| t.max_thrust_ahead_n())
+            .sum();
+        Scale {
+            min_force_n: 0.005 * total,
+        }
+    }
+}
+
+/// Any of the methods, for callers that choose one by name (the bindings, the CLI).
+#[derive(Debug, Clone)]
+pub enum AnyMethod {
+    Baseline(baseline::Baseline),
+    PassiveObserver(passive_observer::PassiveObserver),
+    DisturbanceVelocity(disturbance_velocity::DisturbanceVelocity),
+    Arx(arx::Arx),
+    Kalman(kalman::Kalman),
+}
+
+/// The state of [`AnyMethod`].
+#[derive(Debug, Clone)]
+pub enum AnyState {
+    Baseline(baseline::BaselineState),
+    PassiveObserver(passive_observer::PassiveObserverState),
+    DisturbanceVelocity(disturbance_velocity::DisturbanceVelocityState),
+    Arx(arx::ArxState),
+    Kalman(kalman::KalmanState),
+}
+
+impl Method for AnyMethod {
+    type State = AnyState;
+
+    fn init(&self) -> AnyState {
+        match self {
+            AnyMethod::Baseline(m) => AnyState::Baseline(m.init()),
+            AnyMethod::PassiveObserver(m) => AnyState::PassiveObserver(m.init()),
+            AnyMethod::DisturbanceVelocity(m) => AnyState::DisturbanceVelocity(m.init()),
+            AnyMethod::Arx(m) => AnyState::Arx(m.init()),
+            AnyMethod::Kalman(m) => AnyState::Kalman(m.init()),
+        }
+    }
+
+    fn step(&self, state: &AnyState, s: &Sample) -> (AnyState, Estimate) {
+        match (self, state) {
+            (AnyMethod::Baseline(m), AnyState::Baseline(st)) => {
+                let (n, e) = m.step(st, s);
+                (AnyState::Baseline(n), e)
+            }
+            (AnyMethod::PassiveObserver(m), AnyState::PassiveObserver(st)) => {
+                let (n, e) = m.step(st, s);
+                (AnyState::PassiveObserver(n), e)
+            }
+            (AnyMethod::DisturbanceVelocity(m), AnyState::DisturbanceVelocity(st)) => {
+                let (n, e) = m.step(st, s);
+                (AnyState::DisturbanceVelocity(n), e)
+            }
+            (AnyMethod::Arx(m), AnyState::Arx(st)) => {
+                let (n, e) = m.step(st, s);
+                (AnyState::Arx(n), e)
+            }
+            (AnyMethod::Kalman(m), AnyState::Kalman(st)) => {
+                let (n, e) = m.step(st, s);
+                (AnyState::Kalman(n), e)
+            }
+            _ => unreachable!("a state always belongs to its own method"),
+        }
+    }
+}
+
+/// A method chosen by name, with optional RLS smoothing: the form the bindings build.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MethodConfig {
+    /// `baseline`, `baseline-gain-free`, `passive-observer`, `disturbance-velocity`, `arx`,
+    /// `kalman`
+    pub name: String,
+    /// RLS forgetting factor per second (thesis §4.5); none = no smoothing
+    #[serde(default)]
+    pub rls_lambda_per_s: Option<f64>,
+    /// the ARX model, for `arx`
+    #[serde(default)]
+    pub arx: Option<arx::ArxModel>,
+}
+
+/// The method names [`Pipeline::new`] knows.
+pub const METHOD_NAMES: [&str; 6] = [
+    "baseline",
+    "baseline-gain-free",
+    "passive-observer",
+    "disturbance-velocity",
+    "arx",
+    "kalman",
+];
+
+/// A method and its optional smoother.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    pub method: AnyMethod,
+    pub smoother: Option<rls::RlsSmoother>,
+}
+
+impl Pipeline {
+    pub fn new(cfg: &MethodConfig, vessel: &Vessel) -> Result<Self, crate::CoreError> {
+        let method = match cfg.name.as_str() {
+            "baseline" => AnyMethod::Baseline(baseline::Baseline::new(vessel, false)),
+            "baseline-gain-free" => AnyMethod::Baseline(baseline::Baseline::new(vessel, true)),
+            "passive-observer" => {
+                AnyMethod::PassiveObserver(passive_observer::PassiveObserver::new(vessel)?)
+            }
+            "disturbance-velocity" => AnyMethod::DisturbanceVelocity(
+                disturbance_velocity::DisturbanceVelocity::new(vessel)?,
+            ),
+            "arx" => {
+                let model = cfg.arx.clone().ok_or_else(|| {
+                    crate::CoreError::invalid(
+                        "method arx",
+                        "no ARX model",
+                        "an ARX model file for the vessel",
+                    )
+                })?;
+                AnyMethod::Arx(arx::Arx::new(vessel, model)?)
+            }
+            "kalman" => AnyMethod::Kalman(kalman::Kalman::new(vessel)?),
+            other => {
+                return Err(crate::CoreError::invalid(
+                    "method",
+                    other,
+                    format!("one of {}", METHOD_NAMES.join(", ")),
+                ));
+            }
+        };
+        let smoother = match cfg.rls_lambda_per_s {
+            None => None,
+            Some(l) if l > 0.0 && l < 1.0 => Some(rls::RlsSmoother { lambda_per_s: l }),
+            Some(l) => {
+                return Err(crate::CoreError::invalid(
+                    "rls_lambda_per_s",
+                    l,
+                    "a forgetting factor in (0, 1)",
+                ))
+            }
+        };
+        Ok(Pipeline { method, smoother })
+    }
+}
+
+impl Method for Pipeline {
+    type State = (AnyState, rls::RlsSmootherState);
+
+    fn init(&self) -> Self::State {
+        (self.method.init(), rls::RlsSmootherState::default())
+    }
+
+    fn step(&self, state: &Self::State, s: &Sample) -> (Self::State, Estimate) {
+        let (inner, est) = self.method.step(&state.0, s);
+        match &self.smoother {
+            Some(sm) => {
+                let (st, out) = sm.smooth(&state.1, &est, s);
+                ((inner, st), out)
+            }
+            None => ((inner, state.1), est),
+        }
+    }
+}
