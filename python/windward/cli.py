@@ -6,10 +6,12 @@ Bad input ends with a one-line ``error: ...`` on stderr and exit code 2, never a
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Annotated
 
+import pandas as pd
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -77,6 +79,86 @@ def _print_summary(name: str, s: dict[str, float]) -> None:
     out.print(table)
 
 
+def _fmt(v: float, unit: str = "") -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    if math.isinf(v):
+        return "never"
+    return f"{v:.1f}{unit}"
+
+
+def _estimate_table(title: str, results: dict) -> Table:
+    table = Table(title=title, caption="from, ±1σ, status: final estimate; median, p95: "
+                  "|error| after convergence; →22.5°, →10°: time until the error stays within; "
+                  "cover: share within ±1σ")
+    for col in ("method", "from", "±1σ", "status", "median", "p95", "→22.5°", "→10°", "cover"):
+        table.add_column(col, justify="right" if col != "method" else "left", no_wrap=True)
+    for name, r in results.items():
+        f = r.final()
+        m = r.metrics()
+        table.add_row(
+            name, _fmt(f["weather_from_deg"], "°"), _fmt(f["sigma_deg"], "°"), f["status"],
+            _fmt(m.get("median_error_deg", math.nan), "°"),
+            _fmt(m.get("p95_error_deg", math.nan), "°"),
+            _fmt(m.get("time_to_22_5_s", math.nan), " s"),
+            _fmt(m.get("time_to_10_s", math.nan), " s"),
+            _fmt(100 * m.get("coverage_1sigma", math.nan), " %"))
+    return table
+
+
+def _write_estimates(results: dict, path: Path) -> None:
+    frames = []
+    for name, r in results.items():
+        df = r.to_pandas()
+        df.insert(0, "method", name)
+        frames.append(df)
+    out = pd.concat(frames, ignore_index=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".parquet":
+        out.to_parquet(path, index=False)
+    elif path.suffix == ".csv":
+        out.to_csv(path, index=False, float_format="%.8g")
+    else:
+        raise WindwardError(f"--output {str(path)!r}: expected a .parquet or .csv file")
+
+
+@app.command()
+def estimate(
+    log_path: Annotated[Path, typer.Argument(metavar="LOG", help="a log, .parquet or .csv")],
+    vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
+    method: Annotated[str, typer.Option(
+        "--method", help="comma-separated methods, or all")] = "all",
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", help="estimates, .parquet or .csv")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="picture, .png")] = None,
+    rls: Annotated[float | None, typer.Option(
+        "--rls", help="RLS smoothing, forgetting factor per second (e.g. 0.95)")] = None,
+    arx: Annotated[str | None, typer.Option(
+        "--arx", help="ARX model file for the arx method")] = None,
+) -> None:
+    """Estimate where the weather comes from, per method, over a log."""
+    from windward.estimate import estimate as run
+    from windward.log import Log
+
+    try:
+        log = Log.read(log_path)
+        with out.status(f"estimating over {len(log)} samples"):
+            results = run(log, vessel, methods=method, rls_lambda_per_s=rls, arx=arx)
+        if output is not None:
+            _write_estimates(results, output)
+        if plot is not None:
+            from windward.plot import plot_estimates
+
+            plot_estimates(results, plot, title=f"{log_path.name}: weather from")
+    except WindwardError as e:
+        _fail(e)
+    out.print(_estimate_table(f"{log_path.name}: where the weather comes from", results))
+    if output is not None:
+        out.print(f"estimates: {output}")
+    if plot is not None:
+        out.print(f"picture: {plot}")
+
+
 @app.command()
 def vessels(
     name: Annotated[str | None, typer.Argument(help="show this preset (or .toml) in full")] = None,
@@ -129,8 +211,10 @@ def demo(
     ] = Path("windward-demo"),
     scenario: Annotated[str, typer.Option(help="scenario to run")] = "thesis-quarter-turn",
 ) -> None:
-    """Simulate a built-in station-keeping scenario, summarise it and draw it."""
-    from windward.plot import plot_log
+    """Simulate a built-in station-keeping scenario, estimate the weather with every method,
+    summarise it and draw it."""
+    from windward.estimate import estimate as run_estimate
+    from windward.plot import plot_estimates, plot_log
     from windward.sim import simulate as run
 
     try:
@@ -139,10 +223,21 @@ def demo(
             log = run(scn)
         log_path = log.write(output / f"{scn.name}.parquet")
         fig = plot_log(log, output / f"{scn.name}.png", title=f"{scn.name}: {scn.description}")
+        with out.status("estimating"):
+            results = run_estimate(log.without_truth(), scn.vessel, methods="all")
+        truth = log["true_weather_from_deg"].to_numpy()
+        for r in results.values():
+            r.truth_from_deg = truth
+        est_path = output / f"{scn.name}-estimates.parquet"
+        _write_estimates(results, est_path)
+        est_fig = plot_estimates(results, output / f"{scn.name}-estimates.png",
+                                 title=f"{scn.name}: where the weather comes from")
     except WindwardError as e:
         _fail(e)
     _print_summary(scn.name, log.summary())
-    out.print(f"log: {log_path}\npicture: {fig}")
+    out.print(_estimate_table(f"{scn.name}: estimates (from the log without truth)", results))
+    out.print(f"log: {log_path}\npicture: {fig}\nestimates: {est_path}\n"
+              f"estimates picture: {est_fig}")
 
 
 def main() -> None:

@@ -71,3 +71,48 @@ def plot_log(log: Log, path: str | Path, title: str | None = None) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _unwrap_near(deg: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """deg moved by whole turns to lie within 180 of ref, so lines do not jump at 0/360."""
+    return ref + ((deg - ref + 180.0) % 360.0 - 180.0)
+
+
+def plot_estimate(result, ax=None):
+    """One method: estimate with its ±1σ band and the truth (thesis Figs 5.4-5.10 analogue)."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(8, 3))
+    t = result.time_s
+    est = np.asarray(result.weather_from_deg, dtype=float)
+    ref = (np.asarray(result.truth_from_deg, dtype=float) if result.truth_from_deg is not None
+           else np.nanmedian(est) * np.ones_like(est))
+    ref = np.where(np.isfinite(ref), ref, np.nanmedian(ref))
+    e = _unwrap_near(est, ref)
+    s = np.minimum(np.asarray(result.sigma_deg, dtype=float), 90.0)
+    ax.fill_between(t, e - s, e + s, alpha=0.25, lw=0, label="±1σ")
+    ax.plot(t, e, lw=1.0, label=f"{result.method}")
+    if result.truth_from_deg is not None:
+        ax.plot(t, ref, "k--", lw=1.0, label="truth")
+    lo, hi = np.nanpercentile(ref, 1) - 60, np.nanpercentile(ref, 99) + 60
+    ax.set_ylim(lo, hi)
+    ax.set_ylabel("weather from [deg]")
+    ax.set_title(result.method, fontsize=10)
+    ax.legend(loc="upper right", fontsize=7, ncol=3)
+    return ax
+
+
+def plot_estimates(results: dict, path: str | Path, title: str | None = None) -> Path:
+    """Every method in its own panel, estimate ±1σ against truth over time."""
+    n = len(results)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n + 0.6), sharex=True,
+                             constrained_layout=True, squeeze=False)
+    for ax, r in zip(axes[:, 0], results.values(), strict=True):
+        plot_estimate(r, ax=ax)
+    axes[-1, 0].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

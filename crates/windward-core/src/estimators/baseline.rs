@@ -15,9 +15,13 @@
 //! The thesis' sanity check (§4.6) is reported beside it: the window's mean yaw moment of the
 //! actuators, near zero when the bow or the stern is into the weather.
 use super::{
-    finish, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample,
+    finish, scaled, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample,
 };
 use crate::model::Vessel;
+
+/// Batch-means sigma times this matches the errors on the calibration runs (seeds 101-103
+/// of the thesis scenarios): block means of 5 s are slightly anti-correlated here.
+pub const SIGMA_SCALE: f64 = 0.85;
 
 /// Parameters of the baseline.
 #[derive(Debug, Clone)]
@@ -102,7 +106,7 @@ impl Method for Baseline {
             Some((m, cov)) => finish(
                 -m[0],
                 -m[1],
-                cov,
+                scaled(cov, SIGMA_SCALE),
                 s.heading_rad,
                 next.window.complete() < 2,
                 self.min_force_n,

@@ -16,9 +16,14 @@
 //! * The window's force is turned to NED with the window's mean heading, and the estimate is
 //!   the mean of the last `windows` windows, with the batch-means uncertainty.
 use super::{
-    finish, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample, Scale,
+    finish, scaled, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample,
+    Scale,
 };
 use crate::model::{Model, Vessel};
+
+/// Batch means over 6 windows miss the slow model-mismatch errors; this factor makes sigma
+/// match them on the calibration runs (seeds 101-103 of the thesis scenarios).
+pub const SIGMA_SCALE: f64 = 1.4;
 
 #[derive(Debug, Clone)]
 pub struct DisturbanceVelocity {
@@ -204,7 +209,7 @@ impl Method for DisturbanceVelocity {
             finish(
                 m[0],
                 m[1],
-                cov,
+                scaled(cov, SIGMA_SCALE),
                 s.heading_rad,
                 converging,
                 self.min_force_n,

@@ -15,10 +15,13 @@
 //! environmental force: it points where the weather pushes, and its covariance gives the
 //! direction's uncertainty.
 //!
-//! Default rules from the vessel (no tuning per log): acceleration noise 0.01 m/s^2 over
-//! 10 s correlation in surge and sway (and the same over L/4 in yaw); bias random walk
-//! 0.003 m/s^2 x M_ii per sqrt(60 s); measurement noise 0.5 m, 0.5 deg, 0.05 m/s, 0.3 deg/s;
-//! initial bias sigma 10 % of the summed thrust.
+//! Default rules from the vessel (no tuning per log, [`KalmanSettings`]): acceleration noise
+//! 0.003 m/s^2 over 10 s correlation in surge and sway (and the same over L/4 in yaw); bias
+//! random walk 0.0005 m/s^2 x M_ii per sqrt(60 s); measurement noise 0.5 m, 0.5 deg,
+//! 0.05 m/s, 0.3 deg/s; initial bias sigma 10 % of the summed thrust. The noise levels were
+//! chosen on calibration runs (seeds 101-103 of the thesis scenarios, not the tests' seeds) so
+//! that the truth falls inside +-1 sigma about 68 % of the time: a larger bias walk tracks
+//! weather changes faster but claims a wider sigma than the errors it makes.
 use super::{finish, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale};
 use crate::angle::ssa;
 use crate::model::{Model, Vessel};
@@ -43,6 +46,39 @@ pub struct Kalman {
 }
 
 /// Filter state: mean, covariance, thruster lag, last actuator force, clock.
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn analytic_jacobian_matches_central_differences() {
+        let vessel: Vessel =
+            serde_json::from_str(include_str!("../../tests/data/vessel-thesis-30ft.json")).unwrap();
+        let mut vessel = vessel;
+        vessel.x_g_m = 0.4;
+        vessel.damping.linear[1][2] = 300.0;
+        let k = Kalman::new(&vessel).unwrap();
+        let x = V9::from_column_slice(&[3.0, -2.0, 0.7, 0.4, -0.3, 0.05, 120.0, -80.0, 400.0]);
+        let tau = [300.0, -150.0, 900.0];
+        let jac = k.jacobian(&x);
+        for j in 0..9 {
+            let h = 1e-6 * (1.0 + x[j].abs());
+            let (mut xp, mut xn) = (x, x);
+            xp[j] += h;
+            xn[j] -= h;
+            let col = (k.f(&xp, &tau) - k.f(&xn, &tau)) / (2.0 * h);
+            for i in 0..9 {
+                assert!(
+                    (jac[(i, j)] - col[i]).abs() < 1e-6 * (1.0 + col[i].abs()),
+                    "J[{i},{j}] {} vs {}",
+                    jac[(i, j)],
+                    col[i]
+                );
+            }
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KalmanState {
     pub x: V9,
@@ -54,14 +90,54 @@ pub struct KalmanState {
     pub started: bool,
 }
 
+/// The filter's noise settings (the documented default rule in [`KalmanSettings::default`]).
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KalmanSettings {
+    /// std of the unmodelled acceleration (waves, gusts, model error), m/s^2
+    pub accel_noise_mps2: f64,
+    /// its correlation time, s (white-noise density = std^2 x this)
+    pub accel_correlation_s: f64,
+    /// how far the bias force may wander, as an acceleration M_ii x this, m/s^2 ...
+    pub bias_walk_mps2: f64,
+    /// ... per this time, s
+    pub bias_walk_time_s: f64,
+    /// measurement std of [north m, east m, heading rad, u m/s, v m/s, r rad/s]
+    pub sensor_std: [f64; 6],
+}
+
+impl Default for KalmanSettings {
+    fn default() -> Self {
+        KalmanSettings {
+            accel_noise_mps2: 0.003,
+            accel_correlation_s: 10.0,
+            bias_walk_mps2: 0.0005,
+            bias_walk_time_s: 60.0,
+            sensor_std: [
+                0.5,
+                0.5,
+                0.5f64.to_radians(),
+                0.05,
+                0.05,
+                0.3f64.to_radians(),
+            ],
+        }
+    }
+}
+
 impl Kalman {
     pub fn new(vessel: &Vessel) -> Result<Self, crate::CoreError> {
+        Self::with_settings(vessel, &KalmanSettings::default())
+    }
+
+    pub fn with_settings(vessel: &Vessel, st: &KalmanSettings) -> Result<Self, crate::CoreError> {
         let model = Model::new(vessel.clone())?;
         let m = &vessel.mass_matrix;
         let l = vessel.length_m;
-        let (a, tc) = (0.01, 10.0);
+        let (a, tc) = (st.accel_noise_mps2, st.accel_correlation_s);
         let arm = 0.25 * l;
-        let ab = 0.003;
+        let ab = st.bias_walk_mps2;
+        let tb = st.bias_walk_time_s;
         let total: f64 = vessel
             .thrusters
             .iter()
@@ -74,18 +150,11 @@ impl Kalman {
                 a * a * tc,
                 a * a * tc,
                 (a / arm) * (a / arm) * tc,
-                (ab * m[0][0]).powi(2) / 60.0,
-                (ab * m[1][1]).powi(2) / 60.0,
-                (ab * m[2][2] / arm).powi(2) / 60.0,
+                (ab * m[0][0]).powi(2) / tb,
+                (ab * m[1][1]).powi(2) / tb,
+                (ab * m[2][2] / arm).powi(2) / tb,
             ],
-            r_std: [
-                0.5,
-                0.5,
-                0.5f64.to_radians(),
-                0.05,
-                0.05,
-                0.3f64.to_radians(),
-            ],
+            r_std: st.sensor_std,
             p0_std: [
                 1.0,
                 1.0,
@@ -124,31 +193,66 @@ impl Kalman {
         d
     }
 
+    /// df/dx, analytic (checked against central differences in the tests).
+    pub fn jacobian(&self, x: &V9) -> M9 {
+        let (s, c) = x[2].sin_cos();
+        let (u, v, r) = (x[3], x[4], x[5]);
+        let mut jac = M9::zeros();
+        // eta_dot = R(psi) nu
+        jac[(0, 2)] = -s * u - c * v;
+        jac[(1, 2)] = c * u - s * v;
+        jac[(0, 3)] = c;
+        jac[(0, 4)] = -s;
+        jac[(1, 3)] = s;
+        jac[(1, 4)] = c;
+        jac[(2, 5)] = 1.0;
+        // g = tau + [R^T b_NE; b_psi] - C_RB(nu) nu - d(nu);  nu_dot = M^-1 g
+        let vsl = &self.model.vessel;
+        let (m, xg) = (vsl.mass_kg, vsl.x_g_m);
+        let d = &vsl.damping;
+        let dl = &d.linear;
+        let (x_u, x_uu) = if u >= 0.0 {
+            (dl[0][0], d.surge_quadratic_ahead)
+        } else {
+            (d.surge_linear_astern, d.surge_quadratic_astern)
+        };
+        let mut g = SMatrix::<f64, 3, 9>::zeros();
+        g[(0, 2)] = -s * x[6] + c * x[7];
+        g[(1, 2)] = -c * x[6] - s * x[7];
+        // minus d(C_RB nu)/dnu
+        g[(0, 4)] += m * r;
+        g[(0, 5)] += m * (2.0 * xg * r + v);
+        g[(1, 3)] -= m * r;
+        g[(1, 5)] -= m * u;
+        g[(2, 3)] -= m * xg * r;
+        g[(2, 5)] -= m * xg * u;
+        // minus d(d(nu))/dnu
+        g[(0, 3)] -= x_u + 2.0 * x_uu * u.abs();
+        g[(0, 4)] -= dl[0][1];
+        g[(0, 5)] -= dl[0][2];
+        g[(1, 3)] -= dl[1][0];
+        g[(1, 4)] -= dl[1][1] + 2.0 * d.sway_quadratic * v.abs();
+        g[(1, 5)] -= dl[1][2];
+        g[(2, 3)] -= dl[2][0];
+        g[(2, 4)] -= dl[2][1];
+        g[(2, 5)] -= dl[2][2] + 2.0 * d.yaw_quadratic * r.abs();
+        // d/db
+        g[(0, 6)] = c;
+        g[(0, 7)] = s;
+        g[(1, 6)] = -s;
+        g[(1, 7)] = c;
+        g[(2, 8)] = 1.0;
+        let rows = self.model.m_inv * g;
+        jac.fixed_view_mut::<3, 9>(3, 0).copy_from(&rows);
+        jac
+    }
+
     fn predict(&self, x: &V9, p: &M9, tau: &[f64; 3], dt: f64) -> (V9, M9) {
         // midpoint rule for the mean
         let k1 = self.f(x, tau);
         let xm = x + k1 * (0.5 * dt);
         let x_next = x + self.f(&xm, tau) * dt;
-        // F = I + dt J, J by central differences
-        let mut jac = M9::zeros();
-        for j in 0..6 {
-            let h = 1e-6 * (1.0 + x[j].abs());
-            let mut xp = *x;
-            let mut xn = *x;
-            xp[j] += h;
-            xn[j] -= h;
-            let col = (self.f(&xp, tau) - self.f(&xn, tau)) / (2.0 * h);
-            jac.set_column(j, &col);
-        }
-        // the bias enters linearly: df/db through R^T and M^-1
-        let (s, c) = x[2].sin_cos();
-        let mi = &self.model.m_inv;
-        for i in 0..3 {
-            jac[(3 + i, 6)] = mi[(i, 0)] * c - mi[(i, 1)] * s;
-            jac[(3 + i, 7)] = mi[(i, 0)] * s + mi[(i, 1)] * c;
-            jac[(3 + i, 8)] = mi[(i, 2)];
-        }
-        let f = M9::identity() + jac * dt;
+        let f = M9::identity() + self.jacobian(x) * dt;
         let mut p_next = f * p * f.transpose();
         for i in 0..6 {
             p_next[(3 + i, 3 + i)] += self.q[i] * dt;

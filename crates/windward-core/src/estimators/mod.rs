@@ -203,6 +203,16 @@ pub fn finish(
     }
 }
 
+/// Scales a 2x2 covariance by `k^2` (a method's calibrated sigma factor).
+#[inline]
+pub fn scaled(cov: [[f64; 2]; 2], k: f64) -> [[f64; 2]; 2] {
+    let k2 = k * k;
+    [
+        [cov[0][0] * k2, cov[0][1] * k2],
+        [cov[1][0] * k2, cov[1][1] * k2],
+    ]
+}
+
 /// 1-sigma direction uncertainty beyond which a direction means nothing (30 deg).
 pub const UNOBSERVABLE_SIGMA_RAD: f64 = 0.5235987755982988;
 
@@ -535,6 +545,9 @@ pub struct MethodConfig {
     /// the ARX model, for `arx`
     #[serde(default)]
     pub arx: Option<arx::ArxModel>,
+    /// noise settings of `kalman` (defaults: [`kalman::KalmanSettings::default`])
+    #[serde(default)]
+    pub kalman: Option<kalman::KalmanSettings>,
 }
 
 /// The method names [`Pipeline::new`] knows.
@@ -575,7 +588,10 @@ impl Pipeline {
                 })?;
                 AnyMethod::Arx(arx::Arx::new(vessel, model)?)
             }
-            "kalman" => AnyMethod::Kalman(kalman::Kalman::new(vessel)?),
+            "kalman" => AnyMethod::Kalman(kalman::Kalman::with_settings(
+                vessel,
+                &cfg.kalman.unwrap_or_default(),
+            )?),
             other => {
                 return Err(crate::CoreError::invalid(
                     "method",

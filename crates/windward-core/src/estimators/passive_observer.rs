@@ -17,9 +17,15 @@
 //!
 //! Uncertainty: the observer gives no covariance, so sigma is measured: the spread of b_hat
 //! about its own 60 s exponential mean (the fluctuation that the estimate carries).
-use super::{finish, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale};
+use super::{
+    finish, scaled, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale,
+};
 use crate::angle::ssa;
 use crate::model::{Model, Vessel};
+
+/// The spread of b_hat misses its slow errors; this factor makes sigma match them on the
+/// calibration runs (seeds 101-103 of the thesis scenarios).
+pub const SIGMA_SCALE: f64 = 1.3;
 
 #[derive(Debug, Clone)]
 pub struct PassiveObserver {
@@ -200,7 +206,7 @@ impl Method for PassiveObserver {
         let est = finish(
             next.b_hat[0],
             next.b_hat[1],
-            next.b_cov,
+            scaled(next.b_cov, SIGMA_SCALE),
             s.heading_rad,
             converging,
             self.min_force_n,
