@@ -31,8 +31,10 @@ def accuracy(seeds: list[int]) -> None:
     print(f"{'method':<22}{'median':>8}{'p95':>8}{'->22.5':>8}{'->10':>8}{'cover':>8}"
           f"{'worst med':>10}{'worst p95':>10}")
     for m, ms in rows.items():
-        g = lambda k: np.array([x.get(k, np.nan) for x in ms])  # noqa: E731
-        print(f"{m:<22}{np.median(g('median_error_deg')):>8.2f}{np.median(g('p95_error_deg')):>8.2f}"
+        def g(k: str, ms: list[dict] = ms) -> np.ndarray:
+            return np.array([x.get(k, np.nan) for x in ms])
+        print(f"{m:<22}{np.median(g('median_error_deg')):>8.2f}"
+              f"{np.median(g('p95_error_deg')):>8.2f}"
               f"{np.median(g('time_to_22_5_s')):>8.1f}{np.median(g('time_to_10_s')):>8.1f}"
               f"{np.mean(g('coverage_1sigma')):>8.2f}{np.max(g('median_error_deg')):>10.2f}"
               f"{np.max(g('p95_error_deg')):>10.2f}")
@@ -45,11 +47,13 @@ def speed(hours: float) -> None:
     cols = core_columns(log, v)
     n = len(cols["time_s"])
     print(f"\nspeed over a {hours:g} h 10 Hz log ({n} samples), best of 3")
-    print(f"{'method':<22}{'batch [M samples/s]':>21}{'us/sample':>11}{'streaming [us/sample]':>23}")
+    print(f"{'method':<22}{'batch [M samples/s]':>21}{'us/sample':>11}"
+          f"{'streaming [us/sample]':>23}")
     total = 0.0
     for m in resolve_methods("all", v):
         cfg = json.dumps(_method_config(m, v, None, None))
-        best = min(_timed(lambda c=cfg: _core.estimate(c, v.to_core_json(), cols)) for _ in range(3))
+        vj = v.to_core_json()
+        best = min(_timed(lambda c=cfg, vj=vj: _core.estimate(c, vj, cols)) for _ in range(3))
         total += best
         est = _core.Estimator(cfg, v.to_core_json())
         k = min(n, 20000)

@@ -3,7 +3,8 @@
 Simulated step trials in calm water: the station keeper steps its setpoint to points a few
 metres away every 25 s (the thesis' "programmed routine that covers a wider range", §6.2; open
 loop steps of single inputs make the boat yaw, which a linear 2x2 model cannot follow);
-inputs tau_x, tau_y from the estimators' thruster model, outputs the measured u, v; least squares for each output; the order (na, nb) chosen by the simulation
+inputs tau_x, tau_y from the estimators' thruster model, outputs the measured u, v; least
+squares for each output; the order (na, nb) chosen by the simulation
 NRMSE on a separate validation run. The identification issue will do this for real trials;
 this script only makes the model the tests and the demo need.
 

@@ -79,3 +79,40 @@ def test_bad_vessel_in_scenario_names_the_vessel_field(tmp_path):
 def test_unknown_output_suffix_exits_2(tmp_path):
     r = run("simulate", "thesis-facing", "-o", str(tmp_path / "o.txt"))
     assert r.returncode == 2 and ".parquet or .csv" in r.stderr
+
+
+def test_estimate_prints_a_table_and_writes_estimates_and_a_picture(tmp_path):
+    log = tmp_path / "log.parquet"
+    assert run("simulate", "thesis-away", "-o", str(log)).returncode == 0
+    r = run("estimate", str(log), "--vessel", "thesis-30ft", "--method", "all",
+            "-o", str(tmp_path / "est.parquet"), "--plot", str(tmp_path / "est.png"))
+    assert r.returncode == 0, r.stderr
+    for m in ("baseline", "kalman", "arx", "passive-observer", "disturbance-velocity"):
+        assert m in r.stdout
+    est = pd.read_parquet(tmp_path / "est.parquet")
+    assert {"method", "weather_from_deg", "sigma_deg", "status"} <= set(est.columns)
+    assert (tmp_path / "est.png").stat().st_size > 20_000
+    r = run("estimate", str(log), "--vessel", "thesis-30ft", "--method", "kalman,baseline",
+            "--rls", "0.95", "-o", str(tmp_path / "est.csv"))
+    assert r.returncode == 0, r.stderr
+    assert set(pd.read_csv(tmp_path / "est.csv")["method"]) == {"kalman", "baseline"}
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (("--method", "kalmann"), "kalmann"),
+    (("--vessel", "supply"), "bow1"),
+    (("--rls", "1.5"), "rls_lambda_per_s"),
+])
+def test_estimate_bad_input_exits_2(tmp_path, args, expected):
+    log = tmp_path / "log.parquet"
+    run("simulate", "thesis-facing", "-o", str(log))
+    base = ["estimate", str(log), "--vessel", "thesis-30ft"]
+    r = run(*base, *args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert expected in r.stderr
+
+
+def test_estimate_names_missing_columns_in_a_csv(tmp_path):
+    ww.simulate("thesis-facing").frame.drop(columns=["v_mps"]).to_csv(tmp_path / "l.csv")
+    r = run("estimate", str(tmp_path / "l.csv"), "--vessel", "thesis-30ft")
+    assert r.returncode == 2 and "v_mps" in r.stderr

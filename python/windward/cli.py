@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -25,8 +26,10 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     help="windward: where the weather comes from, for boats holding station.",
 )
-out = Console()
-err = Console(stderr=True)
+# tables need ~100 columns; pipes and CI get that width instead of rich's default 80
+_WIDTH = max(shutil.get_terminal_size((110, 24)).columns, 100)
+out = Console(width=_WIDTH)
+err = Console(stderr=True, width=_WIDTH)
 
 
 def _fail(e: Exception) -> None:

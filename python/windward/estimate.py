@@ -248,7 +248,7 @@ def _method_config(name: str, vessel: Vessel, rls_lambda_per_s: float | None,
             if vessel.name not in arx_presets():
                 raise ConfigError(
                     f"method arx: vessel {vessel.name!r} has no shipped ARX model; expected "
-                    "--arx FILE (one of the vessels with a model: " + ", ".join(arx_presets()) + ")")
+                    "--arx FILE (vessels with a model: " + ", ".join(arx_presets()) + ")")
             arx = vessel.name
         cfg["arx"] = arx if isinstance(arx, dict) else load_arx(arx)
     return cfg

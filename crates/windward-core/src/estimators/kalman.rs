@@ -150,8 +150,10 @@ impl Kalman {
                 a * a * tc,
                 a * a * tc,
                 (a / arm) * (a / arm) * tc,
-                (ab * m[0][0]).powi(2) / tb,
-                (ab * m[1][1]).powi(2) / tb,
+                // one walk for both NED components (mean of surge and sway mass), so the
+                // filter does not depend on how the scene is rotated
+                (ab * 0.5 * (m[0][0] + m[1][1])).powi(2) / tb,
+                (ab * 0.5 * (m[0][0] + m[1][1])).powi(2) / tb,
                 (ab * m[2][2] / arm).powi(2) / tb,
             ],
             r_std: st.sensor_std,
@@ -266,8 +268,6 @@ impl Kalman {
         *x += k * innovation;
         let pj = p.row(j).into_owned();
         *p -= k * pj;
-        // keep P symmetric against round-off
-        *p = (*p + p.transpose()) * 0.5;
     }
 }
 
@@ -371,6 +371,8 @@ impl Method for Kalman {
                 }
             }
             skipped |= measured < 5;
+            // keep P symmetric against round-off, once per sample
+            next.p = (next.p + next.p.transpose()) * 0.5;
         }
         let cov = [
             [next.p[(6, 6)], next.p[(6, 7)]],

@@ -367,7 +367,7 @@ pub struct BlockMeans {
 }
 
 /// Most blocks a window can hold.
-pub const MAX_BLOCKS: usize = 64;
+pub const MAX_BLOCKS: usize = 16;
 
 impl Default for BlockMeans {
     fn default() -> Self {

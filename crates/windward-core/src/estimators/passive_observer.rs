@@ -9,11 +9,13 @@
 //! with y = [N, E, psi] measured and b_hat in NED. theta = atan2(b_E, b_N) is where the
 //! weather pushes (thesis eq. 4.10), so `weather_from = theta + pi`; [`super::finish`] does it.
 //!
-//! Gains by a documented rule, not tuned per log: per axis i the linearised error dynamics
-//! `(s + 1/T_b)[(m s + d)(s + k2) + k4] + k3 = 0` (m = M_ii, d = D_ii) are given a triple
+//! Gains by a documented rule, not tuned per log: per axis the linearised error dynamics
+//! `(s + 1/T_b)[(m s + d)(s + k2) + k4] + k3 = 0` are given a triple
 //! pole at -omega_o, `omega_o = 0.15 sqrt(g / L)` (0.16 rad/s at 9 m, 0.05 rad/s at 76 m):
 //! `k2 = 3 omega - d/m`, `k4 = m (3 omega^2 - (d/m) k2)`, `k3 = m omega^3`; T_b = 1000 s
-//! (MSS `exPassiveObs.m`). Integrated with the midpoint rule in sub-steps of <= 0.1 s.
+//! (MSS `exPassiveObs.m`). North and east share m, d = the mean of surge and sway (gains in
+//! NED must be the same in both, or the estimate would depend on the scene's rotation); yaw
+//! uses M_33, D_33. Integrated with the midpoint rule in sub-steps of <= 0.1 s.
 //!
 //! Uncertainty: the observer gives no covariance, so sigma is measured: the spread of b_hat
 //! about its own 60 s exponential mean (the fluctuation that the estimate carries).
@@ -63,8 +65,14 @@ impl PassiveObserver {
         let m = &vessel.mass_matrix;
         let d = &vessel.damping.linear;
         let (mut k2, mut k3, mut k4) = ([0.0; 3], [0.0; 3], [0.0; 3]);
-        for i in 0..3 {
-            let (mi, di) = (m[i][i], d[i][i]);
+        // N and E share one set of gains (from the mean of surge and sway), so that the
+        // observer does not depend on how the scene is rotated; yaw has its own.
+        let axes = [
+            (0.5 * (m[0][0] + m[1][1]), 0.5 * (d[0][0] + d[1][1])),
+            (0.5 * (m[0][0] + m[1][1]), 0.5 * (d[0][0] + d[1][1])),
+            (m[2][2], d[2][2]),
+        ];
+        for (i, (mi, di)) in axes.iter().enumerate() {
             let delta = di / mi;
             k2[i] = (3.0 * omega - delta).max(0.1 * omega);
             k4[i] = mi * (3.0 * omega * omega - delta * k2[i]).max(0.0);

@@ -1,0 +1,258 @@
+"""Weather-heading estimators against known truth (thesis scenarios, exact and wrong models)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import windward as ww
+from windward import _core
+from windward.errors import ConfigError, LogError
+from windward.estimate import _method_config, core_columns, resolve_methods
+
+from conftest import circular_diff_deg, quiet_sensors
+
+SCENARIOS = ["thesis-facing", "thesis-away", "thesis-quarter-turn"]
+VESSEL = ww.load_vessel("thesis-30ft")
+MODEL_METHODS = ["baseline", "passive-observer", "disturbance-velocity", "arx", "kalman"]
+
+
+@pytest.fixture(scope="module")
+def logs():
+    return {n: ww.simulate(n) for n in SCENARIOS}
+
+
+@pytest.fixture(scope="module")
+def results(logs):
+    out = {}
+    for n, log in logs.items():
+        # the estimators get the log as a boat has it; the truth is attached afterwards
+        res = ww.estimate(log.without_truth(), VESSEL, methods="all")
+        for r in res.values():
+            r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+        out[n] = res
+    return out
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("method", ["baseline", "kalman"])
+def test_baseline_and_kalman_within_5_deg_median_with_the_exact_model(results, scenario,
+                                                                      method):
+    m = results[scenario][method].metrics()
+    assert m["median_error_deg"] <= 5.0, m
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_kalman_meets_the_target_accuracy_and_speed(results, scenario):
+    m = results[scenario]["kalman"].metrics()
+    assert m["median_error_deg"] <= 5.0, m
+    assert m["p95_error_deg"] <= 12.0, m
+    assert m["time_to_22_5_s"] <= 10.0, m
+    assert m["time_to_10_s"] <= 30.0, m
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("method", ["passive-observer", "disturbance-velocity", "arx"])
+def test_thesis_methods_beat_the_thesis_half_quadrant(results, scenario, method):
+    """The thesis reached "about half a quadrant" (45 deg); with the exact model ours must do
+    clearly better: median within 10 deg, 95 % of the time within 22.5 deg."""
+    m = results[scenario][method].metrics()
+    assert m["median_error_deg"] <= 10.0, m
+    assert m["p95_error_deg"] <= 22.5, m
+
+
+def test_gain_free_variant_gives_a_direction_but_no_force(results):
+    r = results["thesis-away"]["baseline-gain-free"]
+    assert np.isnan(r.force_n).all()
+    assert np.isfinite(r.weather_from_deg[50:]).all()
+    # with the stern to the weather both drives push ahead: the thesis' trivial answer works
+    assert r.metrics()["median_error_deg"] < 10.0
+
+
+@pytest.mark.parametrize("method", MODEL_METHODS)
+def test_truth_lies_within_one_sigma_about_68_percent_of_the_time(results, method):
+    errs, sig = [], []
+    for n in SCENARIOS:
+        r = results[n][method]
+        ok = np.flatnonzero(r.status != "converging")
+        sel = slice(ok[0], None)
+        errs.append(np.abs(circular_diff_deg(r.weather_from_deg, r.truth_from_deg))[sel])
+        sig.append(r.sigma_deg[sel])
+    e, s = np.concatenate(errs), np.concatenate(sig)
+    coverage = np.mean(e <= s)
+    assert 0.5 <= coverage <= 0.86, coverage
+
+
+def test_estimators_never_read_truth_columns(logs):
+    log = logs["thesis-away"]
+    with_truth = ww.estimate(log, VESSEL)
+    without = ww.estimate(log.without_truth(), VESSEL)
+    # scramble every truth column: nothing may change
+    scrambled = log.frame.copy()
+    for c in scrambled.columns:
+        if c.startswith("true_"):
+            scrambled[c] = np.random.default_rng(0).permutation(scrambled[c].to_numpy())
+    scr = ww.estimate(scrambled, VESSEL)
+    for m in with_truth:
+        for other in (without[m], scr[m]):
+            np.testing.assert_array_equal(with_truth[m].weather_from_deg, other.weather_from_deg)
+            np.testing.assert_array_equal(with_truth[m].sigma_deg, other.sigma_deg)
+
+
+def _damaged(log: ww.Log, seed: int = 0) -> ww.Log:
+    """NaN in some rows, a 20 s gap, and 10 % of the rows dropped (irregular time steps)."""
+    f = log.frame.copy()
+    rng = np.random.default_rng(seed)
+    rows = rng.random(len(f)) < 0.05
+    f.loc[rows, ["heading_deg", "u_mps", "north_m"]] = np.nan
+    f.loc[rng.random(len(f)) < 0.03, "port_throttle_pct"] = np.nan
+    gap = (f["time_s"] > 150) & (f["time_s"] < 170)
+    keep = ~gap & (rng.random(len(f)) > 0.10)
+    return ww.Log(f[keep].reset_index(drop=True))
+
+
+@pytest.mark.parametrize("method", resolve_methods("all", VESSEL))
+def test_batch_equals_streaming(logs, method):
+    log = _damaged(logs["thesis-quarter-turn"])
+    cols = core_columns(log, VESSEL)
+    cfg = json.dumps(_method_config(method, VESSEL, 0.97 if method == "kalman" else None, None))
+    batch = _core.estimate(cfg, VESSEL.to_core_json(), cols)
+    est = _core.Estimator(cfg, VESSEL.to_core_json())
+    n = 2500
+    for k in range(n):
+        sample = {key: (float(v[k]) if not isinstance(v, list) else [float(a[k]) for a in v])
+                  for key, v in cols.items()}
+        e = est.update(sample)
+        for key in ("weather_from_rad", "sigma_rad", "force_n", "relative_rad"):
+            a, b = e[key], batch[key][k]
+            assert (math.isnan(a) and math.isnan(b)) or abs(a - b) <= 1e-12 * (1 + abs(b)), \
+                (method, k, key, a, b)
+        assert e["status"] == batch["status"][k] and e["skipped"] == batch["skipped"][k]
+
+
+@pytest.mark.parametrize("method", ["baseline", "kalman", "disturbance-velocity"])
+def test_nan_rows_and_gaps_are_skipped_and_marked_not_spread(logs, method):
+    log = logs["thesis-facing"]
+    damaged = _damaged(log)
+    r = ww.estimate(damaged, VESSEL, methods=[method])[method]
+    r.truth_from_deg = damaged["true_weather_from_deg"].to_numpy()
+    started = np.flatnonzero(np.isfinite(r.weather_from_deg))[0]
+    assert np.isfinite(r.weather_from_deg[started:]).all(), "NaN spread into the estimates"
+    nan_rows = damaged["heading_deg"].isna().to_numpy()
+    assert r.skipped[nan_rows].all()
+    assert r.metrics()["median_error_deg"] <= 6.0
+
+
+def _rotated(theta: float, weather_from: float) -> ww.Scenario:
+    base = ww.load_scenario("thesis-facing")
+    return base.with_changes(
+        duration_s=150.0, sensors=quiet_sensors(),
+        initial={"heading_deg": weather_from + theta},
+        setpoints=[{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0,
+                    "heading_deg": weather_from + theta}],
+        wind=base.wind.model_dump() | {"from_deg": weather_from + theta},
+        waves=base.waves.model_dump() | {"from_deg": weather_from + theta},
+        current=base.current.model_dump() | {"to_deg": weather_from + 180.0 + theta})
+
+
+@pytest.mark.parametrize("method", MODEL_METHODS)
+def test_rotating_the_whole_scenario_rotates_the_estimate(method):
+    theta = 137.0
+    a = ww.estimate(ww.simulate(_rotated(0.0, 30.0)), VESSEL, methods=[method])[method]
+    b = ww.estimate(ww.simulate(_rotated(theta, 30.0)), VESSEL, methods=[method])[method]
+    ok = np.isfinite(a.weather_from_deg)
+    d = circular_diff_deg(b.weather_from_deg[ok], a.weather_from_deg[ok] + theta)
+    assert np.abs(d).max() < 1e-5
+    np.testing.assert_allclose(b.sigma_deg[ok], a.sigma_deg[ok], rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("weather_from", [359.0, 1.0])
+def test_weather_from_near_north_has_no_wrap_jump(weather_from):
+    log = ww.simulate(_rotated(0.0, weather_from).with_changes(sensors={}, duration_s=300.0))
+    for method in ("kalman", "baseline"):
+        r = ww.estimate(log, VESSEL, methods=[method], rls_lambda_per_s=0.95)[method]
+        r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+        m = r.metrics()
+        assert m["median_error_deg"] < 5.0, (method, m)
+        est = r.weather_from_deg[r.time_s > 60.0]  # after the window and the smoother filled
+        step = np.abs(circular_diff_deg(est[1:], est[:-1]))
+        assert step.max() < 5.0  # no 360 jump: the circular step is what changes
+        assert ((est > 300) | (est < 60)).all()
+
+
+def test_a_wrong_model_costs_accuracy_but_not_the_answer(logs):
+    """Robustness: the estimators' vessel differs from the simulator's (mass +25 %,
+    damping -25 %, thrust gain +10 %); the direction is still found."""
+    v = ww.load_vessel("thesis-30ft").model_dump()
+    v["mass"] = v["mass"] | {k: v["mass"][k] * 1.25 for k in (
+        "mass_kg", "inertia_z_kgm2", "added_mass_surge_kg", "added_mass_sway_kg",
+        "added_mass_yaw_kgm2")}
+    v["damping"] = {k: x * 0.75 for k, x in v["damping"].items()}
+    for t in v["thrusters"]:
+        t["map"]["gain_n"] *= 1.10
+    wrong = ww.load_vessel(v)
+    assert wrong != VESSEL
+    for n in SCENARIOS:
+        res = ww.estimate(logs[n], wrong, methods=["baseline", "kalman"])
+        for r in res.values():
+            m = r.metrics()
+            assert m["median_error_deg"] <= 10.0, (n, r.method, m)
+
+
+def test_calm_water_is_reported_unobservable():
+    scn = ww.load_scenario({"name": "calm", "vessel": "thesis-30ft", "duration_s": 200.0,
+                            "controller": {}})
+    res = ww.estimate(ww.simulate(scn), VESSEL, methods=["kalman", "baseline"])
+    for r in res.values():
+        late = r.time_s > 60
+        assert np.mean(r.status[late] == "unobservable") > 0.9, r.method
+
+
+def test_yaw_moment_sanity_check_is_near_zero_with_the_bow_into_the_weather(results):
+    """Thesis §4.6. The weather's yaw moment goes as sin(2 gamma): zero with the weather on
+    the bow, the stern or the beam, largest at 45 deg; so the check compares with 45 deg."""
+    n_face = results["thesis-facing"]["kalman"].extra["actuator_yaw_moment_nm"]
+    oblique = ww.load_scenario("thesis-facing").with_changes(
+        initial={"heading_deg": 75.0}, setpoints=[{"time_s": 0.0, "heading_deg": 75.0}])
+    n_45 = ww.estimate(ww.simulate(oblique), VESSEL, methods=["baseline"])["baseline"]
+    n_45 = n_45.extra["actuator_yaw_moment_nm"]
+    t = results["thesis-facing"]["kalman"].time_s
+    late = t > 150
+    assert np.abs(n_face[late]).mean() < 0.5 * np.abs(n_45[late]).mean()
+
+
+def test_missing_columns_are_named():
+    log = ww.simulate("thesis-facing").frame.drop(columns=["u_mps", "heading_deg"])
+    with pytest.raises(LogError, match=r"u_mps") as e:
+        ww.estimate(log, VESSEL)
+    assert "heading_deg" in str(e.value)
+
+
+def test_vessel_whose_thrusters_do_not_match_the_log_says_which(logs):
+    with pytest.raises(LogError) as e:
+        ww.estimate(logs["thesis-facing"], "supply")
+    msg = str(e.value)
+    assert "bow1" in msg and "port" in msg
+
+
+def test_unknown_method_is_a_config_error(logs):
+    with pytest.raises(ConfigError, match="kalmann"):
+        ww.estimate(logs["thesis-facing"], VESSEL, methods=["kalmann"])
+
+
+def test_results_are_objects_with_a_table_and_a_picture(results, tmp_path):
+    r = results["thesis-facing"]["kalman"]
+    df = r.to_pandas()
+    assert {"time_s", "weather_from_deg", "sigma_deg", "status", "skipped",
+            "relative_deg", "force_n", "true_weather_from_deg"} <= set(df.columns)
+    assert set(df["status"]) <= {"converging", "ok", "unobservable"}
+    ax = r.plot()
+    ax.figure.savefig(tmp_path / "k.png")
+    assert (tmp_path / "k.png").stat().st_size > 5000
+    rel = circular_diff_deg(df["weather_from_deg"], results["thesis-facing"]["kalman"].time_s * 0
+                            + ww.simulate("thesis-facing")["heading_deg"].to_numpy())
+    ok = np.isfinite(df["relative_deg"])
+    assert np.abs(circular_diff_deg(df["relative_deg"][ok], rel[ok])).max() < 2.0
