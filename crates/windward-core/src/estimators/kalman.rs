@@ -254,8 +254,22 @@ impl Kalman {
         let k1 = self.f(x, tau);
         let xm = x + k1 * (0.5 * dt);
         let x_next = x + self.f(&xm, tau) * dt;
-        let f = M9::identity() + self.jacobian(x) * dt;
-        let mut p_next = f * p * f.transpose();
+        // F P F^T with F = I + dt J, J zero in its last three rows (the bias is a walk):
+        // P + dt (J P + (J P)^T) + dt^2 J P J^T, using only J's first six rows
+        let j6 = self.jacobian(x).fixed_rows::<6>(0).into_owned();
+        let jp: SMatrix<f64, 6, 9> = j6 * p;
+        let jpj: SMatrix<f64, 6, 6> = jp * j6.transpose();
+        let mut p_next = *p;
+        for r in 0..6 {
+            for c in 0..9 {
+                let v = dt * jp[(r, c)];
+                p_next[(r, c)] += v;
+                p_next[(c, r)] += v;
+            }
+            for c in 0..6 {
+                p_next[(r, c)] += dt * dt * jpj[(r, c)];
+            }
+        }
         for i in 0..6 {
             p_next[(3 + i, 3 + i)] += self.q[i] * dt;
         }
