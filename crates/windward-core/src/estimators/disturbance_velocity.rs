@@ -93,7 +93,7 @@ impl DisturbanceVelocity {
     fn propagate(&self, nu: &[f64; 3], tau: &[f64; 3], dt: f64) -> [f64; 3] {
         // RK4 of the open-loop model in sub-steps of at most 0.1 s
         let mut x = *nu;
-        let n = (dt / 0.1).ceil().max(1.0) as usize;
+        let n = super::substeps(dt, 0.1);
         let h = dt / n as f64;
         for _ in 0..n {
             let f = |v: &[f64; 3]| self.model.nu_dot(v, tau, 0.0, 0.0);

@@ -339,13 +339,14 @@ impl Method for Kalman {
         } else {
             let dt = time_step(state.prev_time_s, s.time_s);
             // predict with the actuator force held over the interval
-            let mut remaining = dt;
-            while remaining > 0.0 {
-                let h = remaining.min(self.max_step_s);
-                let (x, p) = self.predict(&next.x, &next.p, &next.tau, h);
-                next.x = x;
-                next.p = p;
-                remaining -= h;
+            if dt > 0.0 {
+                let n = super::substeps(dt, self.max_step_s);
+                let h = dt / n as f64;
+                for _ in 0..n {
+                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h);
+                    next.x = x;
+                    next.p = p;
+                }
             }
             if dt > 0.0 {
                 next.prev_time_s = s.time_s;

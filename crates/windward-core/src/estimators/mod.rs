@@ -118,6 +118,15 @@ pub trait Method {
     fn init(&self) -> Self::State;
     /// One sample in, one estimate out. Pure and allocation-free.
     fn step(&self, state: &Self::State, sample: &Sample) -> (Self::State, Estimate);
+
+    /// The same step with the state replaced in place (what `run` and `Streaming` call):
+    /// exactly `step`, but wrappers override it to avoid copying their states around.
+    #[inline]
+    fn update(&self, state: &mut Self::State, sample: &Sample) -> Estimate {
+        let (next, est) = self.step(state, sample);
+        *state = next;
+        est
+    }
 }
 
 /// A thin stateful wrapper: `update(sample)` keeps the state for the caller.
@@ -134,9 +143,7 @@ impl<M: Method> Streaming<M> {
     }
 
     pub fn update(&mut self, sample: &Sample) -> Estimate {
-        let (next, est) = self.method.step(&self.state, sample);
-        self.state = next;
-        est
+        self.method.update(&mut self.state, sample)
     }
 }
 
@@ -145,9 +152,7 @@ pub fn run<M: Method>(method: &M, samples: &[Sample]) -> Vec<Estimate> {
     let mut state = method.init();
     let mut out = Vec::with_capacity(samples.len());
     for s in samples {
-        let (next, est) = method.step(&state, s);
-        state = next;
-        out.push(est);
+        out.push(method.update(&mut state, s));
     }
     out
 }
@@ -451,6 +456,13 @@ pub fn time_step(prev_time_s: f64, time_s: f64) -> f64 {
     }
 }
 
+/// Number of equal sub-steps of at most `max_step_s` (with a little slack, so that a 10 Hz
+/// log whose time steps come out as 0.1000000001 s is not stepped twice).
+#[inline]
+pub fn substeps(dt_s: f64, max_step_s: f64) -> usize {
+    ((dt_s / max_step_s) - 1e-6).ceil().max(1.0) as usize
+}
+
 /// Vessel-scaled settings shared by the methods' default rules.
 #[derive(Debug, Clone, Copy, Deserialize)]
 pub struct Scale {
@@ -527,6 +539,20 @@ impl Method for AnyMethod {
                 let (n, e) = m.step(st, s);
                 (AnyState::Kalman(n), e)
             }
+            _ => unreachable!("a state always belongs to its own method"),
+        }
+    }
+
+    #[inline]
+    fn update(&self, state: &mut AnyState, s: &Sample) -> Estimate {
+        match (self, state) {
+            (AnyMethod::Baseline(m), AnyState::Baseline(st)) => m.update(st, s),
+            (AnyMethod::PassiveObserver(m), AnyState::PassiveObserver(st)) => m.update(st, s),
+            (AnyMethod::DisturbanceVelocity(m), AnyState::DisturbanceVelocity(st)) => {
+                m.update(st, s)
+            }
+            (AnyMethod::Arx(m), AnyState::Arx(st)) => m.update(st, s),
+            (AnyMethod::Kalman(m), AnyState::Kalman(st)) => m.update(st, s),
             _ => unreachable!("a state always belongs to its own method"),
         }
     }
@@ -630,6 +656,19 @@ impl Method for Pipeline {
                 ((inner, st), out)
             }
             None => ((inner, state.1), est),
+        }
+    }
+
+    #[inline]
+    fn update(&self, state: &mut Self::State, s: &Sample) -> Estimate {
+        let est = self.method.update(&mut state.0, s);
+        match &self.smoother {
+            Some(sm) => {
+                let (st, out) = sm.smooth(&state.1, &est, s);
+                state.1 = st;
+                out
+            }
+            None => est,
         }
     }
 }

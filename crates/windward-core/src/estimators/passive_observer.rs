@@ -181,7 +181,7 @@ impl Method for PassiveObserver {
             state.b_hat[1],
             state.b_hat[2],
         ];
-        let n = (dt / 0.1).ceil().max(1.0) as usize;
+        let n = super::substeps(dt, 0.1);
         let h = dt / n as f64;
         for _ in 0..n {
             let k1 = self.f(&x, &y, &state.tau);
