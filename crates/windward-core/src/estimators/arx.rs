@@ -12,9 +12,7 @@
 //!
 //! The ARX model is discrete at its own `dt_s`; a sample whose time step differs from it by
 //! more than half restarts the window (a gap).
-use super::{
-    finish, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample, Scale,
-};
+use super::{finish, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample, Scale};
 use crate::error::CoreError;
 use crate::model::Vessel;
 use serde::Deserialize;
@@ -215,14 +213,16 @@ impl Method for Arx {
 
     fn step(&self, state: &Self::State, s: &Sample) -> (Self::State, Estimate) {
         let measured = s.u_mps.is_finite() && s.v_mps.is_finite() && s.heading_rad.is_finite();
-        let dt = time_step(state.prev_time_s, s.time_s);
-        let act = self.actuators.tau(&state.actuators, s, dt);
-        if !measured || act.is_none() {
-            let mut est = state.last;
-            est.skipped = true;
-            return (*state, est);
-        }
-        let (act, tau) = act.expect("checked");
+        let prepared = super::prepare(
+            &self.actuators,
+            &state.actuators,
+            state.prev_time_s,
+            s,
+            measured,
+        );
+        let Some((dt, act, tau)) = prepared else {
+            return (*state, super::held(&state.last));
+        };
         let mut next = *state;
         next.actuators = act;
         let gap = state.filled > 0 && (dt - self.arx.dt_s).abs() > 0.5 * self.arx.dt_s;

@@ -14,9 +14,7 @@
 //!
 //! The thesis' sanity check (§4.6) is reported beside it: the window's mean yaw moment of the
 //! actuators, near zero when the bow or the stern is into the weather.
-use super::{
-    finish, scaled, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample,
-};
+use super::{finish, scaled, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample};
 use crate::model::Vessel;
 
 /// Batch-means sigma times this matches the errors on the calibration runs (seeds 101-103
@@ -81,16 +79,16 @@ impl Method for Baseline {
     }
 
     fn step(&self, state: &BaselineState, s: &Sample) -> (BaselineState, Estimate) {
-        let dt = time_step(state.prev_time_s, s.time_s);
-        let tau = if s.heading_rad.is_finite() {
-            self.actuators.tau(&state.actuators, s, dt)
-        } else {
-            None
-        };
-        let Some((act, tau)) = tau else {
-            let mut est = state.last;
-            est.skipped = true;
-            return (*state, est);
+        let measured = s.heading_rad.is_finite();
+        let prepared = super::prepare(
+            &self.actuators,
+            &state.actuators,
+            state.prev_time_s,
+            s,
+            measured,
+        );
+        let Some((dt, act, tau)) = prepared else {
+            return (*state, super::held(&state.last));
         };
         let mut next = *state;
         next.actuators = act;

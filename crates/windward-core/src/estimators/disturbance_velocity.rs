@@ -16,8 +16,7 @@
 //! * The window's force is turned to NED with the window's mean heading, and the estimate is
 //!   the mean of the last `windows` windows, with the batch-means uncertainty.
 use super::{
-    finish, scaled, time_step, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample,
-    Scale,
+    finish, scaled, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample, Scale,
 };
 use crate::model::{Model, Vessel};
 
@@ -140,14 +139,16 @@ impl Method for DisturbanceVelocity {
 
     fn step(&self, state: &Self::State, s: &Sample) -> (Self::State, Estimate) {
         let measured = s.u_mps.is_finite() && s.v_mps.is_finite() && s.heading_rad.is_finite();
-        let dt = time_step(state.prev_time_s, s.time_s);
-        let act = self.actuators.tau(&state.actuators, s, dt);
-        if !measured || act.is_none() {
-            let mut est = state.last;
-            est.skipped = true;
-            return (*state, est);
-        }
-        let (act, tau) = act.expect("checked");
+        let prepared = super::prepare(
+            &self.actuators,
+            &state.actuators,
+            state.prev_time_s,
+            s,
+            measured,
+        );
+        let Some((dt, act, tau)) = prepared else {
+            return (*state, super::held(&state.last));
+        };
         let mut next = *state;
         next.actuators = act;
         next.prev_time_s = s.time_s;

@@ -456,6 +456,34 @@ pub fn time_step(prev_time_s: f64, time_s: f64) -> f64 {
     }
 }
 
+/// The common start of a step: the time since the previous sample and the actuator force
+/// with its new lag state; None when the sample lacks what the method needs (`measured` is
+/// false, or a helm signal is NaN), in which case the method returns [`held`].
+#[inline]
+pub fn prepare(
+    actuators: &ActuatorModel,
+    state: &ActuatorState,
+    prev_time_s: f64,
+    s: &Sample,
+    measured: bool,
+) -> Option<(f64, ActuatorState, [f64; 3])> {
+    if !measured {
+        return None;
+    }
+    let dt = time_step(prev_time_s, s.time_s);
+    let (act, tau) = actuators.tau(state, s, dt)?;
+    Some((dt, act, tau))
+}
+
+/// The previous estimate, marked as skipped: what a method says for a sample it cannot use.
+#[inline]
+pub fn held(last: &Estimate) -> Estimate {
+    Estimate {
+        skipped: true,
+        ..*last
+    }
+}
+
 /// Number of equal sub-steps of at most `max_step_s` (with a little slack, so that a 10 Hz
 /// log whose time steps come out as 0.1000000001 s is not stepped twice).
 #[inline]

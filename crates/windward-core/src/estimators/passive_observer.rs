@@ -19,9 +19,7 @@
 //!
 //! Uncertainty: the observer gives no covariance, so sigma is measured: the spread of b_hat
 //! about its own 60 s exponential mean (the fluctuation that the estimate carries).
-use super::{
-    finish, scaled, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale,
-};
+use super::{finish, scaled, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale};
 use crate::angle::ssa;
 use crate::model::{Model, Vessel};
 
@@ -142,14 +140,16 @@ impl Method for PassiveObserver {
     fn step(&self, state: &Self::State, s: &Sample) -> (Self::State, Estimate) {
         let y = [s.north_m, s.east_m, s.heading_rad];
         let measured = y.iter().all(|v| v.is_finite());
-        let dt = time_step(state.prev_time_s, s.time_s);
-        let act = self.actuators.tau(&state.actuators, s, dt);
-        if !measured || act.is_none() {
-            let mut est = state.last;
-            est.skipped = true;
-            return (*state, est);
-        }
-        let (act, tau) = act.expect("checked");
+        let prepared = super::prepare(
+            &self.actuators,
+            &state.actuators,
+            state.prev_time_s,
+            s,
+            measured,
+        );
+        let Some((dt, act, tau)) = prepared else {
+            return (*state, super::held(&state.last));
+        };
         let mut next = *state;
         next.actuators = act;
         next.prev_time_s = s.time_s;
