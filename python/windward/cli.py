@@ -163,6 +163,74 @@ def estimate(
 
 
 @app.command()
+def trials(
+    vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="folder")] = Path("trials"),
+    simulate_log: Annotated[bool, typer.Option(
+        "--simulate", help="also run the trials in the simulator (trials.parquet)")] = False,
+    seed: Annotated[int, typer.Option(help="seed of the programmed routine and simulation")] = 1,
+) -> None:
+    """Write the sea-trial program: a crew checklist and an open-loop scenario."""
+    import tomli_w
+
+    from windward.identify import simulate_trials, trials_program
+
+    try:
+        prog = trials_program(vessel, seed=seed)
+        output.mkdir(parents=True, exist_ok=True)
+        (output / "checklist.md").write_text(prog.checklist())
+        scn = prog.scenario_dict(seed=seed)
+        (output / "trials-scenario.toml").write_text(tomli_w.dumps(scn))
+        written = [output / "checklist.md", output / "trials-scenario.toml"]
+        if simulate_log:
+            with out.status("simulating the trials"):
+                log = simulate_trials(prog, seed=seed)
+            written.append(log.write(output / "trials.parquet"))
+    except WindwardError as e:
+        _fail(e)
+    out.print(f"{len(prog.manoeuvres)} manoeuvres, {prog.duration_s / 60:.1f} minutes")
+    for p in written:
+        out.print(f"wrote {p}")
+
+
+@app.command()
+def identify(
+    trial_logs: Annotated[list[Path], typer.Argument(metavar="TRIALS...", help="trial logs")],
+    base: Annotated[str, typer.Option("--base", help="base vessel, preset or .toml")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="identified vessel .toml")] = Path(
+        "boat.toml"),
+    report: Annotated[Path | None, typer.Option("--report", help="report folder")] = None,
+    method: Annotated[str, typer.Option(help="joint (default) or stepwise")] = "joint",
+    arx_out: Annotated[Path | None, typer.Option(
+        "--arx", help="also fit the 2x2 ARX model and write it here (.toml)")] = None,
+) -> None:
+    """Identify a vessel from sea-trial logs (with a segment column)."""
+    from windward.identify import fit_arx
+    from windward.identify import identify as run
+    from windward.log import Log
+
+    try:
+        logs = [Log.read(p) for p in trial_logs]
+        with out.status("identifying"):
+            res = run(logs, base, method=method, name=output.stem)
+        res.write_vessel(output)
+        if report is not None:
+            res.report(report)
+        if arx_out is not None:
+            fit = fit_arx(logs, res.vessel)
+            fit.write(arx_out, vessel=res.vessel.name)
+    except WindwardError as e:
+        _fail(e)
+    out.print(res.summary(), markup=False, highlight=False)
+    out.print(f"vessel: {output}")
+    if report is not None:
+        out.print(f"report: {report}")
+    if arx_out is not None:
+        out.print(f"ARX model: {arx_out} (order {fit.na}/{fit.nb}, validation simulation NRMSE "
+                  f"u {fit.validation['sim_u']:.2f}, v {fit.validation['sim_v']:.2f})")
+
+
+@app.command()
 def vessels(
     name: Annotated[str | None, typer.Argument(help="show this preset (or .toml) in full")] = None,
 ) -> None:

@@ -116,3 +116,32 @@ def plot_estimates(results: dict, path: str | Path, title: str | None = None) ->
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def plot_identification(result, folder: str | Path, per_figure: int = 8) -> list[Path]:
+    """Measured against simulated u, v, r for every trial segment, a few segments per file."""
+    folder = Path(folder)
+    paths = []
+    segs = result.segments
+    for f0 in range(0, len(segs), per_figure):
+        chunk = segs[f0:f0 + per_figure]
+        fig, axes = plt.subplots(len(chunk), 3, figsize=(12, 1.9 * len(chunk) + 0.8),
+                                 constrained_layout=True, squeeze=False)
+        for row, s in zip(axes, chunk, strict=True):
+            k = result.segment == s.index
+            t = result.time_s[k] - result.time_s[k][0]
+            for ax, sig, unit, scale in zip(row, ("u", "v", "r"), ("m/s", "m/s", "deg/s"),
+                                            (1.0, 1.0, 180.0 / np.pi), strict=True):
+                ax.plot(t, result.measured[sig][k] * scale, ".", ms=1.5, label="measured")
+                ax.plot(t, result.simulated[sig][k] * scale, "-", lw=1.0, label="simulated")
+                ax.set_title(f"{s.name}: {sig} (NRMSE {s.nrmse[sig]:.2f})", fontsize=8)
+                ax.set_ylabel(unit, fontsize=8)
+                ax.tick_params(labelsize=7)
+        axes[0, 0].legend(fontsize=7)
+        for ax in axes[-1]:
+            ax.set_xlabel("time in segment [s]", fontsize=8)
+        p = folder / f"segments-{f0 // per_figure + 1:02d}.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    return paths

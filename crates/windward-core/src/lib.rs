@@ -13,6 +13,7 @@ pub mod angle;
 pub mod controller;
 pub mod error;
 pub mod estimators;
+pub mod identification;
 pub mod model;
 pub mod sensors;
 pub mod sim;

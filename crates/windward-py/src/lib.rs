@@ -273,6 +273,75 @@ fn actuator_tau<'py>(
     Ok(d)
 }
 
+/// Open-loop response [u, v, r] of a vessel (core-form JSON) to a trial log's helm signals,
+/// segment by segment (`segment`: int per sample, negative = none), with one current [N, E]
+/// one wind [N, E] (air velocity) and a constant [F_N, F_E, N] per segment. See
+/// `windward_core::identification`.
+#[pyfunction]
+fn trial_response<'py>(
+    py: Python<'py>,
+    vessel_json: &str,
+    columns: &Bound<'py, PyDict>,
+    segment: PyReadonlyArray1<i64>,
+    current_ne_mps: [f64; 2],
+    wind_ne_mps: [f64; 2],
+    forces: Vec<[f64; 3]>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let vessel: Vessel = parse("vessel", vessel_json)?;
+    let n = vessel.thrusters.len();
+    let model = Model::new(vessel.clone()).map_err(core_err)?;
+    let act = estimators::ActuatorModel::new(&vessel, false);
+    let cols = Columns::from_dict(columns, n)?;
+    let seg = segment.as_slice()?.to_vec();
+    if seg.len() != cols.time_s.len() {
+        return Err(PyValueError::new_err("segment: one entry per sample expected"));
+    }
+    let out = py.detach(|| {
+        let samples: Vec<Sample> = (0..cols.time_s.len()).map(|k| cols.sample(k)).collect();
+        let mut out = vec![[f64::NAN; 3]; samples.len()];
+        windward_core::identification::trial_response(
+            &model,
+            &act,
+            &samples,
+            &seg,
+            current_ne_mps,
+            wind_ne_mps,
+            &forces,
+            &mut out,
+        );
+        out
+    });
+    let d = PyDict::new(py);
+    for (i, name) in ["u_mps", "v_mps", "r_radps"].iter().enumerate() {
+        d.set_item(*name, out.iter().map(|o| o[i]).collect::<Vec<f64>>().into_pyarray(py))?;
+    }
+    Ok(d)
+}
+
+/// Helm commands for thrusts and body directions (the inverse of eq. 3.15), one dict per
+/// thruster with `throttle`, `gear`, `shaft_rpm`, `angle_rad`.
+#[pyfunction]
+fn helm_commands<'py>(py: Python<'py>, vessel_json: &str, thrust_n: Vec<f64>, alpha_rad: Vec<f64>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let vessel: Vessel = parse("vessel", vessel_json)?;
+    if thrust_n.len() != vessel.thrusters.len() || alpha_rad.len() != vessel.thrusters.len() {
+        return Err(PyValueError::new_err("helm_commands: one thrust and one direction per thruster expected"));
+    }
+    vessel
+        .thrusters
+        .iter()
+        .zip(thrust_n.iter().zip(&alpha_rad))
+        .map(|(t, (&f, &a))| {
+            let c = t.command_from_thrust(f, t.angle_for_direction(a));
+            let d = PyDict::new(py);
+            d.set_item("throttle", c.throttle)?;
+            d.set_item("gear", c.gear)?;
+            d.set_item("shaft_rpm", c.shaft_rpm)?;
+            d.set_item("angle_rad", c.angle_rad)?;
+            Ok(d)
+        })
+        .collect()
+}
+
 /// A streaming estimator: `update(sample)` takes one sample (a dict of floats, per-thruster
 /// signals as lists) and returns one estimate (a dict).
 #[pyclass]
@@ -347,6 +416,8 @@ impl Estimator {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate, m)?)?;
     m.add_function(wrap_pyfunction!(actuator_tau, m)?)?;
+    m.add_function(wrap_pyfunction!(trial_response, m)?)?;
+    m.add_function(wrap_pyfunction!(helm_commands, m)?)?;
     m.add_class::<Estimator>()?;
     m.add("METHOD_NAMES", estimators::METHOD_NAMES.to_vec())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
