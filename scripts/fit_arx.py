@@ -6,7 +6,8 @@ loop steps of single inputs make the boat yaw, which a linear 2x2 model cannot f
 inputs tau_x, tau_y from the estimators' thruster model, outputs the measured u, v; least
 squares for each output; the order (na, nb) chosen by the simulation
 NRMSE on a separate validation run. The identification issue will do this for real trials;
-this script only makes the model the tests and the demo need.
+this script only makes the model the tests and the demo need. (`windward identify --arx` fits one
+from the standard trials' open-loop steps with the same least squares, `windward.identify`.)
 
     python scripts/fit_arx.py thesis-30ft -o python/windward/presets/arx/thesis-30ft.toml
 """
@@ -21,6 +22,7 @@ import numpy as np
 import windward as ww
 from windward import _core
 from windward.estimate import core_columns
+from windward.identify import _arx_predict, _arx_regress
 
 
 def trials(vessel: str, seed: int, points: list[tuple[float, float]]) -> ww.Log:
@@ -37,32 +39,12 @@ def design(rng: np.random.Generator, n: int) -> list[tuple[float, float]]:
     return [(float(rng.uniform(-6, 6)), float(rng.uniform(-6, 6))) for _ in range(n)]
 
 
-def regress(y: np.ndarray, u: np.ndarray, na: int, nb: int, nk: int):
-    k0 = max(na, nk + nb - 1)
-    rows = []
-    for k in range(k0, len(y)):
-        past_y = [-y[k - i] for i in range(1, na + 1)]
-        past_u = [u[k - nk - j] for j in range(nb)]
-        rows.append(np.concatenate(past_y + past_u))
-    phi = np.array(rows)
-    theta, *_ = np.linalg.lstsq(phi, y[k0:], rcond=None)  # (2na + 2nb) x 2
-    a = [theta[2 * i:2 * i + 2].T for i in range(na)]
-    b = [theta[2 * na + 2 * j:2 * na + 2 * j + 2].T for j in range(nb)]
-    return a, b
+def regress(y, u, na, nb, nk):
+    return _arx_regress(y, u, na, nb, nk)
 
 
-def simulate_arx(a, b, nk, y0: np.ndarray, u: np.ndarray) -> np.ndarray:
-    na, nb = len(a), len(b)
-    y = y0.copy()
-    k0 = max(na, nk + nb - 1)
-    for k in range(k0, len(u)):
-        yk = np.zeros(2)
-        for i in range(na):
-            yk -= a[i] @ y[k - 1 - i]
-        for j in range(nb):
-            yk += b[j] @ u[k - nk - j]
-        y[k] = yk
-    return y
+def simulate_arx(a, b, nk, y0, u):
+    return _arx_predict(a, b, nk, y0, u, simulate=True)
 
 
 def io(log: ww.Log, vessel: ww.Vessel):
@@ -89,7 +71,7 @@ def main() -> None:
     for na, nb in itertools.product((1, 2, 3), (1, 2, 3)):
         am, bm = regress(y, u, na, nb, 1)
         ys = simulate_arx(am, bm, 1, yv.copy(), uv)
-        nrmse = np.sqrt(np.mean((ys - yv) ** 2, axis=0)) / np.std(yv, axis=0)
+        nrmse = np.sqrt(np.nanmean((ys - yv) ** 2, axis=0)) / np.std(yv, axis=0)
         score = float(nrmse.mean())
         print(f"na={na} nb={nb}: validation simulation NRMSE u {nrmse[0]:.3f} v {nrmse[1]:.3f}")
         if best is None or score < best[0]:

@@ -116,3 +116,29 @@ def test_estimate_names_missing_columns_in_a_csv(tmp_path):
     ww.simulate("thesis-facing").frame.drop(columns=["v_mps"]).to_csv(tmp_path / "l.csv")
     r = run("estimate", str(tmp_path / "l.csv"), "--vessel", "thesis-30ft")
     assert r.returncode == 2 and "v_mps" in r.stderr
+
+
+def test_trials_then_identify_end_to_end(tmp_path):
+    r = run("trials", "--vessel", "thesis-30ft", "-o", str(tmp_path / "t"), "--simulate")
+    assert r.returncode == 0, r.stderr
+    assert "accelerate-ahead" in (tmp_path / "t" / "checklist.md").read_text()
+    ww.load_scenario(tmp_path / "t" / "trials-scenario.toml")
+    r = run("identify", str(tmp_path / "t" / "trials.parquet"), "--base", "thesis-30ft",
+            "-o", str(tmp_path / "boat.toml"), "--report", str(tmp_path / "rep"),
+            "--arx", str(tmp_path / "arx.toml"))
+    assert r.returncode == 0, r.stderr
+    assert "thrust_gain" in r.stdout and "NRMSE" in r.stdout
+    assert ww.load_vessel(tmp_path / "boat.toml").name == "boat"
+    assert (tmp_path / "rep" / "parameters.csv").exists()
+    r = run("estimate", str(tmp_path / "t" / "trials.parquet"), "--vessel",
+            str(tmp_path / "boat.toml"), "--method", "arx", "--arx", str(tmp_path / "arx.toml"))
+    assert r.returncode == 0, r.stderr
+
+
+def test_identify_bad_input_exits_2(tmp_path):
+    log = tmp_path / "log.parquet"
+    run("simulate", "thesis-facing", "-o", str(log))
+    r = run("identify", str(log), "--base", "thesis-30ft", "-o", str(tmp_path / "b.toml"))
+    assert r.returncode == 2 and "segment" in r.stderr and "Traceback" not in r.stderr
+    r = run("identify", str(tmp_path / "none.parquet"), "--base", "thesis-30ft")
+    assert r.returncode == 2 and "no such file" in r.stderr

@@ -489,7 +489,8 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     fit = least_squares(residuals, x0, bounds=(lower, upper), x_scale=1.0, max_nfev=100,
                         xtol=1e-10, ftol=1e-10)
     if verbose:
-        print(f"least_squares: status {fit.status}, nfev {fit.nfev}, cost {fit.cost:.1f}, {fit.message}")
+        print(f"least_squares: status {fit.status}, nfev {fit.nfev}, cost {fit.cost:.1f}, "
+              f"{fit.message}")
     return _result(b, "joint", params, fit.x, fit, scale, unpack, simulate, meas, seg, labels,
                    cols, name)
 
@@ -574,7 +575,7 @@ def _stepwise_start(b: Vessel, params: list[_Param], logs, cols, seg, labels) ->
 
     vals = {p.name: _get(b, p.name) for p in params}
     tau = _core.actuator_tau(b.to_core_json(), cols)
-    x_n, y_n = tau["x_n"], tau["y_n"]
+    x_n = tau["x_n"]
     u = cols["u_mps"]
     d = b.damping
 
@@ -615,7 +616,6 @@ def _stepwise_start(b: Vessel, params: list[_Param], logs, cols, seg, labels) ->
                 vals["reverse_factor"] = brentq(angle_err, 0.2, 1.2, xtol=1e-4)
             except ValueError:
                 pass
-    del y_n
     return np.array([vals[p.name] for p in params])
 
 

@@ -16,6 +16,15 @@ use crate::model::{to_body, Model};
 /// Air density the identification's wind force uses, kg/m^3.
 pub const AIR_DENSITY_KGPM3: f64 = 1.224;
 
+/// The weather of a trial session: one current and one wind (N, E, m/s; the wind as the air's
+/// velocity) and a constant [F_N, F_E, N] per segment.
+#[derive(Debug, Clone, Copy)]
+pub struct TrialWeather<'a> {
+    pub current_ne_mps: [f64; 2],
+    pub wind_ne_mps: [f64; 2],
+    pub forces: &'a [[f64; 3]],
+}
+
 /// Predicted [u, v, r] at every sample (NaN outside segments and before a segment's start).
 ///
 /// `segment[k]` is the segment index of sample k (negative: not part of any segment);
@@ -25,11 +34,11 @@ pub fn trial_response(
     actuators: &ActuatorModel,
     samples: &[Sample],
     segment: &[i64],
-    current_ne_mps: [f64; 2],
-    wind_ne_mps: [f64; 2],
-    forces: &[[f64; 3]],
+    weather: &TrialWeather,
     out: &mut [[f64; 3]],
 ) {
+    let (current_ne_mps, wind_ne_mps, forces) =
+        (weather.current_ne_mps, weather.wind_ne_mps, weather.forces);
     let mut active: i64 = -1;
     let mut nu = [0.0; 3];
     let mut psi = 0.0;
@@ -55,11 +64,23 @@ pub fn trial_response(
         }
         if seg != active {
             // a new segment: start from the measured state once it is complete
-            if !(s.u_mps.is_finite() && s.v_mps.is_finite() && s.heading_rad.is_finite() && act.started) {
+            if !(s.u_mps.is_finite()
+                && s.v_mps.is_finite()
+                && s.heading_rad.is_finite()
+                && act.started)
+            {
                 continue;
             }
             active = seg;
-            nu = [s.u_mps, s.v_mps, if s.r_radps.is_finite() { s.r_radps } else { 0.0 }];
+            nu = [
+                s.u_mps,
+                s.v_mps,
+                if s.r_radps.is_finite() {
+                    s.r_radps
+                } else {
+                    0.0
+                },
+            ];
             psi = s.heading_rad;
             prev_t = s.time_s;
             out[k] = nu;
@@ -80,9 +101,17 @@ pub fn trial_response(
                 (model.nu_dot(nu, &total, uc, vc), nu[2])
             };
             let (k1, p1) = deriv(&nu, psi);
-            let n2 = [nu[0] + 0.5 * h * k1[0], nu[1] + 0.5 * h * k1[1], nu[2] + 0.5 * h * k1[2]];
+            let n2 = [
+                nu[0] + 0.5 * h * k1[0],
+                nu[1] + 0.5 * h * k1[1],
+                nu[2] + 0.5 * h * k1[2],
+            ];
             let (k2, p2) = deriv(&n2, psi + 0.5 * h * p1);
-            let n3 = [nu[0] + 0.5 * h * k2[0], nu[1] + 0.5 * h * k2[1], nu[2] + 0.5 * h * k2[2]];
+            let n3 = [
+                nu[0] + 0.5 * h * k2[0],
+                nu[1] + 0.5 * h * k2[1],
+                nu[2] + 0.5 * h * k2[2],
+            ];
             let (k3, p3) = deriv(&n3, psi + 0.5 * h * p2);
             let n4 = [nu[0] + h * k3[0], nu[1] + h * k3[1], nu[2] + h * k3[2]];
             let (k4, p4) = deriv(&n4, psi + h * p3);

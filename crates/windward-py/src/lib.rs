@@ -294,26 +294,32 @@ fn trial_response<'py>(
     let cols = Columns::from_dict(columns, n)?;
     let seg = segment.as_slice()?.to_vec();
     if seg.len() != cols.time_s.len() {
-        return Err(PyValueError::new_err("segment: one entry per sample expected"));
+        return Err(PyValueError::new_err(
+            "segment: one entry per sample expected",
+        ));
     }
     let out = py.detach(|| {
         let samples: Vec<Sample> = (0..cols.time_s.len()).map(|k| cols.sample(k)).collect();
         let mut out = vec![[f64::NAN; 3]; samples.len()];
-        windward_core::identification::trial_response(
-            &model,
-            &act,
-            &samples,
-            &seg,
+        let weather = windward_core::identification::TrialWeather {
             current_ne_mps,
             wind_ne_mps,
-            &forces,
-            &mut out,
+            forces: &forces,
+        };
+        windward_core::identification::trial_response(
+            &model, &act, &samples, &seg, &weather, &mut out,
         );
         out
     });
     let d = PyDict::new(py);
     for (i, name) in ["u_mps", "v_mps", "r_radps"].iter().enumerate() {
-        d.set_item(*name, out.iter().map(|o| o[i]).collect::<Vec<f64>>().into_pyarray(py))?;
+        d.set_item(
+            *name,
+            out.iter()
+                .map(|o| o[i])
+                .collect::<Vec<f64>>()
+                .into_pyarray(py),
+        )?;
     }
     Ok(d)
 }
@@ -321,10 +327,17 @@ fn trial_response<'py>(
 /// Helm commands for thrusts and body directions (the inverse of eq. 3.15), one dict per
 /// thruster with `throttle`, `gear`, `shaft_rpm`, `angle_rad`.
 #[pyfunction]
-fn helm_commands<'py>(py: Python<'py>, vessel_json: &str, thrust_n: Vec<f64>, alpha_rad: Vec<f64>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+fn helm_commands<'py>(
+    py: Python<'py>,
+    vessel_json: &str,
+    thrust_n: Vec<f64>,
+    alpha_rad: Vec<f64>,
+) -> PyResult<Vec<Bound<'py, PyDict>>> {
     let vessel: Vessel = parse("vessel", vessel_json)?;
     if thrust_n.len() != vessel.thrusters.len() || alpha_rad.len() != vessel.thrusters.len() {
-        return Err(PyValueError::new_err("helm_commands: one thrust and one direction per thruster expected"));
+        return Err(PyValueError::new_err(
+            "helm_commands: one thrust and one direction per thruster expected",
+        ));
     }
     vessel
         .thrusters

@@ -1,0 +1,153 @@
+"""System identification: parameter recovery from simulated trials of a boat it does not know."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import windward as ww
+from windward import identify as idn
+from windward.errors import LogError
+
+BASE = ww.load_vessel("thesis-30ft")
+PROGRAM = idn.trials_program(BASE)
+WEATHER = {"current": {"speed_mps": 0.3, "to_deg": 60.0},
+           "wind": {"speed_mps": 5.0, "from_deg": 200.0, "gust_std_mps": 0.5}}
+NON_DAMPING = ["thrust_gain", "reverse_factor", "idle_ahead_n", "idle_astern_n",
+               "mass_sway_kg", "mass_yaw_kgm2"]
+
+
+def damping_forces(v: ww.Vessel) -> np.ndarray:
+    """Damping force (N, N m) at speeds the trials reach: surge 0.3 and 1 m/s ahead, 0.3 and
+    0.8 m/s astern, sway 0.2 and 0.4 m/s, yaw 0.05 and 0.2 rad/s. Linear and quadratic terms
+    apart are ill-conditioned at such low speeds; their sum at these speeds is what a model
+    needs and what the trials determine."""
+    d = v.damping
+    return np.array(
+        [d.surge_linear_ahead * u + d.surge_quadratic_ahead * u * u for u in (0.3, 1.0)]
+        + [d.surge_linear_astern * u + d.surge_quadratic_astern * u * u for u in (0.3, 0.8)]
+        + [d.sway_linear * u + d.sway_quadratic * u * u for u in (0.2, 0.4)]
+        + [d.yaw_linear * u + d.yaw_quadratic * u * u for u in (0.05, 0.2)])
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return idn.perturbed(BASE, np.random.default_rng(100))
+
+
+@pytest.fixture(scope="module")
+def calm_log(truth):
+    return idn.simulate_trials(PROGRAM, seed=0, truth=truth)
+
+
+@pytest.fixture(scope="module")
+def weather_log(truth):
+    return idn.simulate_trials(PROGRAM, seed=1, truth=truth, weather=WEATHER)
+
+
+def _errors(res, truth):
+    tab = res.parameters.set_index("name")
+    rel = {n: tab.loc[n, "value"] / idn._get(truth, n) - 1 for n in NON_DAMPING}
+    forces = damping_forces(res.vessel) / damping_forces(truth) - 1
+    return rel, forces
+
+
+def test_recovers_an_unknown_boat_within_5_percent_in_calm_water(calm_log, truth):
+    res = idn.identify(calm_log, BASE)
+    rel, forces = _errors(res, truth)
+    assert max(abs(v) for v in rel.values()) < 0.05, rel
+    assert np.abs(forces).max() < 0.05, forces
+    # and the base it started from was much further off
+    base_rel = [abs(idn._get(BASE, n) / idn._get(truth, n) - 1) for n in NON_DAMPING]
+    assert max(base_rel) > 0.10
+
+
+def test_recovers_it_within_15_percent_in_current_and_wind(weather_log, truth):
+    res = idn.identify(weather_log, BASE)
+    rel, forces = _errors(res, truth)
+    assert max(abs(v) for v in rel.values()) < 0.15, rel
+    assert np.abs(forces).max() < 0.15, forces
+    cn, ce = res.current_ne_mps
+    assert abs(math.hypot(cn, ce) - 0.3) < 0.05
+    assert abs((math.degrees(math.atan2(ce, cn)) - 60.0 + 180) % 360 - 180) < 10.0
+
+
+def test_standard_errors_cover_the_true_values(weather_log, truth):
+    res = idn.identify(weather_log, BASE)
+    for _, r in res.parameters.iterrows():
+        z = (r["value"] - idn._get(truth, r["name"])) / r["std_error"]
+        assert abs(z) < 5.0, (r["name"], z)
+    assert all(np.isfinite(list(s.nrmse.values())).all() for s in res.segments)
+
+
+def test_writes_a_vessel_file_the_estimators_and_simulator_read(calm_log, tmp_path):
+    res = idn.identify(calm_log, BASE, name="my-boat")
+    p = res.write_vessel(tmp_path / "my-boat.toml")
+    v = ww.load_vessel(p)
+    assert v.name == "my-boat"
+    assert v.thrusters[0].map.gain_n == pytest.approx(
+        res.parameters.set_index("name").loc["thrust_gain", "value"])
+    folder = res.report(tmp_path / "report")
+    assert (folder / "summary.txt").read_text().count("\n") > 20
+    assert len(list(folder.glob("segments-*.png"))) >= 3
+    log = ww.simulate("thesis-facing")
+    r = ww.estimate(log, v, methods=["kalman"])["kalman"]
+    assert r.metrics()["median_error_deg"] < 5.0
+
+
+def test_arx_fit_predicts_validation_data(calm_log, tmp_path):
+    fit = idn.fit_arx(calm_log, BASE)
+    assert fit.validation["one_step_u"] < 0.3 and fit.validation["one_step_v"] < 0.5
+    assert fit.validation["sim_u"] < 0.5
+    assert len(fit.orders) == 9
+    p = fit.write(tmp_path / "arx.toml", vessel="thesis-30ft")
+    log = ww.simulate("thesis-away")
+    r = ww.estimate(log, BASE, methods=["arx"], arx=p)["arx"]
+    assert r.metrics()["median_error_deg"] < 10.0
+
+
+def test_a_missing_manoeuvre_is_named(calm_log):
+    """Without the sideways runs (and the routine that also moves her sideways) nothing
+    determines the sway parameters: the error names one and the manoeuvre to add."""
+    f = calm_log.frame
+    names = calm_log.metadata["segments"]
+    drop = [i for i, n in enumerate(names) if n.startswith(("sideways", "routine"))]
+    log = ww.Log(f[~f["segment"].isin(drop)].reset_index(drop=True), dict(calm_log.metadata))
+    with pytest.raises(idn.IdentificationError) as e:
+        idn.identify(log, BASE)
+    msg = str(e.value)
+    assert "sway" in msg.split(":")[0] and "sideways" in msg, msg
+
+
+def test_nan_rows_are_tolerated_and_bad_logs_are_named(calm_log, truth):
+    f = calm_log.frame.copy()
+    rng = np.random.default_rng(0)
+    f.loc[rng.random(len(f)) < 0.05, ["u_mps", "v_mps"]] = np.nan
+    res = idn.identify(ww.Log(f, dict(calm_log.metadata)), BASE)
+    rel, _ = _errors(res, truth)
+    assert max(abs(v) for v in rel.values()) < 0.05
+    with pytest.raises(LogError, match="u_mps"):
+        idn.identify(ww.Log(f.drop(columns=["u_mps"]), {}), BASE)
+    with pytest.raises(idn.IdentificationError, match="segment"):
+        idn.identify(ww.Log(f.drop(columns=["segment"]), {}), BASE)
+
+
+def test_stepwise_thesis_procedure_finds_the_thrust_map(calm_log, truth):
+    res = idn.identify(calm_log, BASE, method="stepwise")
+    tab = res.parameters.set_index("name")
+    for n in ("reverse_factor", "idle_ahead_n", "idle_astern_n"):
+        assert abs(tab.loc[n, "value"] / idn._get(truth, n) - 1) < 0.15, n
+
+
+def test_trials_program_checklist_and_scenario():
+    text = PROGRAM.checklist()
+    for m in PROGRAM.manoeuvres:
+        assert m.name in text
+    scn = PROGRAM.scenario(seed=3)
+    assert scn.open_loop is not None and len(scn.open_loop) == len(PROGRAM.manoeuvres)
+    assert 5 * 60 < PROGRAM.duration_s < 15 * 60
+    # fixed propellers and shaft speed: the Otter's program has no idle steps
+    otter = idn.trials_program("otter")
+    assert not [m for m in otter.manoeuvres if m.special and m.special.startswith("idle")]
