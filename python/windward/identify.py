@@ -481,8 +481,9 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     x0 = np.maximum(x0, lower + 1e-9)
     if method == "stepwise":
         x0[:n_p] = _stepwise_start(b, params, logs, cols, seg, labels) / scale
-        return _result(b, "stepwise", params, x0, None, scale, unpack, simulate, meas, seg,
-                       labels, cols, name)
+        x = _stepwise_refine(x0, params, labels, seg, meas, simulate)
+        return _result(b, "stepwise", params, x, _Fit(x, residuals), scale, unpack, simulate,
+                       meas, seg, labels, cols, name, check=False)
     if method != "joint":
         raise IdentificationError(f"method: got {method!r}; expected joint or stepwise")
     _check_excitation(params, x0, residuals)
@@ -511,7 +512,8 @@ def _check_excitation(params: list[_Param], x0: np.ndarray, residuals) -> None:
 
 
 def _result(b: Vessel, method: str, params: list[_Param], x: np.ndarray, fit, scale,
-            unpack, simulate, meas, seg, labels, cols, name) -> IdentificationResult:
+            unpack, simulate, meas, seg, labels, cols, name,
+            check: bool = True) -> IdentificationResult:
     vals, cur, wind, force = unpack(x)
     n_p = len(params)
     se = np.full(n_p, np.nan)
@@ -538,6 +540,8 @@ def _result(b: Vessel, method: str, params: list[_Param], x: np.ndarray, fit, sc
             pass
         for i, p in enumerate(params):
             v = vals[p.name]
+            if not check:
+                break
             if not np.isfinite(se[i]) or (abs(v) > 0 and se[i] > 0.5 * abs(v) and
                                           se[i] > 0.05 * scale[i]):
                 raise IdentificationError(
@@ -567,10 +571,75 @@ def _result(b: Vessel, method: str, params: list[_Param], x: np.ndarray, fit, sc
                                 segment=seg, time_s=cols["time_s"])
 
 
+class _Fit:
+    """What _result needs of a fit (x, residuals, Jacobian, cost), for a solution found
+    otherwise: the Jacobian by forward differences."""
+
+    def __init__(self, x: np.ndarray, residuals) -> None:
+        self.x = x
+        self.fun = residuals(x)
+        self.cost = 0.5 * float(self.fun @ self.fun)
+        cols = []
+        for i in range(len(x)):
+            h = 1e-6 * max(abs(x[i]), 1.0)
+            xp = x.copy()
+            xp[i] += h
+            cols.append((residuals(xp) - self.fun) / h)
+        self.jac = np.column_stack(cols)
+
+
+def _stepwise_refine(x: np.ndarray, params: list[_Param], labels: list[str], seg: np.ndarray,
+                     meas: np.ndarray, simulate) -> np.ndarray:
+    """Thesis §4.1.2, one parameter group at a time, each a one-dimensional least squares:
+    the sway and yaw inertia from the sideways and turn runs with detrended velocities
+    (eq. 4.4-4.9: J(m) = sum (dnu - dnu_hat)^2, dnu = nu - mean nu per segment), then the
+    damping ahead, astern, in sway and in yaw, each pair (linear, quadratic) scaled together on
+    the runs and coasts of its axis (the thesis tunes these by comparing runs, §4.1.2)."""
+    from scipy.optimize import minimize_scalar
+
+    names = [p.name for p in params]
+
+    def group(segment_prefixes: tuple[str, ...], signal: int, which: list[str],
+              detrend: bool) -> None:
+        rows = np.isin(seg, [i for i, lab in enumerate(labels) if lab.startswith(
+            segment_prefixes)])
+        if not rows.any():
+            return
+        idx = [names.index(w) for w in which if w in names]
+
+        def cost(c: float) -> float:
+            xx = x.copy()
+            xx[idx] = x[idx] * c
+            sim = simulate(xx)[:, signal]
+            m = meas[:, signal]
+            s = 0.0
+            for k in np.unique(seg[rows]):
+                sel = (seg == k) & np.isfinite(m) & np.isfinite(sim)
+                dm, ds = m[sel], sim[sel]
+                if detrend:
+                    dm, ds = dm - dm.mean(), ds - ds.mean()
+                s += float(np.sum((dm - ds) ** 2))
+            return s
+
+        c = minimize_scalar(cost, bounds=(0.3, 3.0), method="bounded",
+                            options={"xatol": 1e-4}).x
+        x[idx] = x[idx] * c
+
+    for _ in range(2):
+        group(("sideways",), 1, ["mass_sway_kg"], detrend=True)
+        group(("turn",), 2, ["mass_yaw_kgm2"], detrend=True)
+        group(("accelerate-ahead", "ahead", "coast-1"), 0,
+              ["surge_linear_ahead", "surge_quadratic_ahead"], detrend=False)
+        group(("astern",), 0, ["surge_linear_astern", "surge_quadratic_astern"], detrend=False)
+        group(("sideways", "coast-4", "coast-5"), 1, ["sway_linear", "sway_quadratic"],
+              detrend=False)
+        group(("turn", "coast-6"), 2, ["yaw_linear", "yaw_quadratic"], detrend=False)
+    return x
+
+
 def _stepwise_start(b: Vessel, params: list[_Param], logs, cols, seg, labels) -> np.ndarray:
-    """Thesis §4.1: gain and idle thrust from steady runs with the base damping d0 (eq. 4.2),
-    the reverse factor from the sideways run (eq. 4.3), the masses left at the base (the
-    thesis fits them by eq. 4.6-4.9 on detrended data; here the joint fit does better)."""
+    """Thesis §4.1.1: gain and idle thrust from steady runs with the base damping d0
+    (eq. 4.2), the reverse factor from the sideways run (eq. 4.3)."""
     from scipy.optimize import brentq
 
     vals = {p.name: _get(b, p.name) for p in params}
