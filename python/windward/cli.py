@@ -231,6 +231,46 @@ def identify(
 
 
 @app.command()
+def bench(
+    output: Annotated[Path, typer.Option("-o", "--output", help="report folder")] = Path(
+        "windward-bench"),
+    quick: Annotated[bool, typer.Option("--quick", help="a representative subset")] = False,
+    workers: Annotated[int | None, typer.Option(help="threads (default: all cores)")] = None,
+    seed: Annotated[int, typer.Option(help="seed of the whole matrix")] = 0,
+    seeds: Annotated[int | None, typer.Option(help="seeds per cell (default 2, quick 1)")] = None,
+) -> None:
+    """Run the benchmark matrix and write its report (report.md, cells.csv, pictures)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from windward.bench import run_bench, summary_table
+
+    try:
+        with Progress(TextColumn("{task.description}"), BarColumn(),
+                      TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                      console=err) as bar:
+            tasks: dict[str, int] = {}
+
+            def progress(what: str, i: int, n: int) -> None:
+                if what not in tasks:
+                    tasks[what] = bar.add_task(what, total=n)
+                bar.update(tasks[what], completed=i, total=n)
+
+            table = run_bench(output, quick=quick, workers=workers, seed=seed, seeds=seeds,
+                              progress=progress)
+    except WindwardError as e:
+        _fail(e)
+    s = summary_table(table)
+    t = Table(title="benchmark summary (exact model; medians over cells)")
+    t.add_column("method", no_wrap=True)
+    for c in s.columns:
+        t.add_column(str(c).replace(" [deg]", "").replace(" [s]", " s"), justify="right")
+    for idx, row in s.iterrows():
+        t.add_row(str(idx), *[_fmt(v) for v in row.values])
+    out.print(t)
+    out.print(f"report: {output / 'report.md'}")
+
+
+@app.command()
 def vessels(
     name: Annotated[str | None, typer.Argument(help="show this preset (or .toml) in full")] = None,
 ) -> None:

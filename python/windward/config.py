@@ -290,6 +290,13 @@ class CurrentConfig(_Strict):
     direction_time_constant_s: PositiveFloat = 300.0
 
 
+class WeatherChange(_Strict):
+    """From ``time_s`` on, every weather source's direction turns by ``turn_deg`` (clockwise)."""
+
+    time_s: PositiveFloat
+    turn_deg: float
+
+
 class ControllerConfig(_Strict):
     """Nonlinear PID station keeper; bandwidths default from the vessel's length."""
 
@@ -435,6 +442,7 @@ class Scenario(_Strict):
     wind: WindConfig = WindConfig()
     waves: WavesConfig = WavesConfig()
     current: CurrentConfig = CurrentConfig()
+    weather_change: WeatherChange | None = None
     controller: ControllerConfig | None = None
     setpoints: list[SetpointConfig] = Field(default_factory=list)
     open_loop: list[SegmentConfig] | None = None
@@ -522,6 +530,9 @@ class Scenario(_Strict):
                             "speed_time_constant_s": c.speed_time_constant_s,
                             "direction_std_rad": math.radians(c.direction_std_deg),
                             "direction_time_constant_s": c.direction_time_constant_s},
+                "change_time_s": self.weather_change.time_s if self.weather_change else 0.0,
+                "change_rad": math.radians(self.weather_change.turn_deg)
+                if self.weather_change else 0.0,
             },
             "control": control,
             "sensors": self.sensors.to_core(),

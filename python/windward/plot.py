@@ -145,3 +145,75 @@ def plot_identification(result, folder: str | Path, per_figure: int = 8) -> list
         plt.close(fig)
         paths.append(p)
     return paths
+
+
+def bench_figures(table, out: Path) -> dict[str, Path]:
+    """The benchmark's pictures; returns {title: path}."""
+    import pandas as pd
+
+    from windward.estimate import estimate
+    from windward.sim import simulate
+
+    out = Path(out)
+    figs: dict[str, Path] = {}
+    steady = table[(~table["change"]) & (table["model"] == "exact")]
+    methods = [m for m in steady["method"].unique() if m != "baseline-gain-free"]
+
+    # error against relative heading (polar)
+    fig = plt.figure(figsize=(6.5, 6.5))
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    for m in methods:
+        g = steady[steady["method"] == m].groupby("relative_deg")["median_error_deg"].median()
+        th = np.radians(np.r_[g.index.to_numpy(), g.index[0]])
+        ax.plot(th, np.r_[g.to_numpy(), g.iloc[0]], "-o", ms=3, label=m)
+    ax.set_title("median error [deg] against the weather's bearing from the bow", fontsize=10)
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(-0.1, -0.15), ncol=3)
+    figs["Error against relative heading"] = _save(fig, out / "polar.png")
+
+    # error against weather strength
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    for m in methods:
+        g = steady[steady["method"] == m]
+        ax.loglog(g["force_n"], g["median_error_deg"].clip(lower=0.05), ".", ms=4, label=m)
+    ax.set_xlabel("weather force (60 s mean) [N]")
+    ax.set_ylabel("median error [deg]")
+    ax.axhline(45.0, color="k", lw=0.8, ls="--")
+    ax.text(ax.get_xlim()[0], 47, " thesis: 45 deg", fontsize=7)
+    ax.legend(fontsize=7)
+    figs["Error against weather strength"] = _save(fig, out / "strength.png")
+
+    # convergence: share of cells settled within 22.5 and 10 deg by time t
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True, sharey=True)
+    t = np.linspace(0, 300, 301)
+    for ax, key, bound in zip(axes, ("time_to_22_5_s", "time_to_10_s"), (22.5, 10.0),
+                              strict=True):
+        for m in methods:
+            v = steady[steady["method"] == m][key].to_numpy()
+            ax.plot(t, [(v <= x).mean() for x in t], label=m)
+        ax.set_xlabel("time since the start [s]")
+        ax.set_title(f"share of runs settled within {bound} deg", fontsize=10)
+    axes[0].set_ylabel("share of runs")
+    axes[1].legend(fontsize=7)
+    figs["Convergence"] = _save(fig, out / "convergence.png")
+
+    # the thesis' three experiments (Figs 5.4-5.10) and its generality test (Fig 5.11)
+    for name, vessel, title in (("thesis-away", "thesis-30ft", "Facing away (thesis Figs 5.4-5.6)"),
+                                ("thesis-facing", "thesis-30ft", "Facing (thesis Figs 5.8-5.10)"),
+                                ("thesis-quarter-turn", "thesis-30ft", "Quarter turn"),
+                                ("cruiser-hold", "thesis-30ft",
+                                 "30 ft model on the 50 ft boat (thesis Fig 5.11)")):
+        log = simulate(name)
+        res = estimate(log.without_truth(), vessel, methods="all")
+        for r in res.values():
+            r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+        figs[title] = plot_estimates(res, out / f"{name}-{vessel}.png", title=title)
+    del pd
+    return figs
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

@@ -541,7 +541,7 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             put(w.current_speed_mps);
             put(compass_deg(w.current_to_rad));
             put(w.wave_force_n);
-            put(compass_deg(scn.weather.waves.from_rad));
+            put(compass_deg(w.wave_from_rad));
             put(f64::NAN); // true_weather_from_deg, after the run
             put(f64::NAN); // true_weather_force_n, after the run
             for (col, v) in columns.iter_mut().zip(row.iter()) {

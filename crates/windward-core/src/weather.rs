@@ -61,6 +61,12 @@ pub struct Weather {
     pub wind: Wind,
     pub waves: Waves,
     pub current: Current,
+    /// From this time on every source's direction is turned by `change_rad` (clockwise):
+    /// a sudden change of the weather's direction; 0 = never.
+    #[serde(default)]
+    pub change_time_s: f64,
+    #[serde(default)]
+    pub change_rad: f64,
 }
 
 /// A first-order Gauss-Markov process stepped exactly.
@@ -112,7 +118,8 @@ pub struct WeatherState {
     // sin_cos of the last direction of each source, recomputed only when it changes
     wind_dir_cache: (f64, f64, f64),
     cur_dir_cache: (f64, f64, f64),
-    wave_dir_sc: (f64, f64),
+    wave_dir_cache: (f64, f64, f64),
+    elapsed_s: f64,
 }
 
 /// (sin, cos) of `angle`, reusing the cache when the angle has not changed.
@@ -133,6 +140,7 @@ pub struct WeatherSample {
     pub current_speed_mps: f64,
     pub current_to_rad: f64,
     pub wave_force_n: f64,
+    pub wave_from_rad: f64,
     pub input: WeatherInput,
 }
 
@@ -169,7 +177,8 @@ impl WeatherState {
             wave_slow: 0.0,
             wind_dir_cache: (f64::NAN, 0.0, 1.0),
             cur_dir_cache: (f64::NAN, 0.0, 1.0),
-            wave_dir_sc: v.from_rad.sin_cos(),
+            wave_dir_cache: (f64::NAN, 0.0, 1.0),
+            elapsed_s: 0.0,
         }
     }
 
@@ -178,10 +187,16 @@ impl WeatherState {
     pub fn step<R: Rng>(&mut self, rng: &mut R) -> WeatherSample {
         let cfg = &self.cfg;
         let dt = self.dt_s;
+        let turn = if cfg.change_time_s > 0.0 && self.elapsed_s >= cfg.change_time_s - 1e-9 {
+            cfg.change_rad
+        } else {
+            0.0
+        };
+        self.elapsed_s += dt;
         let wind_speed = (cfg.wind.speed_mps + self.gust.step(rng)).max(0.0);
-        let wind_from = cfg.wind.from_rad + self.wind_dir.step(rng);
+        let wind_from = cfg.wind.from_rad + turn + self.wind_dir.step(rng);
         let cur_speed = (cfg.current.speed_mps + self.cur_speed.step(rng)).max(0.0);
-        let cur_to = cfg.current.to_rad + self.cur_dir.step(rng);
+        let cur_to = cfg.current.to_rad + turn + self.cur_dir.step(rng);
         let v = &cfg.waves;
         let mut wave_f = v.mean_force_n;
         if self.wave_gain != 0.0 {
@@ -211,13 +226,15 @@ impl WeatherState {
         }
         let (sw, cw) = sin_cos_cached(&mut self.wind_dir_cache, wind_from);
         let (sc, cc) = sin_cos_cached(&mut self.cur_dir_cache, cur_to);
-        let (sv, cv) = self.wave_dir_sc;
+        let wave_from = v.from_rad + turn;
+        let (sv, cv) = sin_cos_cached(&mut self.wave_dir_cache, wave_from);
         WeatherSample {
             wind_speed_mps: wind_speed,
             wind_from_rad: wind_from,
             current_speed_mps: cur_speed,
             current_to_rad: cur_to,
             wave_force_n: wave_f,
+            wave_from_rad: wave_from,
             input: {
                 let mut input = WeatherInput {
                     // the air moves away from where the wind comes from

@@ -285,6 +285,7 @@ fn weathered() -> Weather {
             direction_std_rad: 0.05,
             direction_time_constant_s: 300.0,
         },
+        ..Weather::default()
     }
 }
 

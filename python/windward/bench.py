@@ -1,0 +1,328 @@
+"""The benchmark: a Monte Carlo matrix of station-keeping runs with truth, every method scored.
+
+``windward bench [--quick] [--workers N] [--seed S] -o DIR`` (or :func:`run_bench`) simulates
+the matrix with ``simulate_many`` (all cores), runs the batch estimators on every log with the
+model under test (threads; the core releases the GIL), scores them against
+``true_weather_from_deg`` and writes ``report.md``, ``cells.csv`` and pictures. Deterministic
+for a seed. The matrix:
+
+* vessels thesis-30ft, cruiser-50ft, otter (bow or stern to the weather only: it has no sway
+  force) and supply, each in its nominal weather (docs/vessels.md);
+* weather: current only; wind and current from one direction; wind 90° from the current; gusty
+  wind with waves; light weather near the limit where the direction stops being observable;
+* 12 headings relative to the weather (every 30°), and a 90° turn of the weather in mid-run;
+* the estimators' model: exact; identified from simulated trials (starting from a perturbed
+  base); perturbed (±30 % masses and damping, ±20 % thrust gain per drive, ahead and astern
+  independently); and the thesis' generality test, the 30 ft model on the 50 ft boat (§5.4).
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from windward.config import Vessel, load_scenario, load_vessel
+from windward.estimate import EstimateResult, circular_error_deg, estimate
+from windward.log import Log
+
+NOMINAL = {  # current m/s, wind m/s, wave drift N: each preset's nominal weather
+    "thesis-30ft": (0.25, 3.0, 60.0),
+    "cruiser-50ft": (0.22, 3.0, 150.0),
+    "otter": (0.3, 2.0, 5.0),
+    "supply": (0.5, 10.0, 6.0e4),
+}
+WEATHER_KINDS = ("current", "aligned", "crossed", "gusty-waves", "light")
+MODEL_KINDS = ("exact", "identified", "perturbed", "generality")
+THESIS = {"thesis (best, §7)": 45.0, "thesis trivial baseline (§5.1)": 40.0}
+
+
+@dataclass(frozen=True)
+class Cell:
+    vessel: str
+    weather: str
+    relative_deg: float
+    seed: int
+    change: bool = False
+
+    @property
+    def duration_s(self) -> float:
+        return 480.0 if self.change else 300.0
+
+
+def matrix(quick: bool, seeds: int | None = None) -> list[Cell]:
+    """The cells of the full matrix, or of the quick representative subset."""
+    if quick:
+        vessels, kinds, rel, n = ["thesis-30ft", "supply"], ["aligned", "crossed"], \
+            [0.0, 90.0, 180.0, 270.0], seeds or 1
+    else:
+        vessels, kinds, rel, n = list(NOMINAL), list(WEATHER_KINDS), \
+            [30.0 * i for i in range(12)], seeds or 2
+    cells = []
+    for v in vessels:
+        for s in range(n):
+            for k in kinds:
+                for r in (rel if v != "otter" else [0.0, 180.0]):
+                    cells.append(Cell(v, k, r, s))
+            cells.append(Cell(v, "aligned", 0.0, s, change=True))
+    return cells
+
+
+def scenario_of(cell: Cell, base_seed: int) -> dict[str, Any]:
+    """The scenario (a dict in the scenario schema) of a cell."""
+    rng = np.random.default_rng([base_seed, cell.seed, zlib.crc32(cell.vessel.encode())])
+    weather_from = float(rng.uniform(0.0, 360.0))
+    heading = (weather_from - cell.relative_deg) % 360.0
+    cur, wind, wave = NOMINAL[cell.vessel]
+    k = cell.weather
+    if k == "light":
+        cur, wind, wave = 0.15 * cur, 0.15 * wind, 0.0
+    d: dict[str, Any] = {
+        "name": f"{cell.vessel}-{k}-{cell.relative_deg:.0f}-{cell.seed}"
+                + ("-change" if cell.change else ""),
+        "vessel": cell.vessel, "duration_s": cell.duration_s,
+        "seed": int(rng.integers(0, 2**31)),
+        "initial": {"heading_deg": heading}, "controller": {},
+        "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": heading}],
+        "current": {"speed_mps": cur if k != "gusty-waves" else 0.0,
+                    "to_deg": (weather_from + 180.0) % 360.0, "speed_std_mps": 0.05 * cur,
+                    "direction_std_deg": 3.0},
+        "wind": {"speed_mps": 0.0 if k == "current" else wind,
+                 "from_deg": (weather_from + (90.0 if k == "crossed" else 0.0)) % 360.0,
+                 "gust_std_mps": (0.3 if k == "gusty-waves" else 0.15) * wind,
+                 "direction_std_deg": 5.0},
+        "waves": {"mean_force_n": wave if k in ("gusty-waves", "aligned") else 0.0,
+                  "from_deg": weather_from, "oscillation_std_n": 0.4 * wave,
+                  "slow_std_n_per_sqrt_s": 0.01 * wave, "slow_bound_n": 0.5 * wave},
+    }
+    if cell.change:
+        d["weather_change"] = {"time_s": 0.5 * cell.duration_s, "turn_deg": 90.0}
+    return d
+
+
+def perturbed_model(vessel: Vessel, rng: np.random.Generator) -> Vessel:
+    """±30 % masses and damping, ±20 % thrust gain per drive ahead and astern independently."""
+    d = vessel.model_dump(mode="python")
+    m = d["mass"]
+    f = lambda s=0.3: float(rng.uniform(1 - s, 1 + s))  # noqa: E731
+    if m.get("matrix") is not None:
+        mat = np.array(m["matrix"], dtype=float)
+        scale = np.array([f(), f(), f()])
+        m["matrix"] = (np.sqrt(np.outer(scale, scale)) * mat).tolist()
+    else:
+        for k in ("mass_kg", "inertia_z_kgm2", "added_mass_surge_kg", "added_mass_sway_kg",
+                  "added_mass_yaw_kgm2"):
+            m[k] = m[k] * f()
+    for k in list(d["damping"]):
+        d["damping"][k] = d["damping"][k] * f()
+    for t in d["thrusters"]:
+        mp = t["map"]
+        if mp["kind"] == "linear":
+            mp["gain_n"] *= f(0.2)
+            mp["reverse_factor"] = min(mp["reverse_factor"] * f(0.2), 1.5)
+        else:
+            mp["k_ahead_n_per_rpm2"] *= f(0.2)
+            mp["k_astern_n_per_rpm2"] *= f(0.2)
+    d["name"] = f"{vessel.name}-perturbed"
+    return load_vessel(d)
+
+
+def identified_models(vessels: list[str], base_seed: int) -> dict[str, tuple[Any, str]]:
+    """Each vessel identified from simulated trials in light weather, starting from a
+    perturbed base; (vessel or None, note) per name."""
+    from windward import identify as idn
+
+    out: dict[str, tuple[Any, str]] = {}
+    for name in vessels:
+        truth = load_vessel(name)
+        rng = np.random.default_rng([base_seed, 7, len(name)])
+        try:
+            prog = idn.trials_program(truth)
+            log = idn.simulate_trials(prog, seed=base_seed, weather={
+                "current": {"speed_mps": 0.3 * NOMINAL[name][0], "to_deg": 45.0},
+                "wind": {"speed_mps": 0.3 * NOMINAL[name][1], "from_deg": 200.0}})
+            res = idn.identify(log, idn.perturbed(truth, rng))
+            arx = idn.fit_arx(log, res.vessel).to_core()
+            out[name] = (res.vessel, "identified", arx)
+        except Exception as e:  # noqa: BLE001 - reported in the report, not hidden
+            out[name] = (None, f"identification failed: {e}", None)
+    return out
+
+
+def cell_metrics(r: EstimateResult, change_time_s: float | None) -> dict[str, float]:
+    """The result's metrics plus, for a weather change, the time after it until the error
+    stays within 22.5 deg (and 10 deg)."""
+    m = r.metrics()
+    if change_time_s is not None:
+        t = r.time_s - r.time_s[0]
+        after = t >= change_time_s
+        err = np.abs(circular_error_deg(r.weather_from_deg, r.truth_from_deg))
+        err = np.where(np.isfinite(err), err, np.inf)
+        for bound, key in ((22.5, "reconverge_22_5_s"), (10.0, "reconverge_10_s")):
+            bad = np.flatnonzero(after & (err > bound))
+            if len(bad) == 0:
+                m[key] = 0.0
+            elif bad[-1] == len(err) - 1:
+                m[key] = math.inf
+            else:
+                m[key] = float(t[bad[-1] + 1] - change_time_s)
+    return m
+
+
+def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None = None,
+              seed: int = 0, seeds: int | None = None,
+              progress: Callable[[str, int, int], None] | None = None) -> pd.DataFrame:
+    """Runs the matrix and writes the report; returns the table of cell metrics."""
+    from windward.sim import simulate_many
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cells = matrix(quick, seeds)
+    say = progress or (lambda what, i, n: None)
+    vessels = sorted({c.vessel for c in cells})
+    say("identifying vessels from simulated trials", 0, 1)
+    ident = identified_models(["thesis-30ft"] if quick else vessels, seed)
+    say("identifying vessels from simulated trials", 1, 1)
+    scns = [load_scenario(scenario_of(c, seed)) for c in cells]
+    logs: list[Log] = []
+    batch = 16
+    for i in range(0, len(scns), batch):
+        logs += simulate_many(scns[i:i + batch], workers=workers)
+        say("simulating", min(i + batch, len(scns)), len(scns))
+    exact = {v: load_vessel(v) for v in vessels}
+    rng = np.random.default_rng([seed, 99])
+    perturbed = {v: perturbed_model(exact[v], rng) for v in vessels}
+    from windward.estimate import arx_presets
+
+    def models_for(cell: Cell) -> list[tuple[str, Vessel, Any]]:
+        v = cell.vessel
+        arx_id = ident.get(v, (None, "", None))[2]
+        ms = [("exact", exact[v], None if v in arx_presets() else arx_id),
+              ("perturbed", perturbed[v], arx_id)]
+        if ident.get(v, (None,))[0] is not None:
+            ms.append(("identified", ident[v][0], arx_id))
+        if v == "cruiser-50ft":
+            ms.append(("generality", exact["thesis-30ft"], None))
+        return ms
+
+    def score(i: int) -> list[dict[str, Any]]:
+        cell, log = cells[i], logs[i]
+        rows = []
+        boat = log.without_truth()
+        truth = log["true_weather_from_deg"].to_numpy()
+        force = float(log["true_weather_force_n"].mean())
+        for kind, model, arx in models_for(cell):
+            methods = "all" if (arx is not None or model.name in arx_presets()) else [
+                "baseline", "baseline-gain-free", "passive-observer", "disturbance-velocity",
+                "kalman"]
+            res = estimate(boat, model, methods=methods, arx=arx)
+            for name, r in res.items():
+                r.truth_from_deg = truth
+                m = cell_metrics(r, 0.5 * cell.duration_s if cell.change else None)
+                rows.append({"vessel": cell.vessel, "weather": cell.weather,
+                             "relative_deg": cell.relative_deg, "seed": cell.seed,
+                             "change": cell.change, "model": kind, "method": name,
+                             "force_n": force, **m})
+        return rows
+
+    rows: list[dict[str, Any]] = []
+    with ThreadPoolExecutor(max_workers=workers or None) as pool:
+        for k, part in enumerate(pool.map(score, range(len(cells)))):
+            rows += part
+            say("estimating", k + 1, len(cells))
+    table = pd.DataFrame(rows)
+    table.to_csv(out / "cells.csv", index=False)
+    say("writing the report", 0, 1)
+    write_report(table, out, ident, quick=quick, seed=seed, n_cells=len(cells))
+    say("writing the report", 1, 1)
+    return table
+
+
+def _agg(df: pd.DataFrame) -> pd.DataFrame:
+    g = df.groupby("method", sort=False)
+    return pd.DataFrame({
+        "median error [deg]": g["median_error_deg"].median(),
+        "p95 error [deg]": g["p95_error_deg"].median(),
+        "to 22.5 deg [s]": g["time_to_22_5_s"].median(),
+        "to 10 deg [s]": g["time_to_10_s"].median(),
+        "±1σ coverage": g["coverage_1sigma"].mean(),
+        "unobservable": g["unobservable_share"].mean(),
+    })
+
+
+def summary_table(table: pd.DataFrame) -> pd.DataFrame:
+    """One screen: each method on the exact model (steady cells), re-convergence after the
+    weather's 90° turn, and the median error with the perturbed and identified models."""
+    steady = table[~table["change"]]
+    s = _agg(steady[steady["model"] == "exact"])
+    ch = table[table["change"] & (table["model"] == "exact")]
+    if len(ch) and "reconverge_22_5_s" in ch:
+        s["re-converge 22.5 deg [s]"] = ch.groupby("method")["reconverge_22_5_s"].median()
+    for kind in ("perturbed", "identified", "generality"):
+        sub = steady[steady["model"] == kind]
+        if len(sub):
+            s[f"median, {kind} [deg]"] = sub.groupby("method")["median_error_deg"].median()
+    return s
+
+
+def _md(df: pd.DataFrame, index_name: str = "method") -> str:
+    d = df.copy()
+    cols = [index_name] + [str(c) for c in d.columns]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for idx, row in d.iterrows():
+        vals = []
+        for v in row.values:
+            if isinstance(v, float):
+                vals.append("never" if math.isinf(v) else ("–" if math.isnan(v) else
+                                                          (f"{v:.2f}" if abs(v) < 1 else
+                                                           f"{v:.1f}")))
+            else:
+                vals.append(str(v))
+        lines.append("| " + " | ".join([str(idx)] + vals) + " |")
+    return "\n".join(lines)
+
+
+def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, seed: int,
+                 n_cells: int) -> Path:
+    from windward.plot import bench_figures
+
+    figs = bench_figures(table, out)
+    s = summary_table(table)
+    thesis = pd.DataFrame({"median error [deg]": list(THESIS.values())},
+                          index=list(THESIS.keys()))
+    steady = table[~table["change"]]
+    lines = [
+        "# windward benchmark", "",
+        f"`windward bench{' --quick' if quick else ''} --seed {seed}`: {n_cells} simulated runs "
+        f"({'quick subset' if quick else 'full matrix'}), every method scored against the "
+        "simulator's `true_weather_from_deg`. Errors are circular, after each method's own "
+        "convergence; times are until the error stays within the bound; medians over cells.", "",
+        "## Summary", "", _md(s), "", "The thesis, for comparison:", "", _md(thesis, "source"),
+        "",
+        "## By model of the boat", "",
+        _md(steady.groupby(["model", "method"])["median_error_deg"].median().unstack(0)
+            .rename_axis(None)), "",
+        "## By vessel (exact model)", "",
+        _md(steady[steady["model"] == "exact"].groupby(["vessel", "method"])
+            ["median_error_deg"].median().unstack(0).rename_axis(None)), "",
+        "## By weather (exact model)", "",
+        _md(steady[steady["model"] == "exact"].groupby(["weather", "method"])
+            ["median_error_deg"].median().unstack(0).rename_axis(None)), "",
+        "## Identification", "",
+    ]
+    for v, (model, note, _) in ident.items():
+        lines.append(f"- {v}: {note}" + ("" if model is None else f" ({model.name})"))
+    lines += ["", "## Pictures", ""]
+    for title, p in figs.items():
+        lines += [f"### {title}", "", f"![{title}]({p.name})", ""]
+    lines += ["## Data", "", "Every cell and method: `cells.csv`."]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
