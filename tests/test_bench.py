@@ -1,0 +1,99 @@
+"""Benchmark metrics against hand-computed cases, and a small run whose report is complete."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from windward.bench import Cell, cell_metrics, matrix, run_bench, scenario_of
+from windward.estimate import EstimateResult, circular_error_deg
+
+
+def _result(est, truth, sigma, status=None, dt=1.0):
+    n = len(est)
+    return EstimateResult(
+        method="m", time_s=np.arange(n) * dt, weather_from_deg=np.asarray(est, float),
+        relative_deg=np.zeros(n), force_n=np.ones(n), sigma_deg=np.asarray(sigma, float),
+        status=np.asarray(status if status is not None else ["ok"] * n),
+        skipped=np.zeros(n, bool), truth_from_deg=np.asarray(truth, float))
+
+
+def test_circular_error_across_north():
+    assert circular_error_deg(359.0, 1.0) == pytest.approx(-2.0)
+    assert circular_error_deg(1.0, 359.0) == pytest.approx(2.0)
+    assert circular_error_deg(180.0, 0.0) == pytest.approx(-180.0)
+    assert circular_error_deg(90.0, 270.0 + 720.0) == pytest.approx(-180.0)
+
+
+def test_median_p95_coverage_and_convergence_times_by_hand():
+    # truth 0 deg; estimate errors: 40, 30, 20, 15, 5, then 2 x 6 (across north: 358 = -2)
+    est = [40, 30, 20, 15, 5, 2, 358, 2, 358, 2, 358]
+    sigma = [50, 50, 50, 10, 10, 3, 3, 1, 1, 1, 1]
+    status = ["converging"] * 3 + ["ok"] * 8
+    m = _result(est, np.zeros(len(est)), sigma, status).metrics()
+    # after convergence (index 3 on): |err| = 15, 5, 2, 2, 2, 2, 2, 2
+    assert m["median_error_deg"] == pytest.approx(2.0)
+    assert m["p95_error_deg"] == pytest.approx(np.percentile([15, 5, 2, 2, 2, 2, 2, 2], 95))
+    # within sigma: 15<=10 no, 5<=10 yes, 2<=3 yes x2, 2<=1 no x4 -> 3 of 8
+    assert m["coverage_1sigma"] == pytest.approx(3 / 8)
+    # error > 22.5 last at index 1 -> settled from t = 2 s; > 10 last at index 3 -> t = 4 s
+    assert m["time_to_22_5_s"] == pytest.approx(2.0)
+    assert m["time_to_10_s"] == pytest.approx(4.0)
+    assert m["converged_at_s"] == pytest.approx(3.0)
+
+
+def test_never_settling_is_infinite_and_reconvergence_counts_from_the_change():
+    est = [0, 0, 0, 0, 90, 90, 60, 20, 5, 0]
+    truth = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    m = cell_metrics(_result(est, truth, np.ones(10)), change_time_s=4.0)
+    assert m["reconverge_22_5_s"] == pytest.approx(3.0)  # last > 22.5 at t = 6 -> 7 - 4
+    assert m["reconverge_10_s"] == pytest.approx(4.0)
+    never = _result([0, 0, 50], [0, 0, 0], [1, 1, 1]).metrics()
+    assert math.isinf(never["time_to_22_5_s"])
+
+
+def test_matrix_has_the_issue_dimensions():
+    cells = matrix(quick=False)
+    assert {c.vessel for c in cells} == {"thesis-30ft", "cruiser-50ft", "otter", "supply"}
+    assert {c.weather for c in cells} == {"current", "aligned", "crossed", "gusty-waves",
+                                          "light"}
+    assert len({c.relative_deg for c in cells if c.vessel == "supply"}) == 12
+    assert any(c.change for c in cells)
+    assert len({c.seed for c in cells}) >= 2
+    # deterministic for a seed, different for another
+    c = Cell("supply", "crossed", 60.0, 0)
+    assert scenario_of(c, 1) == scenario_of(c, 1)
+    assert scenario_of(c, 1)["seed"] != scenario_of(c, 2)["seed"]
+
+
+@pytest.fixture(scope="module")
+def small_bench(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    return out, run_bench(out, quick=True, workers=2, seed=5)
+
+
+def test_small_bench_report_has_every_section(small_bench):
+    out, table = small_bench
+    text = (out / "report.md").read_text()
+    for section in ("## Summary", "## By model of the boat", "## By vessel", "## By weather",
+                    "## Identification", "## Pictures", "Error against relative heading",
+                    "Error against weather strength", "Convergence", "thesis Figs 5.4-5.6",
+                    "thesis Fig 5.11", "thesis (best"):
+        assert section in text, section
+    for p in ("polar.png", "strength.png", "convergence.png", "cells.csv"):
+        assert (out / p).stat().st_size > 1000, p
+    assert {"exact", "perturbed", "identified"} <= set(table["model"])
+    assert "reconverge_22_5_s" in table.columns
+
+
+def test_small_bench_is_deterministic_and_scores_the_kalman_filter(small_bench, tmp_path):
+    _, table = small_bench
+    again = run_bench(tmp_path, quick=True, workers=1, seed=5)
+    cols = ["vessel", "weather", "relative_deg", "model", "method", "median_error_deg"]
+    a = table[cols].sort_values(cols[:5]).reset_index(drop=True)
+    b = again[cols].sort_values(cols[:5]).reset_index(drop=True)
+    np.testing.assert_allclose(a["median_error_deg"], b["median_error_deg"], rtol=1e-12)
+    k = table[(table["method"] == "kalman") & (table["model"] == "exact") & ~table["change"]]
+    assert k["median_error_deg"].median() < 5.0
