@@ -18,6 +18,7 @@ for a seed. The matrix:
 
 from __future__ import annotations
 
+import json
 import math
 import zlib
 from collections.abc import Callable
@@ -29,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from windward import _core
 from windward.config import Vessel, load_scenario, load_vessel
 from windward.estimate import EstimateResult, circular_error_deg, estimate
 from windward.log import Log
@@ -149,8 +151,14 @@ def identified_models(vessels: list[str], base_seed: int) -> dict[str, tuple[Any
                 "current": {"speed_mps": 0.3 * NOMINAL[name][0], "to_deg": 45.0},
                 "wind": {"speed_mps": 0.3 * NOMINAL[name][1], "from_deg": 200.0}})
             res = idn.identify(log, idn.perturbed(truth, rng))
-            arx = idn.fit_arx(log, res.vessel).to_core()
-            out[name] = (res.vessel, "identified", arx)
+            arx: dict[str, Any] | None = idn.fit_arx(log, res.vessel).to_core()
+            note = "identified"
+            try:  # an ARX model is usable only if its step responses are invertible
+                _core.Estimator(json.dumps({"name": "arx", "arx": arx}),
+                                res.vessel.to_core_json())
+            except ValueError as e:
+                arx, note = None, f"identified; no ARX model ({e})"
+            out[name] = (res.vessel, note, arx)
         except Exception as e:  # noqa: BLE001 - reported in the report, not hidden
             out[name] = (None, f"identification failed: {e}", None)
     return out

@@ -143,7 +143,8 @@ def _helm(vessel: Vessel, demand: np.ndarray) -> dict[str, dict[str, float]]:
 
 
 def trials_program(vessel: str | Path | Vessel, seed: int = 1) -> TrialsProgram:
-    """The standard trial set for a vessel (about 9 minutes)."""
+    """The standard trial set for a vessel (11 minutes for a 30 ft boat; steps last
+    sqrt(L / 9.1 m) times longer on a larger vessel, at most 3 times)."""
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     linear = any(t.map.kind == "linear" for t in v.thrusters)
     M = Manoeuvre
@@ -187,6 +188,10 @@ def trials_program(vessel: str | Path | Vessel, seed: int = 1) -> TrialsProgram:
         d[0] = rng.uniform(-0.15, 0.3)
         plan.append(M(f"routine-{i + 1:02d}", "programmed step: set the helm as listed", 8,
                       tuple(float(x) for x in d), identifies=("ARX steps",)))
+    # a larger vessel responds more slowly: stretch every step by sqrt(L / 9.1 m), 1x to 3x
+    stretch = min(max(math.sqrt(v.length_m / 9.1), 1.0), 3.0)
+    plan = [Manoeuvre(m.name, m.instruction, round(m.duration_s * stretch), m.demand, m.special,
+                      m.identifies) for m in plan]
     cap = _capacity(v)
     commands = []
     for m in plan:
@@ -315,6 +320,8 @@ class IdentificationResult:
     simulated: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
     segment: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, dtype=np.int64))
     time_s: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    #: parameters the vessel cannot excite (no sway force: sway held at the base)
+    held: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
         lines = [f"identified {self.vessel.name} ({self.method} fit)", "",
@@ -322,6 +329,9 @@ class IdentificationResult:
         for _, r in self.parameters.iterrows():
             lines.append(f"{r['name']:<24}{r['value']:>14.5g}{r['std_error']:>12.3g}"
                          f"{r['base']:>14.5g}")
+        if self.held:
+            lines += ["", "held at the base (this vessel cannot excite them): "
+                      + ", ".join(self.held)]
         cn, ce = self.current_ne_mps
         wn, we = self.wind_ne_mps
         lines += ["", f"weather during the trials: current {math.hypot(cn, ce):.2f} m/s to "
@@ -433,13 +443,20 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     if np.isnan(meas[:, 2]).all():
         meas[:, 2] = np.nan  # no yaw rate logged: fit u, v only
     params = _vessel_params(b)
+    cap = _capacity(b)
+    held: list[str] = []
+    if cap[1] < 1e-3 * max(cap[0], 1.0):
+        # no sway force at all (the Otter's fixed twin propellers): sway cannot be excited
+        held = ["mass_sway_kg", "sway_linear", "sway_quadratic"]
+        params = [p for p in params if p.name not in held]
     base_vals = np.array([_get(b, p.name) for p in params])
     # scales: the base value (or a floor for zero-valued quadratic terms)
-    floor = {"surge_quadratic_ahead": 0.5 * base_vals[[p.name for p in params].index(
-        "surge_linear_ahead")]}
+    lin = dict(zip([p.name for p in params], base_vals, strict=True))
+    floor = {q: 0.5 * lin.get(q.replace("quadratic", "linear"), 1.0) or 1.0
+             for q in ("surge_quadratic_ahead", "surge_quadratic_astern", "sway_quadratic",
+                       "yaw_quadratic")}
     scale = np.array([abs(v) if abs(v) > 0 else floor.get(p.name, 1.0) for p, v in
                       zip(params, base_vals, strict=True)])
-    cap = _capacity(b)
     f_scale = np.array([0.02 * cap[0], 0.02 * cap[0], 0.02 * cap[2]])
     n_p = len(params)
     vj_cache: dict[bytes, str] = {}
@@ -482,8 +499,10 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     if method == "stepwise":
         x0[:n_p] = _stepwise_start(b, params, logs, cols, seg, labels) / scale
         x = _stepwise_refine(x0, params, labels, seg, meas, simulate)
-        return _result(b, "stepwise", params, x, _Fit(x, residuals), scale, unpack, simulate,
-                       meas, seg, labels, cols, name, check=False)
+        res = _result(b, "stepwise", params, x, _Fit(x, residuals), scale, unpack, simulate,
+                      meas, seg, labels, cols, name, check=False)
+        res.held = held
+        return res
     if method != "joint":
         raise IdentificationError(f"method: got {method!r}; expected joint or stepwise")
     _check_excitation(params, x0, residuals)
@@ -492,8 +511,10 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     if verbose:
         print(f"least_squares: status {fit.status}, nfev {fit.nfev}, cost {fit.cost:.1f}, "
               f"{fit.message}")
-    return _result(b, "joint", params, fit.x, fit, scale, unpack, simulate, meas, seg, labels,
-                   cols, name)
+    res = _result(b, "joint", params, fit.x, fit, scale, unpack, simulate, meas, seg, labels,
+                  cols, name)
+    res.held = held
+    return res
 
 
 def _check_excitation(params: list[_Param], x0: np.ndarray, residuals) -> None:
@@ -501,9 +522,8 @@ def _check_excitation(params: list[_Param], x0: np.ndarray, residuals) -> None:
     r0 = residuals(x0)
     for i, p in enumerate(params):
         x = x0.copy()
-        x[i] *= 1.3 if x[i] != 0 else 1.0
-        if x[i] == 0:
-            x[i] = 0.3
+        # a 30 % change, or 0.3 scale units for a parameter at (nearly) zero
+        x[i] = 0.3 if abs(x[i]) < 1e-6 else 1.3 * x[i]
         moved = np.abs(residuals(x) - r0)
         if np.sqrt(np.sum(moved**2)) < 1e-3 * max(1.0, math.sqrt(len(r0))):
             raise IdentificationError(
@@ -542,8 +562,9 @@ def _result(b: Vessel, method: str, params: list[_Param], x: np.ndarray, fit, sc
             v = vals[p.name]
             if not check:
                 break
-            if not np.isfinite(se[i]) or (abs(v) > 0 and se[i] > 0.5 * abs(v) and
-                                          se[i] > 0.05 * scale[i]):
+            # too uncertain: a standard error above half the value (or, for a value near
+            # zero, above a tenth of the parameter's scale)
+            if not np.isfinite(se[i]) or se[i] > 0.5 * max(abs(v), 0.2 * scale[i]):
                 raise IdentificationError(
                     f"parameter {p.name}: too little excitation (value {v:.4g} +- {se[i]:.2g}); "
                     f"expected the manoeuvre {p.manoeuvre}")
