@@ -159,3 +159,19 @@ def test_trials_program_checklist_and_scenario():
     # fixed propellers and shaft speed: the Otter's program has no idle steps
     otter = idn.trials_program("otter")
     assert not [m for m in otter.manoeuvres if m.special and m.special.startswith("idle")]
+
+
+def test_a_boat_without_sway_force_holds_sway_at_the_base():
+    """The Otter's fixed twin propellers make no sideways force: its sway parameters cannot be
+    identified and are held, the rest is found (shaft-speed thrust maps, zero quadratic
+    terms)."""
+    otter = ww.load_vessel("otter")
+    truth = idn.perturbed(otter, np.random.default_rng(1))
+    log = idn.simulate_trials(idn.trials_program(otter), seed=0, truth=truth)
+    res = idn.identify(log, otter)
+    assert set(res.held) == {"mass_sway_kg", "sway_linear", "sway_quadratic"}
+    tab = res.parameters.set_index("name")
+    for n in ("thrust_gain", "astern_gain", "mass_yaw_kgm2", "surge_linear_ahead",
+              "yaw_linear"):
+        assert abs(tab.loc[n, "value"] / idn._get(truth, n) - 1) < 0.05, n
+    assert "held at the base" in res.summary()
