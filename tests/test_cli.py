@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -142,3 +143,19 @@ def test_identify_bad_input_exits_2(tmp_path):
     assert r.returncode == 2 and "segment" in r.stderr and "Traceback" not in r.stderr
     r = run("identify", str(tmp_path / "none.parquet"), "--base", "thesis-30ft")
     assert r.returncode == 2 and "no such file" in r.stderr
+
+
+def test_import_real_logs_and_estimate_accepts_sources(tmp_path):
+    data = Path(__file__).parent / "data"
+    r = run("import", str(data / "susteranna-actisense-serial-head.raw"), "-o",
+            str(tmp_path / "y.parquet"))
+    assert r.returncode == 0, r.stderr
+    assert "lines" in r.stdout and "used" in r.stdout
+    y = ww.Log.read(tmp_path / "y.parquet")
+    assert y["heading_deg"].notna().any() and y["port_shaft_rpm"].notna().any()
+    r = run("import", str(data / "n2kd-183-merrimac.log"), "-o", str(tmp_path / "m.csv"))
+    assert r.returncode == 0, r.stderr
+    # an unrecognised file: exit 2, one line
+    (tmp_path / "x.txt").write_text("hello\n")
+    r = run("import", str(tmp_path / "x.txt"))
+    assert r.returncode == 2 and "not recognised" in r.stderr and "Traceback" not in r.stderr

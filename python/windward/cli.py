@@ -138,13 +138,16 @@ def estimate(
         "--rls", help="RLS smoothing, forgetting factor per second (e.g. 0.95)")] = None,
     arx: Annotated[str | None, typer.Option(
         "--arx", help="ARX model file for the arx method")] = None,
+    mapping: Annotated[Path | None, typer.Option(
+        "--mapping", help="CSV mapping file, for a CSV from another source")] = None,
 ) -> None:
-    """Estimate where the weather comes from, per method, over a log."""
+    """Estimate where the weather comes from, per method, over a log (ours, or NMEA 0183,
+    NMEA 2000, Signal K, or a CSV with --mapping)."""
     from windward.estimate import estimate as run
-    from windward.log import Log
+    from windward.readers import import_log
 
     try:
-        log = Log.read(log_path)
+        log, _ = import_log(log_path, mapping=mapping)
         with out.status(f"estimating over {len(log)} samples"):
             results = run(log, vessel, methods=method, rls_lambda_per_s=rls, arx=arx)
         if output is not None:
@@ -160,6 +163,32 @@ def estimate(
         out.print(f"estimates: {output}")
     if plot is not None:
         out.print(f"picture: {plot}")
+
+
+@app.command(name="import")
+def import_(
+    source: Annotated[Path, typer.Argument(help="NMEA 0183, NMEA 2000, Signal K or CSV log")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="log, .parquet or .csv")] = Path(
+        "log.parquet"),
+    mapping: Annotated[Path | None, typer.Option(
+        "--mapping", help="CSV mapping file (TOML)")] = None,
+    fmt: Annotated[str, typer.Option(
+        "--format", help="auto, nmea0183, nmea2000 or signalk")] = "auto",
+    rate: Annotated[float, typer.Option(help="time base of the log, Hz")] = 10.0,
+    thrusters: Annotated[str, typer.Option(
+        help="thruster ids for engine/rudder instances 0, 1, ...")] = "port,stbd",
+) -> None:
+    """Read a real boat's log into windward's log schema."""
+    from windward.readers import import_log
+
+    try:
+        log, rep = import_log(source, mapping=mapping, fmt=fmt, rate_hz=rate,
+                              thrusters=tuple(t.strip() for t in thrusters.split(",")))
+        log.write(output)
+    except WindwardError as e:
+        _fail(e)
+    out.print(rep.summary(), markup=False, highlight=False)
+    out.print(f"wrote {output}: {len(log)} rows x {len(log.columns)} columns")
 
 
 @app.command()
