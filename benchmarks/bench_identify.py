@@ -22,15 +22,6 @@ NON_DAMPING = ["thrust_gain", "reverse_factor", "idle_ahead_n", "idle_astern_n",
                "mass_sway_kg", "mass_yaw_kgm2"]
 
 
-def damping_forces(v: ww.Vessel) -> np.ndarray:
-    d = v.damping
-    return np.array(
-        [d.surge_linear_ahead * u + d.surge_quadratic_ahead * u * u for u in (0.3, 1.0)]
-        + [d.surge_linear_astern * u + d.surge_quadratic_astern * u * u for u in (0.3, 0.8)]
-        + [d.sway_linear * u + d.sway_quadratic * u * u for u in (0.2, 0.4)]
-        + [d.yaw_linear * u + d.yaw_quadratic * u * u for u in (0.05, 0.2)])
-
-
 def main(n: int) -> None:
     base = ww.load_vessel("thesis-30ft")
     prog = idn.trials_program(base)
@@ -48,7 +39,7 @@ def main(n: int) -> None:
             t2 = time.perf_counter()
             tab = res.parameters.set_index("name")
             err = max(abs(tab.loc[p, "value"] / idn._get(truth, p) - 1) for p in NON_DAMPING)
-            ferr = np.abs(damping_forces(res.vessel) / damping_forces(truth) - 1).max()
+            ferr = np.abs(idn.damping_forces(res.vessel) / idn.damping_forces(truth) - 1).max()
             z = max(abs((r["value"] - idn._get(truth, r["name"])) / r["std_error"])
                     for _, r in res.parameters.iterrows())
             print(f"{s:>5}{name:>9}{t1 - t0:>14.2f}{t2 - t1:>9.2f}{100 * err:>14.1f}%"

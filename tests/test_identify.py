@@ -19,19 +19,6 @@ NON_DAMPING = ["thrust_gain", "reverse_factor", "idle_ahead_n", "idle_astern_n",
                "mass_sway_kg", "mass_yaw_kgm2"]
 
 
-def damping_forces(v: ww.Vessel) -> np.ndarray:
-    """Damping force (N, N m) at speeds the trials reach: surge 0.3 and 1 m/s ahead, 0.3 and
-    0.8 m/s astern, sway 0.2 and 0.4 m/s, yaw 0.05 and 0.2 rad/s. Linear and quadratic terms
-    apart are ill-conditioned at such low speeds; their sum at these speeds is what a model
-    needs and what the trials determine."""
-    d = v.damping
-    return np.array(
-        [d.surge_linear_ahead * u + d.surge_quadratic_ahead * u * u for u in (0.3, 1.0)]
-        + [d.surge_linear_astern * u + d.surge_quadratic_astern * u * u for u in (0.3, 0.8)]
-        + [d.sway_linear * u + d.sway_quadratic * u * u for u in (0.2, 0.4)]
-        + [d.yaw_linear * u + d.yaw_quadratic * u * u for u in (0.05, 0.2)])
-
-
 @pytest.fixture(scope="module")
 def truth():
     return idn.perturbed(BASE, np.random.default_rng(100))
@@ -50,7 +37,7 @@ def weather_log(truth):
 def _errors(res, truth):
     tab = res.parameters.set_index("name")
     rel = {n: tab.loc[n, "value"] / idn._get(truth, n) - 1 for n in NON_DAMPING}
-    forces = damping_forces(res.vessel) / damping_forces(truth) - 1
+    forces = idn.damping_forces(res.vessel) / idn.damping_forces(truth) - 1
     return rel, forces
 
 

@@ -836,6 +836,19 @@ def simulate_trials(program: TrialsProgram, *, seed: int = 0,
     return log
 
 
+def damping_forces(v: Vessel) -> np.ndarray:
+    """Damping force (N, N m) at speeds the standard trials reach: surge 0.3 and 1 m/s ahead,
+    0.3 and 0.8 m/s astern, sway 0.2 and 0.4 m/s, yaw 0.05 and 0.2 rad/s. Linear and quadratic
+    terms apart are ill-conditioned at such low speeds; their sum at these speeds is what a
+    model needs and what the trials determine."""
+    d = v.damping
+    return np.array(
+        [d.surge_linear_ahead * u + d.surge_quadratic_ahead * u * u for u in (0.3, 1.0)]
+        + [d.surge_linear_astern * u + d.surge_quadratic_astern * u * u for u in (0.3, 0.8)]
+        + [d.sway_linear * u + d.sway_quadratic * u * u for u in (0.2, 0.4)]
+        + [d.yaw_linear * u + d.yaw_quadratic * u * u for u in (0.05, 0.2)])
+
+
 def perturbed(vessel: Vessel, rng: np.random.Generator, spread: float = 0.2) -> Vessel:
     """A random perturbation of a vessel (every identified parameter by up to ±spread;
     the surge inertia, the known scale, stays)."""
@@ -849,6 +862,6 @@ def perturbed(vessel: Vessel, rng: np.random.Generator, spread: float = 0.2) -> 
     return _with(vessel, vals, name=f"{vessel.name}-perturbed")
 
 
-__all__ = ["ArxFit", "IdentificationError", "IdentificationResult", "Manoeuvre",
+__all__ = ["ArxFit", "IdentificationError", "damping_forces", "IdentificationResult", "Manoeuvre",
            "TrialsProgram", "fit_arx", "identify", "perturbed", "simulate_trials",
            "trials_program"]

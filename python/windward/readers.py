@@ -70,6 +70,15 @@ class Events:
             self.rows.append((t, signal, v, line_no))
 
 
+def _numbered(text: list[str], rep: ReadReport):
+    """(line number, stripped line) of every non-empty line, counting them in the report."""
+    for i, raw in enumerate(text, start=1):
+        line = raw.strip()
+        if line:
+            rep.lines += 1
+            yield i, line
+
+
 # ----------------------------------------------------------------------------- NMEA 0183
 
 
@@ -99,11 +108,7 @@ def read_nmea0183(path: str | Path, *, line_interval_s: float = 0.1,
     stamp: dict[int, float] = {}
     last_time = -math.inf
     day: date | None = None
-    for i, raw in enumerate(text, start=1):
-        line = raw.strip()
-        if not line:
-            continue
-        rep.lines += 1
+    for i, line in _numbered(text, rep):
         if not line.startswith(("$", "!")):
             rep.skip("not an NMEA sentence", i)
             continue
@@ -278,11 +283,7 @@ def read_nmea2000(path: str | Path, *, thrusters: tuple[str, ...] = ("port", "st
     ev = Events()
     dec = NMEA2000Decoder()
     last_t = -math.inf
-    for i, raw in enumerate(text, start=1):
-        line = raw.strip()
-        if not line:
-            continue
-        rep.lines += 1
+    for i, line in _numbered(text, rep):
         if line.startswith("{"):
             try:
                 obj = json.loads(line)
@@ -464,11 +465,7 @@ def read_signalk(path: str | Path, *, thrusters: tuple[str, ...] = ("port", "stb
     n0183: list[str] = []
     n0183_t: list[float] = []
     n2k: list[str] = []
-    for i, raw in enumerate(text, start=1):
-        line = raw.strip()
-        if not line:
-            continue
-        rep.lines += 1
+    for i, line in _numbered(text, rep):
         if line.startswith("{"):
             try:
                 obj = json.loads(line)
