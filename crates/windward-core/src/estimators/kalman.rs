@@ -21,7 +21,10 @@
 //! 0.05 m/s, 0.3 deg/s; initial bias sigma 10 % of the summed thrust. The noise levels were
 //! chosen on calibration runs (seeds 101-103 of the thesis scenarios, not the tests' seeds) so
 //! that the truth falls inside +-1 sigma about 68 % of the time: a larger bias walk tracks
-//! weather changes faster but claims a wider sigma than the errors it makes.
+//! weather changes faster but claims a wider sigma than the errors it makes. So the walk is
+//! small, and made 30 times larger only while the 10 s exponential mean of the normalised
+//! velocity innovations lies beyond 5 of its standard deviations: a persistent misfit, which
+//! is what a change of the weather gives (innovation-based adaptation).
 use super::{finish, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale};
 use crate::angle::ssa;
 use crate::model::{Model, Vessel};
@@ -43,6 +46,10 @@ pub struct Kalman {
     pub max_step_s: f64,
     pub settle_s: f64,
     pub min_force_n: f64,
+    /// time constant of the innovation mean that detects a change of the weather, s
+    pub adapt_time_s: f64,
+    /// the bias walk is this many times larger while that mean is beyond 5 of its sigmas
+    pub adapt_factor: f64,
 }
 
 /// Filter state: mean, covariance, thruster lag, last actuator force, clock.
@@ -88,6 +95,8 @@ pub struct KalmanState {
     pub prev_time_s: f64,
     pub start_time_s: f64,
     pub started: bool,
+    /// exponential means of the normalised u and v innovations
+    pub innovation_mean: [f64; 2],
 }
 
 /// The filter's noise settings (the documented default rule in [`KalmanSettings::default`]).
@@ -104,6 +113,9 @@ pub struct KalmanSettings {
     pub bias_walk_time_s: f64,
     /// measurement std of [north m, east m, heading rad, u m/s, v m/s, r rad/s]
     pub sensor_std: [f64; 6],
+    /// bias-walk factor while the velocity innovations show a persistent mean (a change of
+    /// the weather); 1 = no adaptation
+    pub adapt_factor: f64,
 }
 
 impl Default for KalmanSettings {
@@ -121,6 +133,7 @@ impl Default for KalmanSettings {
                 0.05,
                 0.3f64.to_radians(),
             ],
+            adapt_factor: 30.0,
         }
     }
 }
@@ -171,6 +184,8 @@ impl Kalman {
             max_step_s: 0.1,
             settle_s: 5.0,
             min_force_n: Scale::of(vessel).min_force_n,
+            adapt_time_s: 10.0,
+            adapt_factor: st.adapt_factor.max(1.0),
             model,
         })
     }
@@ -249,7 +264,7 @@ impl Kalman {
         jac
     }
 
-    fn predict(&self, x: &V9, p: &M9, tau: &[f64; 3], dt: f64) -> (V9, M9) {
+    fn predict(&self, x: &V9, p: &M9, tau: &[f64; 3], dt: f64, bias_gain: f64) -> (V9, M9) {
         // midpoint rule for the mean
         let k1 = self.f(x, tau);
         let xm = x + k1 * (0.5 * dt);
@@ -271,17 +286,20 @@ impl Kalman {
             }
         }
         for i in 0..6 {
-            p_next[(3 + i, 3 + i)] += self.q[i] * dt;
+            let g = if i >= 3 { bias_gain } else { 1.0 };
+            p_next[(3 + i, 3 + i)] += g * self.q[i] * dt;
         }
         (x_next, p_next)
     }
 
-    fn update_scalar(x: &mut V9, p: &mut M9, j: usize, innovation: f64, r_var: f64) {
+    /// One scalar measurement update; returns the innovation variance S.
+    fn update_scalar(x: &mut V9, p: &mut M9, j: usize, innovation: f64, r_var: f64) -> f64 {
         let s = p[(j, j)] + r_var;
         let k: V9 = p.column(j) / s;
         *x += k * innovation;
         let pj = p.row(j).into_owned();
         *p -= k * pj;
+        s
     }
 }
 
@@ -297,6 +315,7 @@ impl Method for Kalman {
             prev_time_s: f64::NAN,
             start_time_s: f64::NAN,
             started: false,
+            innovation_mean: [0.0; 2],
         }
     }
 
@@ -339,11 +358,17 @@ impl Method for Kalman {
         } else {
             let dt = time_step(state.prev_time_s, s.time_s);
             // predict with the actuator force held over the interval
+            // a persistent mean in the velocity innovations (beyond 5 sigma of an exponential
+            // mean of white noise) says the weather has changed: let the bias move faster
+            let a = (self.max_step_s / self.adapt_time_s).min(1.0);
+            let threshold = 5.0 * (a / (2.0 - a)).sqrt();
+            let changed = next.innovation_mean.iter().any(|m| m.abs() > threshold);
+            let bias_gain = if changed { self.adapt_factor } else { 1.0 };
             if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
                 for _ in 0..n {
-                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h);
+                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h, bias_gain);
                     next.x = x;
                     next.p = p;
                 }
@@ -375,13 +400,19 @@ impl Method for Kalman {
                     } else {
                         zj - next.x[j]
                     };
-                    Self::update_scalar(
+                    let s_var = Self::update_scalar(
                         &mut next.x,
                         &mut next.p,
                         j,
                         innov,
                         self.r_std[j] * self.r_std[j],
                     );
+                    if j == 3 || j == 4 {
+                        // exponential mean of the normalised velocity innovations
+                        let a = (dt / self.adapt_time_s).min(1.0);
+                        let m = &mut next.innovation_mean[j - 3];
+                        *m += a * (innov / s_var.sqrt() - *m);
+                    }
                     measured += 1;
                 }
             }
