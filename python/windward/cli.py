@@ -141,8 +141,7 @@ def estimate(
     mapping: Annotated[Path | None, typer.Option(
         "--mapping", help="CSV mapping file, for a CSV from another source")] = None,
 ) -> None:
-    """Estimate where the weather comes from, per method, over a log (ours, or NMEA 0183,
-    NMEA 2000, Signal K, or a CSV with --mapping)."""
+    """Estimate where the weather comes from, per method (logs: ours, NMEA, Signal K, CSV)."""
     from windward.estimate import estimate as run
     from windward.readers import import_log
 
@@ -351,8 +350,7 @@ def demo(
     ] = Path("windward-demo"),
     scenario: Annotated[str, typer.Option(help="scenario to run")] = "thesis-quarter-turn",
 ) -> None:
-    """Simulate a built-in station-keeping scenario, estimate the weather with every method,
-    summarise it and draw it."""
+    """Simulate a station-keeping scenario, run every estimator on it, summarise and draw."""
     from windward.estimate import estimate as run_estimate
     from windward.plot import plot_estimates, plot_log
     from windward.sim import simulate as run
