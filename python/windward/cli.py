@@ -191,6 +191,59 @@ def import_(
 
 
 @app.command()
+def live(
+    signalk: Annotated[str, typer.Option("--signalk", help="server, e.g. ws://127.0.0.1:3000")],
+    vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
+    method: Annotated[str, typer.Option(help="estimator")] = "kalman",
+    rate: Annotated[float, typer.Option(help="publishing rate, Hz")] = 2.0,
+    duration: Annotated[float | None, typer.Option(help="stop after this many seconds")] = None,
+) -> None:
+    """Estimate live from a Signal K server and publish the estimate back to it."""
+    import asyncio
+
+    from windward.live import run_live
+
+    def show(e: dict) -> None:
+        import math as m
+
+        d = m.degrees(e["weather_from_rad"]) % 360 if m.isfinite(e["weather_from_rad"]) else m.nan
+        s = m.degrees(e["sigma_rad"]) if m.isfinite(e["sigma_rad"]) else m.nan
+        status = "stale" if e["stale"] else ("converging", "ok", "unobservable")[e["status"]]
+        err.print(f"t {e['time_s']:8.1f} s  weather from {d:6.1f} deg +- {s:5.1f}  {status}",
+                  highlight=False)
+
+    try:
+        state = asyncio.run(run_live(signalk, vessel, method=method, rate_hz=rate,
+                                     duration_s=duration, on_estimate=show))
+    except WindwardError as e:
+        _fail(e)
+    except KeyboardInterrupt:
+        raise typer.Exit(code=0) from None
+    out.print(f"stopped; {state.bad_messages} messages could not be parsed")
+
+
+@app.command()
+def replay(
+    log_path: Annotated[Path, typer.Argument(metavar="LOG", help="a log to feed")],
+    signalk: Annotated[str, typer.Option("--signalk", help="server, e.g. ws://127.0.0.1:3000")],
+    vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
+    speed: Annotated[float, typer.Option(help="1 = real time, 10 = ten times faster")] = 1.0,
+) -> None:
+    """Feed a recorded or simulated log into a Signal K server as deltas."""
+    import asyncio
+
+    from windward.live import replay as run
+    from windward.log import Log
+
+    try:
+        log = Log.read(log_path)
+        n = asyncio.run(run(log.without_truth(), vessel, signalk, speed=speed))
+    except WindwardError as e:
+        _fail(e)
+    out.print(f"sent {n} deltas")
+
+
+@app.command()
 def trials(
     vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
     output: Annotated[Path, typer.Option("-o", "--output", help="folder")] = Path("trials"),

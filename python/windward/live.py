@@ -1,0 +1,313 @@
+"""Live on a boat through Signal K: subscribe, estimate in real time, publish the estimate.
+
+``windward live --signalk ws://HOST:3000 --vessel V`` connects to a Signal K server's stream
+(``/signalk/v1/stream?subscribe=none``, then a subscription to the paths it needs), keeps the
+latest value of each signal, runs a streaming estimator at ``rate_hz`` and publishes, on paths
+of its own (an estimate is not a measured wind or current):
+
+* ``environment.windward.weatherFromTrue`` (rad, true): where the lumped force comes from;
+* ``environment.windward.weatherFromSigma`` (rad), ``environment.windward.weatherForce`` (N),
+  ``environment.windward.status`` (``converging``/``ok``/``unobservable``/``stale``);
+* ``navigation.windward.bowIntoWeatherHeadingTrue`` (rad): the heading that puts the bow into
+  the weather;
+
+with Signal K metadata (units, description, the "from" convention) in the first delta. It
+reconnects with back-off when the server goes away, keeps running through missing or stale data
+(the status says so), and counts and skips a message it cannot parse. ``windward replay LOG``
+feeds a log into a server as deltas, in real or accelerated time.
+
+There is no standard throttle path in Signal K; windward reads ``propulsion.<id>.throttle``
+(ratio 0..1) beside the standard ``propulsion.<id>.revolutions`` (Hz),
+``propulsion.<id>.transmission.gear`` and ``propulsion.<id>.drive.thrustAngle`` or
+``steering.rudderAngle`` (rad).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+from windward.config import Vessel, load_vessel
+from windward.estimate import streaming
+from windward.log import Log
+
+EARTH_RADIUS_M = 6_371_000.0
+STATUS = ("converging", "ok", "unobservable")
+OUR_PATHS = {
+    "environment.windward.weatherFromTrue": (
+        "rad", "Where the lumped weather force (wind, waves, current) comes from, true "
+        "bearing; estimated by windward from the helm and motion, not measured. The force "
+        "points the opposite way."),
+    "environment.windward.weatherFromSigma": ("rad", "1-sigma uncertainty of weatherFromTrue"),
+    "environment.windward.weatherForce": ("N", "Size of the lumped weather force (estimate)"),
+    "environment.windward.status": (None, "converging, ok, unobservable, or stale inputs"),
+    "navigation.windward.bowIntoWeatherHeadingTrue": (
+        "rad", "Heading that puts the bow into the weather (= weatherFromTrue)"),
+}
+
+
+@dataclass
+class SignalState:
+    """The latest value of each Signal K path and when it arrived (monotonic seconds), and
+    the data's own clock (the updates' timestamps), which a replay may run faster than real
+    time."""
+
+    values: dict[str, tuple[Any, float]] = field(default_factory=dict)
+    bad_messages: int = 0
+    origin: tuple[float, float] | None = None
+    data_time_s: float = math.nan
+    first_data_time_s: float = math.nan
+
+    def apply(self, message: str | bytes, now: float) -> set[str]:
+        """Takes a delta; returns the paths it updated (empty, and counted, when it cannot be
+        used)."""
+        paths: set[str] = set()
+        try:
+            obj = json.loads(message)
+            updates = obj.get("updates", [])
+            if not isinstance(updates, list):
+                raise TypeError("updates is not a list")
+            for up in updates:
+                ts = up.get("timestamp")
+                if ts:
+                    t = _parse_time(ts)
+                    if math.isnan(self.first_data_time_s):
+                        self.first_data_time_s = t
+                    if not t < self.data_time_s:
+                        self.data_time_s = t
+                for pv in up.get("values", []):
+                    p = str(pv["path"])
+                    self.values[p] = (pv["value"], now)
+                    paths.add(p)
+        except (ValueError, TypeError, KeyError, AttributeError):
+            self.bad_messages += 1
+            return set()
+        return paths
+
+    def get(self, path: str, now: float, stale_s: float) -> Any:
+        """The latest value of a path, or None when it never came or is older than stale_s."""
+        v = self.values.get(path)
+        if v is None or now - v[1] > stale_s:
+            return None
+        return v[0]
+
+
+def _parse_time(ts: str) -> float:
+    return datetime.fromisoformat(ts.replace("Z", "+00:00")).timestamp()
+
+
+
+def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
+              stale_s: float = 3.0) -> tuple[dict[str, Any], bool]:
+    """The estimator's sample (core form) from the latest values; and whether any needed
+    signal is stale or missing."""
+    g = lambda p: state.get(p, now, stale_s)  # noqa: E731
+    nan = math.nan
+    heading = g("navigation.headingTrue")
+    if heading is None and g("navigation.headingMagnetic") is not None:
+        heading = g("navigation.headingMagnetic") + (g("navigation.magneticVariation") or 0.0)
+    pos = g("navigation.position")
+    north = east = nan
+    if isinstance(pos, dict) and "latitude" in pos and "longitude" in pos:
+        if state.origin is None:
+            state.origin = (pos["latitude"], pos["longitude"])
+        lat0, lon0 = state.origin
+        north = math.radians(pos["latitude"] - lat0) * EARTH_RADIUS_M
+        east = math.radians(pos["longitude"] - lon0) * EARTH_RADIUS_M * math.cos(
+            math.radians(lat0))
+    sog, cog = g("navigation.speedOverGround"), g("navigation.courseOverGroundTrue")
+    u = v = nan
+    if sog is not None and heading is not None:
+        beta = (cog - heading) if (cog is not None and sog > 0.05) else 0.0
+        u, v = sog * math.cos(beta), sog * math.sin(beta)
+    r = g("navigation.rateOfTurn")
+    s: dict[str, Any] = {"time_s": t_s, "north_m": north, "east_m": east,
+                         "heading_rad": nan if heading is None else heading,
+                         "u_mps": u, "v_mps": v, "r_radps": nan if r is None else r,
+                         "throttle": [], "gear": [], "shaft_rpm": [], "angle_rad": []}
+    rudder = g("steering.rudderAngle")
+    stale = heading is None or math.isnan(u)
+    gears = {"Forward": 1.0, "Neutral": 0.0, "Reverse": -1.0}
+    for t in vessel.thrusters:
+        base = f"propulsion.{t.id}"
+        thr, gear = g(f"{base}.throttle"), g(f"{base}.transmission.gear")
+        rev = g(f"{base}.revolutions")
+        angle = g(f"{base}.drive.thrustAngle")
+        angle = rudder if angle is None else angle
+        s["throttle"].append(nan if thr is None else float(thr))
+        s["gear"].append(nan if gear is None else gears.get(gear, nan))
+        s["shaft_rpm"].append(nan if rev is None else 60.0 * float(rev))
+        s["angle_rad"].append(nan if angle is None else float(angle))
+        if t.map.kind == "linear":
+            stale |= thr is None or gear is None
+        else:
+            stale |= rev is None
+        if t.mount.kind != "fixed":
+            stale |= angle is None
+    return s, stale
+
+
+def delta_of(est: dict[str, Any], stale: bool, with_meta: bool) -> dict[str, Any]:
+    """The Signal K delta that publishes an estimate (and the metadata, the first time)."""
+    status = "stale" if stale else STATUS[int(est["status"])]
+    vals = []
+    if math.isfinite(est["weather_from_rad"]):
+        vals += [{"path": "environment.windward.weatherFromTrue",
+                  "value": est["weather_from_rad"]},
+                 {"path": "navigation.windward.bowIntoWeatherHeadingTrue",
+                  "value": est["weather_from_rad"]}]
+    if math.isfinite(est["sigma_rad"]):
+        vals.append({"path": "environment.windward.weatherFromSigma", "value": est["sigma_rad"]})
+    if math.isfinite(est["force_n"]):
+        vals.append({"path": "environment.windward.weatherForce", "value": est["force_n"]})
+    vals.append({"path": "environment.windward.status", "value": status})
+    up: dict[str, Any] = {"$source": "windward", "values": vals,
+                          "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S.000Z", time.gmtime())}
+    if with_meta:
+        up["meta"] = [{"path": p, "value": {"description": d, **({"units": u} if u else {})}}
+                      for p, (u, d) in OUR_PATHS.items()]
+    return {"context": "vessels.self", "updates": [up]}
+
+
+SUBSCRIBE = {"context": "vessels.self", "subscribe": [
+    {"path": "navigation.*", "policy": "instant"},
+    {"path": "propulsion.*", "policy": "instant"},
+    {"path": "steering.*", "policy": "instant"},
+]}
+
+
+async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
+                   rate_hz: float = 10.0, duration_s: float | None = None,
+                   on_estimate: Callable[[dict[str, Any]], None] | None = None,
+                   backoff_s: tuple[float, float] = (0.5, 8.0)) -> SignalState:
+    """Runs until ``duration_s`` (or forever), reconnecting with back-off."""
+    import websockets
+
+    v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
+    est = streaming(method, v)
+    state = SignalState()
+    stream = url.rstrip("/") + "/signalk/v1/stream?subscribe=none"
+    t_start = time.monotonic()
+    delay = backoff_s[0]
+    meta_sent = False
+
+    def done() -> bool:
+        return duration_s is not None and time.monotonic() - t_start >= duration_s
+
+    while not done():
+        try:
+            async with websockets.connect(stream, open_timeout=5) as ws:
+                delay = backoff_s[0]
+                await ws.send(json.dumps(SUBSCRIBE))
+                next_publish = time.monotonic()
+                last = None
+                while not done():
+                    try:
+                        msg = await asyncio.wait_for(ws.recv(), timeout=1.0 / rate_hz)
+                    except TimeoutError:
+                        msg = None
+                    now = time.monotonic()
+                    if msg is not None:
+                        paths = state.apply(msg, now)
+                        # one estimator step per heading update: the boat's own sample clock,
+                        # on the data's time (a replay may run faster than real time)
+                        if not ({"navigation.headingTrue", "navigation.headingMagnetic"}
+                                & paths):
+                            continue
+                        t_data = (state.data_time_s - state.first_data_time_s
+                                  if math.isfinite(state.data_time_s) else now - t_start)
+                        sample, stale = sample_of(state, v, t_data, now)
+                        last = (est.update(sample), stale, t_data)
+                    elif last is not None:
+                        # no data: say so (stale) without feeding the estimator
+                        last = (last[0], True, last[2])
+                    if last is None or now < next_publish:
+                        continue
+                    next_publish = now + 1.0 / rate_hz
+                    e, stale, t_data = last
+                    await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent)))
+                    meta_sent = True
+                    if on_estimate is not None:
+                        on_estimate({**e, "stale": stale, "time_s": t_data})
+        except (TimeoutError, OSError, websockets.WebSocketException):
+            if done():
+                break
+            await asyncio.sleep(delay)
+            delay = min(2.0 * delay, backoff_s[1])
+    return state
+
+
+def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7, 11.9)
+                  ) -> list[tuple[float, dict[str, Any]]]:
+    """A log as (time_s, delta) pairs, the way a boat's instruments would publish it."""
+    f = log.frame
+    lat0, lon0 = origin
+    out = []
+    for row in f.itertuples(index=False):
+        r = row._asdict()
+        vals: list[dict[str, Any]] = []
+        if math.isfinite(r["heading_deg"]):
+            vals.append({"path": "navigation.headingTrue", "value": math.radians(r["heading_deg"])})
+        if math.isfinite(r["north_m"]) and math.isfinite(r["east_m"]):
+            lat = lat0 + math.degrees(r["north_m"] / EARTH_RADIUS_M)
+            lon = lon0 + math.degrees(r["east_m"] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+            vals.append({"path": "navigation.position", "value": {"latitude": lat,
+                                                                  "longitude": lon}})
+        if math.isfinite(r["u_mps"]) and math.isfinite(r["v_mps"]) and \
+                math.isfinite(r["heading_deg"]):
+            sog = math.hypot(r["u_mps"], r["v_mps"])
+            cog = math.radians(r["heading_deg"]) + math.atan2(r["v_mps"], r["u_mps"])
+            vals += [{"path": "navigation.speedOverGround", "value": sog},
+                     {"path": "navigation.courseOverGroundTrue", "value": cog % (2 * math.pi)}]
+        if "r_dps" in r and math.isfinite(r["r_dps"]):
+            vals.append({"path": "navigation.rateOfTurn", "value": math.radians(r["r_dps"])})
+        for t in vessel.thrusters:
+            base = f"propulsion.{t.id}"
+            if t.map.kind == "linear":
+                vals.append({"path": f"{base}.throttle", "value": r[f"{t.id}_throttle_pct"] / 100})
+                vals.append({"path": f"{base}.transmission.gear", "value":
+                             {1: "Forward", 0: "Neutral", -1: "Reverse"}[int(r[f"{t.id}_gear"])]})
+            else:
+                vals.append({"path": f"{base}.revolutions", "value": r[f"{t.id}_shaft_rpm"] / 60})
+            if t.mount.kind == "steerable":
+                vals.append({"path": f"{base}.drive.thrustAngle",
+                             "value": math.radians(r[f"{t.id}_steering_deg"])})
+            elif t.mount.kind == "azimuth":
+                vals.append({"path": f"{base}.drive.thrustAngle",
+                             "value": math.radians(r[f"{t.id}_azimuth_deg"])})
+        stamp = datetime.fromtimestamp(1.7e9 + r["time_s"], UTC).isoformat(
+            timespec="milliseconds").replace("+00:00", "Z")
+        out.append((float(r["time_s"]), {"context": "vessels.self", "updates": [
+            {"$source": "windward-replay", "timestamp": stamp, "values": vals}]}))
+    return out
+
+
+async def replay(log: Log, vessel: Vessel | str, url: str, *, speed: float = 1.0,
+                 backoff_s: float = 0.5) -> int:
+    """Feeds a log into a Signal K server as deltas; returns how many were sent."""
+    import websockets
+
+    v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
+    items = deltas_of_log(log, v)
+    stream = url.rstrip("/") + "/signalk/v1/stream?subscribe=none"
+    sent = 0
+    t0 = time.monotonic()
+    while sent < len(items):
+        try:
+            async with websockets.connect(stream, open_timeout=5) as ws:
+                while sent < len(items):
+                    t, delta = items[sent]
+                    wait = t0 + t / speed - time.monotonic()
+                    if wait > 0:
+                        await asyncio.sleep(wait)
+                    await ws.send(json.dumps(delta))
+                    sent += 1
+        except (TimeoutError, OSError, websockets.WebSocketException):
+            await asyncio.sleep(backoff_s)
+    return sent

@@ -1,0 +1,153 @@
+"""Live estimation over a Signal K stream, against an in-process stand-in of the server.
+
+The stand-in fans every delta out to the other connected clients, as a Signal K server does
+for its stream; it runs on loopback in the test. (The end-to-end test against a real
+signalk-server is the next part of the issue.)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+
+import numpy as np
+import pytest
+
+import windward as ww
+from windward.live import SignalState, delta_of, replay, run_live, sample_of
+
+websockets = pytest.importorskip("websockets")
+
+
+class Hub:
+    """Relays each client's messages to every other client; records what it relays."""
+
+    def __init__(self) -> None:
+        self.clients: set = set()
+        self.seen: list[str] = []
+        self.server = None
+        self.port = 0
+
+    async def handler(self, ws) -> None:
+        self.clients.add(ws)
+        try:
+            async for msg in ws:
+                self.seen.append(msg)
+                for c in list(self.clients):
+                    if c is not ws:
+                        try:
+                            await c.send(msg)
+                        except websockets.ConnectionClosed:
+                            pass
+        finally:
+            self.clients.discard(ws)
+
+    async def start(self, port: int = 0) -> None:
+        self.server = await websockets.serve(self.handler, "127.0.0.1", port)
+        self.port = self.server.sockets[0].getsockname()[1]
+
+    async def stop(self) -> None:
+        self.server.close()
+        for c in list(self.clients):
+            await c.close()
+        await self.server.wait_closed()
+
+
+def test_state_counts_bad_deltas_and_keeps_going():
+    st = SignalState()
+    assert st.apply('{"updates": [{"values": [{"path": "navigation.headingTrue", '
+                    '"value": 1.0}]}]}', 0.0) == {"navigation.headingTrue"}
+    assert st.apply("{broken", 0.1) == set()
+    assert st.apply('{"updates": 5}', 0.2) == set()
+    assert st.bad_messages == 2
+    assert st.get("navigation.headingTrue", 0.3, stale_s=3.0) == 1.0
+    assert st.get("navigation.headingTrue", 10.0, stale_s=3.0) is None  # stale
+
+
+def test_missing_helm_signals_mark_the_sample_stale():
+    st = SignalState()
+    st.apply(json.dumps({"updates": [{"values": [
+        {"path": "navigation.headingTrue", "value": 0.5},
+        {"path": "navigation.speedOverGround", "value": 0.0}]}]}), 0.0)
+    s, stale = sample_of(st, ww.load_vessel("thesis-30ft"), 0.0, 0.0)
+    assert stale and math.isnan(s["throttle"][0])
+    d = delta_of({"weather_from_rad": 1.0, "sigma_rad": 0.1, "force_n": 100.0, "status": 1},
+                 stale, with_meta=True)
+    vals = {v["path"]: v["value"] for v in d["updates"][0]["values"]}
+    assert vals["environment.windward.status"] == "stale"
+    meta = {m["path"]: m["value"] for m in d["updates"][0]["meta"]}
+    assert meta["environment.windward.weatherFromTrue"]["units"] == "rad"
+    assert "comes from" in meta["environment.windward.weatherFromTrue"]["description"]
+
+
+def test_replay_feeds_every_sample_through_a_server_restart():
+    log = ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=60.0))
+
+    async def main() -> tuple[int, int]:
+        hub = Hub()
+        await hub.start()
+        port = hub.port
+        feeder = asyncio.create_task(replay(log, "thesis-30ft", f"ws://127.0.0.1:{port}",
+                                            speed=20.0, backoff_s=0.1))
+        await asyncio.sleep(1.0)
+        await hub.stop()
+        await asyncio.sleep(0.5)
+        hub2 = Hub()
+        await hub2.start(port)
+        sent = await feeder
+        await hub2.stop()
+        return sent, len(hub.seen) + len(hub2.seen)
+
+    sent, seen = asyncio.run(main())
+    assert sent == len(log)
+    assert seen >= len(log) - 2  # at most the message in flight at the break is lost
+
+
+def test_live_estimate_matches_the_truth_and_survives_a_server_restart():
+    log = ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=150.0))
+    vessel = ww.load_vessel("thesis-30ft")
+    from windward.live import deltas_of_log
+
+    items = deltas_of_log(log, vessel)
+    truth = float(np.degrees(np.angle(np.mean(np.exp(1j * np.radians(
+        log["true_weather_from_deg"].to_numpy()[-600:]))))) % 360)
+    got: list[dict] = []
+
+    async def main() -> list[str]:
+        hub = Hub()
+        await hub.start()
+        port = hub.port
+        live = asyncio.create_task(run_live(f"ws://127.0.0.1:{port}", vessel, duration_s=12.0,
+                                            on_estimate=got.append, backoff_s=(0.1, 0.5)))
+        while not hub.clients:
+            await asyncio.sleep(0.05)
+        current = hub
+        for k, (_, delta) in enumerate(items):
+            if k == 600:  # the server goes away and comes back on the same port
+                await hub.stop()
+                await asyncio.sleep(0.5)
+                current = Hub()
+                await current.start(port)
+                while not current.clients:
+                    await asyncio.sleep(0.05)
+            if k % 200 == 100:
+                for c in list(current.clients):
+                    await c.send("{not a delta")  # must be skipped, not fatal
+            for c in list(current.clients):
+                await c.send(json.dumps(delta))
+            await asyncio.sleep(0.004)
+        await asyncio.sleep(0.5)
+        await live
+        published = hub.seen + current.seen
+        await current.stop()
+        return published
+
+    published = asyncio.run(main())
+    assert any("weatherFromTrue" in m and '"meta"' in m for m in published)
+    late = [g for g in got if g["time_s"] > 110 and not g["stale"]]
+    assert late, [round(g["time_s"]) for g in got][-5:]
+    est = float(np.degrees(late[-1]["weather_from_rad"]) % 360)
+    sigma = float(np.degrees(late[-1]["sigma_rad"]))
+    err = (est - truth + 180) % 360 - 180
+    assert abs(err) < max(3 * sigma, 5.0), (est, truth, sigma)
