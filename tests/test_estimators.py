@@ -146,6 +146,18 @@ def test_nan_rows_and_gaps_are_skipped_and_marked_not_spread(logs, method):
     assert r.metrics()["median_error_deg"] <= 6.0
 
 
+@pytest.mark.parametrize("method", MODEL_METHODS)
+def test_a_clock_jump_of_years_is_a_bounded_gap_not_a_hang(logs, method):
+    # a live clock set mid-run (or a logger restarted): the time jumps by three years
+    f = logs["thesis-facing"].frame.copy()
+    f.loc[f["time_s"] > 200.0, "time_s"] += 1.0e8
+    r = ww.estimate(ww.Log(f), VESSEL, methods=[method])[method]
+    r.truth_from_deg = f["true_weather_from_deg"].to_numpy()
+    after = f["time_s"].to_numpy() > 1.0e8 + 290.0
+    err = np.abs(circular_diff_deg(r.weather_from_deg[after], r.truth_from_deg[after]))
+    assert np.isfinite(err).all() and np.median(err) < 10.0, (method, np.median(err))
+
+
 def _rotated(theta: float, weather_from: float) -> ww.Scenario:
     base = ww.load_scenario("thesis-facing")
     return base.with_changes(

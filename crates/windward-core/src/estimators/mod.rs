@@ -446,11 +446,17 @@ impl BlockMeans {
     }
 }
 
-/// Time step since the previous sample; the first sample and a step backwards give 0.
+/// Longest interval a method integrates over, s. A longer gap (a logger restarted, a clock
+/// set while live) is predicted over as this long: by then the state is as uncertain as a
+/// step's prediction can make it, and the work per sample stays bounded.
+pub const MAX_GAP_S: f64 = 60.0;
+
+/// Time step since the previous sample; the first sample and a step backwards give 0, a gap
+/// longer than [`MAX_GAP_S`] gives [`MAX_GAP_S`].
 #[inline]
 pub fn time_step(prev_time_s: f64, time_s: f64) -> f64 {
     if prev_time_s.is_finite() && time_s > prev_time_s {
-        time_s - prev_time_s
+        (time_s - prev_time_s).min(MAX_GAP_S)
     } else {
         0.0
     }
