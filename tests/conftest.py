@@ -3,11 +3,36 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import windward as ww
+
+ROOT = Path(__file__).resolve().parent.parent
+SETUP = "scripts/install-test-deps (the README's test command runs it)"
+
+
+def chromium_path() -> str:
+    """Debian's Chromium (or $WINDWARD_CHROMIUM); a missing browser fails the test, since a
+    skipped browser test would let CI pass without it."""
+    for c in (os.environ.get("WINDWARD_CHROMIUM"), "chromium", "chromium-browser"):
+        if c and (found := shutil.which(c)):
+            return found
+    pytest.fail(f"chromium: not found; expected Debian's chromium, installed by {SETUP}")
+
+
+def signalk_server_path() -> Path:
+    """The signalk-server that tests/signalk/package-lock.json pins (or
+    $WINDWARD_SIGNALK_SERVER)."""
+    p = Path(os.environ.get("WINDWARD_SIGNALK_SERVER") or
+             ROOT / "tests/signalk/node_modules/signalk-server/bin/signalk-server")
+    if not p.exists():
+        pytest.fail(f"signalk-server: {p} not found; expected it installed by {SETUP}")
+    return p
 
 
 def quiet_sensors() -> dict:

@@ -197,27 +197,53 @@ def live(
     method: Annotated[str, typer.Option(help="estimator")] = "kalman",
     rate: Annotated[float, typer.Option(help="publishing rate, Hz")] = 2.0,
     duration: Annotated[float | None, typer.Option(help="stop after this many seconds")] = None,
+    page: Annotated[bool, typer.Option("--page/--no-page", help="serve the live page")] = True,
+    page_host: Annotated[str, typer.Option(
+        help="address of the live page; 0.0.0.0 shows it to the boat's network")] = "127.0.0.1",
+    page_port: Annotated[int, typer.Option(help="port of the live page (0: any)")] = 8765,
+    token_file: Annotated[Path | None, typer.Option(
+        help="where windward keeps its Signal K client id and token "
+             "(default ~/.config/windward/signalk-tokens.json)")] = None,
 ) -> None:
-    """Estimate live from a Signal K server and publish the estimate back to it."""
+    """Estimate live from a Signal K server, publish the estimate back, show the live page."""
     import asyncio
 
     from windward.live import run_live
+    from windward.live_page import LivePage
+    from windward.signalk import Access, TokenStore
+
+    def say(msg: str) -> None:
+        err.print(msg, markup=False, highlight=False, soft_wrap=True)
 
     def show(e: dict) -> None:
-        import math as m
-
-        d = m.degrees(e["weather_from_rad"]) % 360 if m.isfinite(e["weather_from_rad"]) else m.nan
-        s = m.degrees(e["sigma_rad"]) if m.isfinite(e["sigma_rad"]) else m.nan
-        status = "stale" if e["stale"] else ("converging", "ok", "unobservable")[e["status"]]
-        err.print(f"t {e['time_s']:8.1f} s  weather from {d:6.1f} deg +- {s:5.1f}  {status}",
+        v = e["view"]
+        d = "-" if v["weather_from_deg"] is None else f"{v['weather_from_deg']:6.1f}"
+        s = "-" if v["sigma_deg"] is None else f"{v['sigma_deg']:5.1f}"
+        err.print(f"t {v['time_s']:8.1f} s  weather from {d} deg +- {s}  {v['status']}",
                   highlight=False)
 
+    async def main() -> object:
+        if not rate > 0:
+            raise WindwardError(f"--rate: {rate} is not usable; expected a rate > 0 Hz")
+        access = Access(signalk, role="live", store=TokenStore(token_file), say=say)
+        lp = LivePage(page_host, page_port) if page else None
+        if lp is not None:
+            await lp.start()
+            say(f"live page at {lp.url}")
+        try:
+            return await run_live(signalk, vessel, method=method, rate_hz=rate,
+                                  duration_s=duration, on_estimate=show, access=access,
+                                  page=lp, say=say)
+        finally:
+            if lp is not None:
+                await lp.stop()
+
     try:
-        state = asyncio.run(run_live(signalk, vessel, method=method, rate_hz=rate,
-                                     duration_s=duration, on_estimate=show))
+        state = asyncio.run(main())
     except WindwardError as e:
         _fail(e)
     except KeyboardInterrupt:
+        out.print("stopped")
         raise typer.Exit(code=0) from None
     out.print(f"stopped; {state.bad_messages} messages could not be parsed")
 
@@ -228,18 +254,28 @@ def replay(
     signalk: Annotated[str, typer.Option("--signalk", help="server, e.g. ws://127.0.0.1:3000")],
     vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
     speed: Annotated[float, typer.Option(help="1 = real time, 10 = ten times faster")] = 1.0,
+    token_file: Annotated[Path | None, typer.Option(
+        help="where windward keeps its Signal K client id and token")] = None,
 ) -> None:
     """Feed a recorded or simulated log into a Signal K server as deltas."""
     import asyncio
 
     from windward.live import replay as run
     from windward.log import Log
+    from windward.signalk import Access, TokenStore
+
+    def say(msg: str) -> None:
+        err.print(msg, markup=False, highlight=False, soft_wrap=True)
 
     try:
         log = Log.read(log_path)
-        n = asyncio.run(run(log.without_truth(), vessel, signalk, speed=speed))
+        access = Access(signalk, role="replay", store=TokenStore(token_file), say=say)
+        n = asyncio.run(run(log.without_truth(), vessel, signalk, speed=speed, access=access,
+                            say=say))
     except WindwardError as e:
         _fail(e)
+    except KeyboardInterrupt:
+        raise typer.Exit(code=0) from None
     out.print(f"sent {n} deltas")
 
 

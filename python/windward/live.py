@@ -36,9 +36,11 @@ from typing import Any
 from windward.config import Vessel, load_vessel
 from windward.estimate import streaming
 from windward.log import Log
+from windward.signalk import Access, LiveError, stream_url
 
 EARTH_RADIUS_M = 6_371_000.0
 STATUS = ("converging", "ok", "unobservable")
+HEADING_PATHS = {"navigation.headingTrue", "navigation.headingMagnetic"}
 OUR_PATHS = {
     "environment.windward.weatherFromTrue": (
         "rad", "Where the lumped weather force (wind, waves, current) comes from, true "
@@ -55,36 +57,35 @@ OUR_PATHS = {
 @dataclass
 class SignalState:
     """The latest value of each Signal K path and when it arrived (monotonic seconds), and
-    the data's own clock (the updates' timestamps), which a replay may run faster than real
-    time."""
+    the data's own clock: the timestamp of the latest update that carried the heading, which
+    a replay may run faster than real time."""
 
     values: dict[str, tuple[Any, float]] = field(default_factory=dict)
     bad_messages: int = 0
     origin: tuple[float, float] | None = None
-    data_time_s: float = math.nan
-    first_data_time_s: float = math.nan
+    heading_stamp_s: float = math.nan
 
     def apply(self, message: str | bytes, now: float) -> set[str]:
         """Takes a delta; returns the paths it updated (empty, and counted, when it cannot be
-        used)."""
+        used). A message without updates (the server's hello, a reply) is not an error."""
         paths: set[str] = set()
         try:
             obj = json.loads(message)
+            if not isinstance(obj, dict):
+                raise TypeError("not an object")
             updates = obj.get("updates", [])
             if not isinstance(updates, list):
                 raise TypeError("updates is not a list")
             for up in updates:
-                ts = up.get("timestamp")
-                if ts:
-                    t = _parse_time(ts)
-                    if math.isnan(self.first_data_time_s):
-                        self.first_data_time_s = t
-                    if not t < self.data_time_s:
-                        self.data_time_s = t
+                got = set()
                 for pv in up.get("values", []):
                     p = str(pv["path"])
                     self.values[p] = (pv["value"], now)
-                    paths.add(p)
+                    got.add(p)
+                ts = up.get("timestamp")
+                if ts and HEADING_PATHS & got:
+                    self.heading_stamp_s = _parse_time(ts)
+                paths |= got
         except (ValueError, TypeError, KeyError, AttributeError):
             self.bad_messages += 1
             return set()
@@ -153,8 +154,15 @@ def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
     return s, stale
 
 
-def delta_of(est: dict[str, Any], stale: bool, with_meta: bool) -> dict[str, Any]:
-    """The Signal K delta that publishes an estimate (and the metadata, the first time)."""
+def _stamp(t_s: float) -> str:
+    return datetime.fromtimestamp(t_s, UTC).isoformat(timespec="milliseconds").replace(
+        "+00:00", "Z")
+
+
+def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
+             stamp_s: float | None = None) -> dict[str, Any]:
+    """The Signal K delta that publishes an estimate (and the metadata, the first time),
+    stamped with the data's time ``stamp_s`` (Unix seconds; now when None)."""
     status = "stale" if stale else STATUS[int(est["status"])]
     vals = []
     if math.isfinite(est["weather_from_rad"]):
@@ -168,7 +176,7 @@ def delta_of(est: dict[str, Any], stale: bool, with_meta: bool) -> dict[str, Any
         vals.append({"path": "environment.windward.weatherForce", "value": est["force_n"]})
     vals.append({"path": "environment.windward.status", "value": status})
     up: dict[str, Any] = {"$source": "windward", "values": vals,
-                          "timestamp": time.strftime("%Y-%m-%dT%H:%M:%S.000Z", time.gmtime())}
+                          "timestamp": _stamp(time.time() if stamp_s is None else stamp_s)}
     if with_meta:
         up["meta"] = [{"path": p, "value": {"description": d, **({"units": u} if u else {})}}
                       for p, (u, d) in OUR_PATHS.items()]
@@ -182,28 +190,79 @@ SUBSCRIBE = {"context": "vessels.self", "subscribe": [
 ]}
 
 
+def _why(e: BaseException) -> str:
+    import urllib.error
+
+    import websockets
+
+    if isinstance(e, urllib.error.URLError) and isinstance(e.reason, BaseException):
+        e = e.reason
+    if isinstance(e, websockets.InvalidStatus):
+        return f"the server answered HTTP {e.response.status_code}"
+    if isinstance(e, ConnectionRefusedError):
+        return "connection refused"
+    if isinstance(e, TimeoutError):
+        return "timed out"
+    if isinstance(e, websockets.ConnectionClosed):
+        return "connection closed"
+    return type(e).__name__
+
+
+def _rejected(e: BaseException) -> bool:
+    """A handshake the server refused for the token (401/403): ask for access again."""
+    import websockets
+
+    return isinstance(e, websockets.InvalidStatus) and e.response.status_code in (401, 403)
+
+
+def _view_of(e: dict[str, Any], stale: bool, t_data: float, heading_rad: float | None,
+             method: str) -> dict[str, Any]:
+    """What the console and the live page show of an estimate, in degrees."""
+    deg = lambda x: math.degrees(x) % 360.0 if x is not None and math.isfinite(x) else None  # noqa: E731
+    sig = math.degrees(e["sigma_rad"]) if math.isfinite(e["sigma_rad"]) else None
+    return {"time_s": t_data, "method": method,
+            "status": "stale" if stale else STATUS[int(e["status"])],
+            "heading_deg": deg(heading_rad), "weather_from_deg": deg(e["weather_from_rad"]),
+            "sigma_deg": sig, "suggested_heading_deg": deg(e["weather_from_rad"]),
+            "force_n": e["force_n"] if math.isfinite(e["force_n"]) else None}
+
+
 async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                    rate_hz: float = 10.0, duration_s: float | None = None,
                    on_estimate: Callable[[dict[str, Any]], None] | None = None,
-                   backoff_s: tuple[float, float] = (0.5, 8.0)) -> SignalState:
-    """Runs until ``duration_s`` (or forever), reconnecting with back-off."""
+                   backoff_s: tuple[float, float] = (0.5, 8.0),
+                   access: Access | None = None, page: Any = None,
+                   say: Callable[[str], None] = lambda _m: None) -> SignalState:
+    """Runs until ``duration_s`` (or forever), reconnecting with back-off.
+
+    ``access`` gets a token when the server wants one (the access-request flow); ``page``
+    (a :class:`windward.live_page.LivePage`) is given every published estimate; ``say``
+    receives one-line news (connected, lost, reconnecting), never a token.
+    """
     import websockets
 
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     est = streaming(method, v)
     state = SignalState()
-    stream = url.rstrip("/") + "/signalk/v1/stream?subscribe=none"
+    access = access or Access(url, role="live", say=say)
+    stream = stream_url(url)
     t_start = time.monotonic()
     delay = backoff_s[0]
     meta_sent = False
+    first_stamp = math.nan
+    last_stamp = math.nan
 
     def done() -> bool:
         return duration_s is not None and time.monotonic() - t_start >= duration_s
 
     while not done():
         try:
-            async with websockets.connect(stream, open_timeout=5) as ws:
+            headers = await access.headers()
+            async with websockets.connect(stream, open_timeout=5,
+                                          additional_headers=headers) as ws:
+                say(f"connected to {access.base}")
                 delay = backoff_s[0]
+                meta_sent = False  # a restarted server has forgotten the metadata
                 await ws.send(json.dumps(SUBSCRIBE))
                 next_publish = time.monotonic()
                 last = None
@@ -217,35 +276,52 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                         paths = state.apply(msg, now)
                         # one estimator step per heading update: the boat's own sample clock,
                         # on the data's time (a replay may run faster than real time)
-                        if not ({"navigation.headingTrue", "navigation.headingMagnetic"}
-                                & paths):
+                        if not HEADING_PATHS & paths:
                             continue
-                        t_data = (state.data_time_s - state.first_data_time_s
-                                  if math.isfinite(state.data_time_s) else now - t_start)
+                        stamp = state.heading_stamp_s
+                        if not math.isfinite(stamp):
+                            stamp = time.time()
+                        if math.isnan(first_stamp):
+                            first_stamp = stamp
+                        last_stamp = stamp
+                        t_data = stamp - first_stamp
                         sample, stale = sample_of(state, v, t_data, now)
-                        last = (est.update(sample), stale, t_data)
+                        last = (est.update(sample), stale, t_data, sample["heading_rad"])
                     elif last is not None:
                         # no data: say so (stale) without feeding the estimator
-                        last = (last[0], True, last[2])
+                        last = (last[0], True, last[2], last[3])
                     if last is None or now < next_publish:
                         continue
                     next_publish = now + 1.0 / rate_hz
-                    e, stale, t_data = last
-                    await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent)))
+                    e, stale, t_data, heading = last
+                    await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent,
+                                                      stamp_s=last_stamp)))
                     meta_sent = True
+                    view = _view_of(e, stale, t_data, heading, method)
+                    if page is not None:
+                        page.publish(view)
                     if on_estimate is not None:
-                        on_estimate({**e, "stale": stale, "time_s": t_data})
-        except (TimeoutError, OSError, websockets.WebSocketException):
+                        on_estimate({**e, "stale": stale, "time_s": t_data, "view": view})
+        except (TimeoutError, OSError, websockets.WebSocketException) as e:
+            if _rejected(e) and access.token() is not None:
+                say(f"{access.base} refused windward's token ({_why(e)}); asking for access "
+                    "again")
+                access.forget_token()
+                continue
             if done():
                 break
+            say(f"lost {access.base}: {_why(e)}; reconnecting in {delay:.1f} s")
+            if page is not None:
+                page.publish({"status": "disconnected", "time_s": None})
             await asyncio.sleep(delay)
             delay = min(2.0 * delay, backoff_s[1])
     return state
 
 
-def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7, 11.9)
-                  ) -> list[tuple[float, dict[str, Any]]]:
-    """A log as (time_s, delta) pairs, the way a boat's instruments would publish it."""
+def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7, 11.9),
+                  start_stamp_s: float = 1.7e9) -> list[tuple[float, dict[str, Any]]]:
+    """A log as (time_s, delta) pairs, the way a boat's instruments would publish it, stamped
+    ``start_stamp_s + time_s`` (Unix seconds)."""
     f = log.frame
     lat0, lon0 = origin
     out = []
@@ -281,33 +357,45 @@ def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7,
             elif t.mount.kind == "azimuth":
                 vals.append({"path": f"{base}.drive.thrustAngle",
                              "value": math.radians(r[f"{t.id}_azimuth_deg"])})
-        stamp = datetime.fromtimestamp(1.7e9 + r["time_s"], UTC).isoformat(
-            timespec="milliseconds").replace("+00:00", "Z")
         out.append((float(r["time_s"]), {"context": "vessels.self", "updates": [
-            {"$source": "windward-replay", "timestamp": stamp, "values": vals}]}))
+            {"$source": "windward-replay", "timestamp": _stamp(start_stamp_s + r["time_s"]),
+             "values": vals}]}))
     return out
 
 
 async def replay(log: Log, vessel: Vessel | str, url: str, *, speed: float = 1.0,
-                 backoff_s: float = 0.5) -> int:
-    """Feeds a log into a Signal K server as deltas; returns how many were sent."""
+                 backoff_s: float = 0.5, access: Access | None = None,
+                 say: Callable[[str], None] = lambda _m: None) -> int:
+    """Feeds a log into a Signal K server as deltas, in real time (``speed`` 1) or faster;
+    returns how many were sent. The deltas are stamped from now on, at the log's pace (an
+    accelerated replay's clock runs ahead of the wall clock)."""
     import websockets
 
+    if not speed > 0:
+        raise LiveError(f"speed: {speed} is not usable; expected a number > 0")
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
-    items = deltas_of_log(log, v)
-    stream = url.rstrip("/") + "/signalk/v1/stream?subscribe=none"
+    t_first = float(log.frame["time_s"].iloc[0]) if len(log) else 0.0
+    items = deltas_of_log(log, v, start_stamp_s=time.time() - t_first)
+    access = access or Access(url, role="replay", say=say)
+    stream = stream_url(url)
     sent = 0
     t0 = time.monotonic()
     while sent < len(items):
         try:
-            async with websockets.connect(stream, open_timeout=5) as ws:
+            headers = await access.headers()
+            async with websockets.connect(stream, open_timeout=5,
+                                          additional_headers=headers) as ws:
                 while sent < len(items):
                     t, delta = items[sent]
-                    wait = t0 + t / speed - time.monotonic()
+                    wait = t0 + (t - t_first) / speed - time.monotonic()
                     if wait > 0:
                         await asyncio.sleep(wait)
                     await ws.send(json.dumps(delta))
                     sent += 1
-        except (TimeoutError, OSError, websockets.WebSocketException):
+        except (TimeoutError, OSError, websockets.WebSocketException) as e:
+            if _rejected(e) and access.token() is not None:
+                access.forget_token()
+                continue
+            say(f"lost {access.base}: {_why(e)}; reconnecting in {backoff_s:.1f} s")
             await asyncio.sleep(backoff_s)
     return sent
