@@ -146,6 +146,25 @@ def test_nan_rows_and_gaps_are_skipped_and_marked_not_spread(logs, method):
     assert r.metrics()["median_error_deg"] <= 6.0
 
 
+@pytest.mark.parametrize("method", ["baseline", "passive-observer", "kalman"])
+@pytest.mark.parametrize("scenario,gap_start_s", [("thesis-facing", 100.0),
+                                                  ("thesis-away", 140.0),
+                                                  ("thesis-quarter-turn", 60.0)])
+def test_after_a_30_s_gap_the_weather_is_kept_not_lost(logs, method, scenario, gap_start_s):
+    # no rows for 30 s (a logger stopped, a server restarted): predicting the motion open loop
+    # across it, or letting one sample's force stand for the whole gap, threw the estimates
+    # 20-90 deg off; restarting the motion and keeping the weather holds them
+    f = logs[scenario].frame
+    keep = ~((f["time_s"] > gap_start_s) & (f["time_s"] < gap_start_s + 30.0))
+    log = ww.Log(f[keep].reset_index(drop=True))
+    r = ww.estimate(log.without_truth(), VESSEL, methods=[method])[method]
+    t = log["time_s"].to_numpy()
+    after = (t > gap_start_s + 30.0) & (t < gap_start_s + 60.0)
+    err = np.abs(circular_diff_deg(r.weather_from_deg[after],
+                                   log["true_weather_from_deg"].to_numpy()[after]))
+    assert err.max() < 12.0, (method, scenario, err.max())
+
+
 @pytest.mark.parametrize("method", MODEL_METHODS)
 def test_a_clock_jump_of_years_is_a_bounded_gap_not_a_hang(logs, method):
     # a live clock set mid-run (or a logger restarted): the time jumps by three years

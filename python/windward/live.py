@@ -292,7 +292,8 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                         last = (last[0], True, last[2], last[3])
                     if last is None or now < next_publish:
                         continue
-                    next_publish = now + 1.0 / rate_hz
+                    # on the rate's grid, so that jitter in the data does not halve the rate
+                    next_publish = max(next_publish + 1.0 / rate_hz, now - 0.5 / rate_hz)
                     e, stale, t_data, heading = last
                     await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent,
                                                       stamp_s=last_stamp)))

@@ -96,9 +96,11 @@ impl Method for Baseline {
         let (sp, cp) = s.heading_rad.sin_cos();
         // tau in NED: R(psi) [X, Y]
         let tau_ned = [cp * tau[0] - sp * tau[1], sp * tau[0] + cp * tau[1]];
-        // the first sample only starts the clock (dt = 0 carries no weight)
-        next.window.push(tau_ned, dt, self.block_s, self.blocks);
-        next.yaw.push([tau[2], 0.0], dt, self.block_s, self.blocks);
+        // the first sample only starts the clock (dt = 0 carries no weight), and so does the
+        // first after a gap: one sample's force must not stand for the whole gap
+        let w = if dt > super::GAP_S { 0.0 } else { dt };
+        next.window.push(tau_ned, w, self.block_s, self.blocks);
+        next.yaw.push([tau[2], 0.0], w, self.block_s, self.blocks);
         let est = match next.window.mean_cov(self.blocks) {
             // the weather force is minus the actuator force
             Some((m, cov)) => finish(

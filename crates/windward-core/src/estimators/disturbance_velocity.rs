@@ -163,6 +163,17 @@ impl Method for DisturbanceVelocity {
             next.tau = tau;
             return (next, Estimate::default());
         }
+        if dt > super::GAP_S {
+            // a gap: the window in progress is lost; a new one starts from the measurement
+            next.nu_hat = [s.u_mps, s.v_mps, r_meas];
+            next.tau = tau;
+            next.e_int = [0.0; 2];
+            next.elapsed_s = 0.0;
+            next.heading_sc = [0.0; 2];
+            let est = super::held(&state.last);
+            next.last = est;
+            return (next, est);
+        }
         // open-loop model over the interval with the force held from the previous sample
         next.nu_hat = self.propagate(&state.nu_hat, &state.tau, dt);
         next.tau = tau;

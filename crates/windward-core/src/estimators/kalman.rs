@@ -364,7 +364,34 @@ impl Method for Kalman {
             let threshold = 5.0 * (a / (2.0 - a)).sqrt();
             let changed = next.innovation_mean.iter().any(|m| m.abs() > threshold);
             let bias_gain = if changed { self.adapt_factor } else { 1.0 };
-            if dt > 0.0 {
+            if dt > super::GAP_S {
+                // a gap: the motion is unknown, the weather persists. Restart the motion
+                // states from this sample's measurements (the predicted ones where it has
+                // none), their covariance from the initial one, uncorrelated with the bias;
+                // the bias walks over the gap.
+                let z = [
+                    s.north_m,
+                    s.east_m,
+                    s.heading_rad,
+                    s.u_mps,
+                    s.v_mps,
+                    s.r_radps,
+                ];
+                for i in 0..6 {
+                    if z[i].is_finite() {
+                        next.x[i] = z[i];
+                    }
+                    for j in 0..9 {
+                        next.p[(i, j)] = 0.0;
+                        next.p[(j, i)] = 0.0;
+                    }
+                    next.p[(i, i)] = self.p0_std[i] * self.p0_std[i];
+                }
+                for b in 6..9 {
+                    next.p[(b, b)] += self.q[b - 3] * dt;
+                }
+                next.innovation_mean = [0.0; 2];
+            } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
                 for _ in 0..n {

@@ -446,6 +446,11 @@ impl BlockMeans {
     }
 }
 
+/// An interval without any sample longer than this, s, is a gap (a logger stopped, a
+/// connection lost): the methods restart their motion states from the next sample and keep
+/// what they know of the weather, rather than predicting the motion open loop across it.
+pub const GAP_S: f64 = 5.0;
+
 /// Longest interval a method integrates over, s. A longer gap (a logger restarted, a clock
 /// set while live) is predicted over as this long: by then the state is as uncertain as a
 /// step's prediction can make it, and the work per sample stays bounded.

@@ -153,9 +153,13 @@ impl Method for PassiveObserver {
         let mut next = *state;
         next.actuators = act;
         next.prev_time_s = s.time_s;
-        if !state.started {
-            next.started = true;
-            next.start_time_s = s.time_s;
+        if !state.started || dt > super::GAP_S {
+            // start, or after a gap restart the motion from the measurement; the bias (the
+            // weather) carries over a gap
+            if !state.started {
+                next.started = true;
+                next.start_time_s = s.time_s;
+            }
             next.eta_hat = y;
             next.nu_hat = [
                 if s.u_mps.is_finite() { s.u_mps } else { 0.0 },
@@ -167,7 +171,13 @@ impl Method for PassiveObserver {
                 },
             ];
             next.tau = tau;
-            return (next, Estimate::default());
+            let est = if state.started {
+                super::held(&state.last)
+            } else {
+                Estimate::default()
+            };
+            next.last = est;
+            return (next, est);
         }
         // integrate over the interval with tau and y held (midpoint rule, sub-steps)
         let mut x = [
