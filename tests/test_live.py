@@ -81,6 +81,21 @@ def test_missing_helm_signals_mark_the_sample_stale():
     assert "comes from" in meta["environment.windward.weatherFromTrue"]["description"]
 
 
+def test_further_methods_publish_on_their_own_branches_with_metadata():
+    from windward.live import method_path
+
+    assert method_path("passive-observer") == "environment.windward.methods.passiveObserver"
+    e = {"weather_from_rad": 1.0, "sigma_rad": 0.1, "force_n": 100.0, "status": 1}
+    o = {"weather_from_rad": 1.2, "sigma_rad": 0.2, "force_n": 90.0, "status": 0}
+    d = delta_of(e, False, with_meta=True, others={"baseline": o})
+    vals = {v["path"]: v["value"] for v in d["updates"][0]["values"]}
+    assert vals["environment.windward.weatherFromTrue"] == 1.0
+    assert vals["environment.windward.methods.baseline.weatherFromTrue"] == 1.2
+    assert vals["environment.windward.methods.baseline.status"] == "converging"
+    meta = {m["path"]: m["value"] for m in d["updates"][0]["meta"]}
+    assert meta["environment.windward.methods.baseline.weatherFromSigma"]["units"] == "rad"
+
+
 def test_replay_feeds_every_sample_through_a_server_restart():
     log = ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=60.0))
 

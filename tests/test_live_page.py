@@ -16,10 +16,11 @@ from windward.signalk import LiveError
 from conftest import chromium_path
 
 
-def view(t: float, weather: float, sigma: float, heading: float, status: str = "ok") -> dict:
+def view(t: float, weather: float, sigma: float, heading: float, status: str = "ok",
+         others: list | None = None) -> dict:
     return {"time_s": t, "method": "kalman", "status": status, "heading_deg": heading,
             "weather_from_deg": weather, "sigma_deg": sigma, "suggested_heading_deg": weather,
-            "force_n": 350.0}
+            "force_n": 350.0, "others": others or []}
 
 
 def at(deg: float, r: float) -> tuple[float, float]:
@@ -70,7 +71,9 @@ def test_page_renders_the_rose_and_follows_new_estimates(tmp_path):
                 await page.screenshot(path=str(tmp_path / "before.png"))
 
                 # a new estimate arrives: the picture follows
-                srv.publish(view(21.0, 225.0, 5.0, 200.0))
+                srv.publish(view(21.0, 225.0, 5.0, 200.0, others=[
+                    {"method": "baseline", "weather_from_deg": 231.0, "sigma_deg": 7.0,
+                     "status": "ok"}]))
                 await page.wait_for_function(
                     "document.getElementById('weather').dataset.fromDeg === '225.0'")
                 x1, y1 = await _attr(page, "#weather", "x1"), await _attr(page, "#weather", "y1")
@@ -79,6 +82,8 @@ def test_page_renders_the_rose_and_follows_new_estimates(tmp_path):
                 assert await page.get_attribute("#boat", "data-heading-deg") == "200.0"
                 assert int(await page.get_attribute("#history-weather", "data-count")) == 22
                 assert "stale" not in (await page.get_attribute("#panel", "class") or "")
+                assert await page.locator("#readout-others .other").all_text_contents() == [
+                    "baseline 231\u00b0 \u00b1 7\u00b0 (ok)"]
 
                 # stale inputs are shown as such
                 srv.publish(view(22.0, 225.0, 5.0, 200.0, status="stale"))

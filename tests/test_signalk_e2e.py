@@ -114,6 +114,7 @@ def test_live_through_a_real_server_matches_the_truth_and_survives_a_restart(tmp
     server.start()
     live_out, replay_out = tmp_path / "live.txt", tmp_path / "replay.txt"
     live = windward_cmd("live", "--signalk", server.url, "--vessel", VESSEL, "--rate", "5",
+                        "--method", "kalman,baseline",
                         "--duration", "120", "--page-port", "0", "--token-file",
                         str(tmp_path / "tokens.json"), out=live_out)
     watcher = Watcher(server.http.replace("http", "ws"))
@@ -175,6 +176,11 @@ def test_live_through_a_real_server_matches_the_truth_and_survives_a_restart(tmp
     assert sigma < 10.0 and abs(err) <= 3.0 * sigma, (est, truth, sigma)
     assert final["navigation.windward.bowIntoWeatherHeadingTrue"] == pytest.approx(
         final["environment.windward.weatherFromTrue"])
+    # the second method on its own branch, within its own bounds too
+    b = "environment.windward.methods.baseline"
+    est_b = math.degrees(final[f"{b}.weatherFromTrue"]) % 360
+    sigma_b = math.degrees(final[f"{b}.weatherFromSigma"])
+    assert abs((est_b - truth + 180) % 360 - 180) <= 3.0 * sigma_b, (est_b, truth, sigma_b)
     # the server holds the estimate with the metadata windward sent (again, after the restart)
     status, body = api_value
     assert status == 200, body

@@ -194,7 +194,8 @@ def import_(
 def live(
     signalk: Annotated[str, typer.Option("--signalk", help="server, e.g. ws://127.0.0.1:3000")],
     vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
-    method: Annotated[str, typer.Option(help="estimator")] = "kalman",
+    method: Annotated[str, typer.Option(
+        help="estimator, a comma-separated list or all; the first is the one shown")] = "kalman",
     rate: Annotated[float, typer.Option(help="publishing rate, Hz")] = 2.0,
     duration: Annotated[float | None, typer.Option(help="stop after this many seconds")] = None,
     page: Annotated[bool, typer.Option("--page/--no-page", help="serve the live page")] = True,
@@ -219,7 +220,10 @@ def live(
         v = e["view"]
         d = "-" if v["weather_from_deg"] is None else f"{v['weather_from_deg']:6.1f}"
         s = "-" if v["sigma_deg"] is None else f"{v['sigma_deg']:5.1f}"
-        err.print(f"t {v['time_s']:8.1f} s  weather from {d} deg +- {s}  {v['status']}",
+        more = "".join(f"  {o['method']} " + ("-" if o["weather_from_deg"] is None
+                                               else f"{o['weather_from_deg']:.1f}")
+                       for o in v["others"])
+        err.print(f"t {v['time_s']:8.1f} s  weather from {d} deg +- {s}  {v['status']}{more}",
                   highlight=False)
 
     async def main() -> object:

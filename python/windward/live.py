@@ -34,7 +34,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from windward.config import Vessel, load_vessel
-from windward.estimate import streaming
+from windward.estimate import resolve_methods, streaming
 from windward.log import Log
 from windward.signalk import Access, LiveError, stream_url
 
@@ -159,10 +159,18 @@ def _stamp(t_s: float) -> str:
         "+00:00", "Z")
 
 
+def method_path(method: str) -> str:
+    """A method's own branch: ``environment.windward.methods.passiveObserver``."""
+    head, *rest = method.split("-")
+    return "environment.windward.methods." + head + "".join(w.capitalize() for w in rest)
+
+
 def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
-             stamp_s: float | None = None) -> dict[str, Any]:
+             stamp_s: float | None = None,
+             others: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """The Signal K delta that publishes an estimate (and the metadata, the first time),
-    stamped with the data's time ``stamp_s`` (Unix seconds; now when None)."""
+    stamped with the data's time ``stamp_s`` (Unix seconds; now when None). ``others`` are
+    the estimates of further methods, each on its own branch (:func:`method_path`)."""
     status = "stale" if stale else STATUS[int(est["status"])]
     vals = []
     if math.isfinite(est["weather_from_rad"]):
@@ -175,11 +183,25 @@ def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
     if math.isfinite(est["force_n"]):
         vals.append({"path": "environment.windward.weatherForce", "value": est["force_n"]})
     vals.append({"path": "environment.windward.status", "value": status})
+    meta_paths = dict(OUR_PATHS)
+    for m, e in (others or {}).items():
+        base = method_path(m)
+        if math.isfinite(e["weather_from_rad"]):
+            vals.append({"path": f"{base}.weatherFromTrue", "value": e["weather_from_rad"]})
+        if math.isfinite(e["sigma_rad"]):
+            vals.append({"path": f"{base}.weatherFromSigma", "value": e["sigma_rad"]})
+        vals.append({"path": f"{base}.status",
+                     "value": "stale" if stale else STATUS[int(e["status"])]})
+        meta_paths[f"{base}.weatherFromTrue"] = (
+            "rad", f"Where the lumped weather force comes from, true, by the {m} method "
+            "(windward's estimate; the force points the opposite way)")
+        meta_paths[f"{base}.weatherFromSigma"] = ("rad", f"1-sigma uncertainty of the {m} "
+                                                         "estimate")
     up: dict[str, Any] = {"$source": "windward", "values": vals,
                           "timestamp": _stamp(time.time() if stamp_s is None else stamp_s)}
     if with_meta:
         up["meta"] = [{"path": p, "value": {"description": d, **({"units": u} if u else {})}}
-                      for p, (u, d) in OUR_PATHS.items()]
+                      for p, (u, d) in meta_paths.items()]
     return {"context": "vessels.self", "updates": [up]}
 
 
@@ -215,16 +237,22 @@ def _rejected(e: BaseException) -> bool:
     return isinstance(e, websockets.InvalidStatus) and e.response.status_code in (401, 403)
 
 
+def _deg(x: float | None) -> float | None:
+    return math.degrees(x) % 360.0 if x is not None and math.isfinite(x) else None
+
+
 def _view_of(e: dict[str, Any], stale: bool, t_data: float, heading_rad: float | None,
-             method: str) -> dict[str, Any]:
+             method: str, others: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """What the console and the live page show of an estimate, in degrees."""
-    deg = lambda x: math.degrees(x) % 360.0 if x is not None and math.isfinite(x) else None  # noqa: E731
-    sig = math.degrees(e["sigma_rad"]) if math.isfinite(e["sigma_rad"]) else None
-    return {"time_s": t_data, "method": method,
-            "status": "stale" if stale else STATUS[int(e["status"])],
-            "heading_deg": deg(heading_rad), "weather_from_deg": deg(e["weather_from_rad"]),
-            "sigma_deg": sig, "suggested_heading_deg": deg(e["weather_from_rad"]),
-            "force_n": e["force_n"] if math.isfinite(e["force_n"]) else None}
+    sig = lambda x: math.degrees(x["sigma_rad"]) if math.isfinite(x["sigma_rad"]) else None  # noqa: E731
+    status = lambda x: "stale" if stale else STATUS[int(x["status"])]  # noqa: E731
+    return {"time_s": t_data, "method": method, "status": status(e),
+            "heading_deg": _deg(heading_rad), "weather_from_deg": _deg(e["weather_from_rad"]),
+            "sigma_deg": sig(e), "suggested_heading_deg": _deg(e["weather_from_rad"]),
+            "force_n": e["force_n"] if math.isfinite(e["force_n"]) else None,
+            "others": [{"method": m, "weather_from_deg": _deg(o["weather_from_rad"]),
+                        "sigma_deg": sig(o), "status": status(o)}
+                       for m, o in (others or {}).items()]}
 
 
 async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
@@ -235,14 +263,20 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                    say: Callable[[str], None] = lambda _m: None) -> SignalState:
     """Runs until ``duration_s`` (or forever), reconnecting with back-off.
 
-    ``access`` gets a token when the server wants one (the access-request flow); ``page``
-    (a :class:`windward.live_page.LivePage`) is given every published estimate; ``say``
-    receives one-line news (connected, lost, reconnecting), never a token.
+    ``method`` is one method, a comma-separated list or ``all``: the first is published on
+    the main paths, the others each on its own branch (:func:`method_path`). ``access`` gets
+    a token when the server wants one (the access-request flow); ``page`` (a
+    :class:`windward.live_page.LivePage`) is given every published estimate; ``say`` receives
+    one-line news (connected, lost, reconnecting), never a token.
     """
     import websockets
 
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
-    est = streaming(method, v)
+    names = resolve_methods(method, v)
+    if not names:
+        raise LiveError(f"method: {method!r} names no estimator; expected e.g. kalman")
+    estimators = {m: streaming(m, v) for m in names}
+    primary = names[0]
     state = SignalState()
     access = access or Access(url, role="live", say=say)
     stream = stream_url(url)
@@ -286,7 +320,8 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                         last_stamp = stamp
                         t_data = stamp - first_stamp
                         sample, stale = sample_of(state, v, t_data, now)
-                        last = (est.update(sample), stale, t_data, sample["heading_rad"])
+                        ests = {m: e.update(sample) for m, e in estimators.items()}
+                        last = (ests, stale, t_data, sample["heading_rad"])
                     elif last is not None:
                         # no data: say so (stale) without feeding the estimator
                         last = (last[0], True, last[2], last[3])
@@ -294,11 +329,13 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                         continue
                     # on the rate's grid, so that jitter in the data does not halve the rate
                     next_publish = max(next_publish + 1.0 / rate_hz, now - 0.5 / rate_hz)
-                    e, stale, t_data, heading = last
+                    ests, stale, t_data, heading = last
+                    e = ests[primary]
+                    others = {m: o for m, o in ests.items() if m != primary}
                     await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent,
-                                                      stamp_s=last_stamp)))
+                                                      stamp_s=last_stamp, others=others)))
                     meta_sent = True
-                    view = _view_of(e, stale, t_data, heading, method)
+                    view = _view_of(e, stale, t_data, heading, primary, others)
                     if page is not None:
                         page.publish(view)
                     if on_estimate is not None:
