@@ -159,3 +159,46 @@ def test_import_real_logs_and_estimate_accepts_sources(tmp_path):
     (tmp_path / "x.txt").write_text("hello\n")
     r = run("import", str(tmp_path / "x.txt"))
     assert r.returncode == 2 and "not recognised" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (("--signalk", "ftp://boat:3000"), "signalk: 'ftp://boat:3000' is not a server address"),
+    (("--rate", "0"), "--rate: 0.0"),
+    (("--method", "kalmann"), "kalmann"),
+    (("--vessel", "no-such-boat"), "no-such-boat"),
+])
+def test_live_bad_input_exits_2_with_one_line(args, expected, tmp_path):
+    base = {"--signalk": "ws://127.0.0.1:9", "--vessel": "thesis-30ft"}
+    base.update(dict([args]))
+    flat = [x for kv in base.items() for x in kv]
+    r = run("live", *flat, "--no-page", "--duration", "2", "--token-file",
+            str(tmp_path / "t.json"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert lines[-1].startswith("error: ") and expected in lines[-1], lines
+
+
+def test_live_without_a_server_keeps_trying_and_says_why(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = run("live", "--signalk", f"ws://127.0.0.1:{port}", "--vessel", "thesis-30ft",
+            "--no-page", "--duration", "2.5", "--token-file", str(tmp_path / "t.json"))
+    assert r.returncode == 0, r.stderr
+    assert "connection refused; reconnecting in 0.5 s" in r.stderr
+    assert "connection refused; reconnecting in 1.0 s" in r.stderr  # backing off
+
+
+@pytest.mark.parametrize(("log_name", "speed", "expected"), [
+    ("log.parquet", "0", "speed: 0.0"),
+    ("missing.parquet", "1", "missing.parquet"),
+])
+def test_replay_bad_input_exits_2(tmp_path, log_name, speed, expected):
+    ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=5.0)).write(
+        tmp_path / "log.parquet")
+    r = run("replay", str(tmp_path / log_name), "--signalk", "ws://127.0.0.1:9", "--vessel",
+            "thesis-30ft", "--speed", speed, "--token-file", str(tmp_path / "t.json"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert expected in r.stderr.strip().splitlines()[-1]
