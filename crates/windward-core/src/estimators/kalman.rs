@@ -364,19 +364,20 @@ impl Method for Kalman {
             let threshold = 5.0 * (a / (2.0 - a)).sqrt();
             let changed = next.innovation_mean.iter().any(|m| m.abs() > threshold);
             let bias_gain = if changed { self.adapt_factor } else { 1.0 };
+            // the measurements [N, E, psi, u, v, r]; NaN = not measured
+            let z = [
+                s.north_m,
+                s.east_m,
+                s.heading_rad,
+                s.u_mps,
+                s.v_mps,
+                s.r_radps,
+            ];
             if dt > super::GAP_S {
                 // a gap: the motion is unknown, the weather persists. Restart the motion
                 // states from this sample's measurements (the predicted ones where it has
                 // none), their covariance from the initial one, uncorrelated with the bias;
                 // the bias walks over the gap.
-                let z = [
-                    s.north_m,
-                    s.east_m,
-                    s.heading_rad,
-                    s.u_mps,
-                    s.v_mps,
-                    s.r_radps,
-                ];
                 for i in 0..6 {
                     if z[i].is_finite() {
                         next.x[i] = z[i];
@@ -411,14 +412,6 @@ impl Method for Kalman {
                 None => skipped = true,
             }
             // measurements, one by one; NaN = not measured
-            let z = [
-                s.north_m,
-                s.east_m,
-                s.heading_rad,
-                s.u_mps,
-                s.v_mps,
-                s.r_radps,
-            ];
             let mut measured = 0;
             for (j, zj) in z.iter().enumerate() {
                 if zj.is_finite() {
