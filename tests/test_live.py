@@ -166,3 +166,26 @@ def test_live_estimate_matches_the_truth_and_survives_a_server_restart():
     sigma = float(np.degrees(late[-1]["sigma_rad"]))
     err = (est - truth + 180) % 360 - 180
     assert abs(err) < max(3 * sigma, 5.0), (est, truth, sigma)
+
+
+def test_replay_of_an_imported_real_log_round_trips_through_the_signalk_reader(tmp_path):
+    # a recorded log (the yacht's NMEA 2000 sample) has engine revolutions and a rudder but
+    # no throttle: the replay publishes what it has, and reading its deltas back gives the log
+    from windward.live import deltas_of_log
+    from windward.readers import import_log
+
+    log, _ = import_log("tests/data/susteranna-actisense-serial-head.raw", thrusters=("port",))
+    items = deltas_of_log(log, ww.load_vessel("thesis-30ft"))
+    (tmp_path / "d.jsonl").write_text("\n".join(json.dumps(d) for _, d in items))
+    back, rep = import_log(tmp_path / "d.jsonl", thrusters=("port",))
+    assert rep.used == len(items) and not rep.skipped
+    paths = {v["path"] for _, d in items for v in d["updates"][0]["values"]}
+    assert "propulsion.port.throttle" not in paths and "propulsion.port.revolutions" in paths
+    for col in ("heading_deg", "north_m", "u_mps", "v_mps", "port_shaft_rpm",
+                "port_steering_deg", "ref_wind_from_deg", "ref_wind_apparent_angle_deg"):
+        a, b = log[col].to_numpy(), back[col].to_numpy()
+        both = np.isfinite(a) & np.isfinite(b)
+        assert both.sum() >= len(a) - 1, col
+        diff = (a[both] - b[both] + 180.0) % 360.0 - 180.0 if col.endswith("deg") else \
+            a[both] - b[both]
+        assert np.abs(diff).max() < 1e-6, col

@@ -356,45 +356,72 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
     return state
 
 
+# a log's reference-sensor columns as the Signal K paths a boat's instruments use
+_REF_PATHS = {
+    "ref_wind_from_deg": ("environment.wind.directionTrue", math.radians),
+    "ref_wind_speed_mps": ("environment.wind.speedTrue", float),
+    "ref_wind_apparent_angle_deg": ("environment.wind.angleApparent",
+                                    lambda d: math.radians((d + 180.0) % 360.0 - 180.0)),
+    "ref_wind_apparent_speed_mps": ("environment.wind.speedApparent", float),
+    "ref_current_set_deg": ("environment.current.setTrue", math.radians),
+    "ref_current_drift_mps": ("environment.current.drift", float),
+}
+_GEARS = {1: "Forward", 0: "Neutral", -1: "Reverse"}
+
+
 def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7, 11.9),
                   start_stamp_s: float = 1.7e9) -> list[tuple[float, dict[str, Any]]]:
     """A log as (time_s, delta) pairs, the way a boat's instruments would publish it, stamped
-    ``start_stamp_s + time_s`` (Unix seconds)."""
+    ``start_stamp_s + time_s`` (Unix seconds). Only what the log has is published: a recorded
+    or imported log may lack the throttle, or have engine revolutions only; NaN is left out.
+    Reference sensors (``ref_*``) go out on their standard paths."""
     f = log.frame
     lat0, lon0 = origin
+    cols = set(f.columns)
+
+    def ok(r: dict[str, Any], c: str) -> bool:
+        return c in r and r[c] is not None and math.isfinite(r[c])
+
     out = []
     for row in f.itertuples(index=False):
         r = row._asdict()
         vals: list[dict[str, Any]] = []
-        if math.isfinite(r["heading_deg"]):
+        if ok(r, "heading_deg"):
             vals.append({"path": "navigation.headingTrue", "value": math.radians(r["heading_deg"])})
-        if math.isfinite(r["north_m"]) and math.isfinite(r["east_m"]):
+        if ok(r, "lat_deg") and ok(r, "lon_deg"):
+            vals.append({"path": "navigation.position", "value": {"latitude": r["lat_deg"],
+                                                                  "longitude": r["lon_deg"]}})
+        elif ok(r, "north_m") and ok(r, "east_m"):
             lat = lat0 + math.degrees(r["north_m"] / EARTH_RADIUS_M)
             lon = lon0 + math.degrees(r["east_m"] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
             vals.append({"path": "navigation.position", "value": {"latitude": lat,
                                                                   "longitude": lon}})
-        if math.isfinite(r["u_mps"]) and math.isfinite(r["v_mps"]) and \
-                math.isfinite(r["heading_deg"]):
+        if ok(r, "u_mps") and ok(r, "v_mps") and ok(r, "heading_deg"):
             sog = math.hypot(r["u_mps"], r["v_mps"])
             cog = math.radians(r["heading_deg"]) + math.atan2(r["v_mps"], r["u_mps"])
             vals += [{"path": "navigation.speedOverGround", "value": sog},
                      {"path": "navigation.courseOverGroundTrue", "value": cog % (2 * math.pi)}]
-        if "r_dps" in r and math.isfinite(r["r_dps"]):
+        if ok(r, "r_dps"):
             vals.append({"path": "navigation.rateOfTurn", "value": math.radians(r["r_dps"])})
         for t in vessel.thrusters:
-            base = f"propulsion.{t.id}"
-            if t.map.kind == "linear":
-                vals.append({"path": f"{base}.throttle", "value": r[f"{t.id}_throttle_pct"] / 100})
-                vals.append({"path": f"{base}.transmission.gear", "value":
-                             {1: "Forward", 0: "Neutral", -1: "Reverse"}[int(r[f"{t.id}_gear"])]})
-            else:
-                vals.append({"path": f"{base}.revolutions", "value": r[f"{t.id}_shaft_rpm"] / 60})
-            if t.mount.kind == "steerable":
-                vals.append({"path": f"{base}.drive.thrustAngle",
-                             "value": math.radians(r[f"{t.id}_steering_deg"])})
-            elif t.mount.kind == "azimuth":
-                vals.append({"path": f"{base}.drive.thrustAngle",
-                             "value": math.radians(r[f"{t.id}_azimuth_deg"])})
+            base, c = f"propulsion.{t.id}", f"{t.id}_"
+            if ok(r, c + "throttle_pct"):
+                vals.append({"path": f"{base}.throttle", "value": r[c + "throttle_pct"] / 100})
+            if ok(r, c + "gear") and int(r[c + "gear"]) in _GEARS:
+                vals.append({"path": f"{base}.transmission.gear",
+                             "value": _GEARS[int(r[c + "gear"])]})
+            rpm = c + ("shaft_rpm" if c + "shaft_rpm" in cols else "engine_rpm")
+            if ok(r, rpm):
+                vals.append({"path": f"{base}.revolutions", "value": r[rpm] / 60})
+            for col in (c + "steering_deg", c + "azimuth_deg"):
+                if ok(r, col):
+                    vals.append({"path": f"{base}.drive.thrustAngle",
+                                 "value": math.radians(r[col])})
+        for col, (path, conv) in _REF_PATHS.items():
+            if ok(r, col):
+                vals.append({"path": path, "value": conv(r[col])})
+        if not vals:
+            continue
         out.append((float(r["time_s"]), {"context": "vessels.self", "updates": [
             {"$source": "windward-replay", "timestamp": _stamp(start_stamp_s + r["time_s"]),
              "values": vals}]}))
