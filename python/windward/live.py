@@ -36,6 +36,7 @@ from typing import Any
 from windward.config import Vessel, load_vessel
 from windward.estimate import resolve_methods, streaming
 from windward.log import Log
+from windward.readers import SIGNALK_PATHS
 from windward.signalk import Access, LiveError, stream_url
 
 EARTH_RADIUS_M = 6_371_000.0
@@ -183,7 +184,6 @@ def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
     if math.isfinite(est["force_n"]):
         vals.append({"path": "environment.windward.weatherForce", "value": est["force_n"]})
     vals.append({"path": "environment.windward.status", "value": status})
-    meta_paths = dict(OUR_PATHS)
     for m, e in (others or {}).items():
         base = method_path(m)
         if math.isfinite(e["weather_from_rad"]):
@@ -192,14 +192,17 @@ def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
             vals.append({"path": f"{base}.weatherFromSigma", "value": e["sigma_rad"]})
         vals.append({"path": f"{base}.status",
                      "value": "stale" if stale else STATUS[int(e["status"])]})
-        meta_paths[f"{base}.weatherFromTrue"] = (
-            "rad", f"Where the lumped weather force comes from, true, by the {m} method "
-            "(windward's estimate; the force points the opposite way)")
-        meta_paths[f"{base}.weatherFromSigma"] = ("rad", f"1-sigma uncertainty of the {m} "
-                                                         "estimate")
     up: dict[str, Any] = {"$source": "windward", "values": vals,
                           "timestamp": _stamp(time.time() if stamp_s is None else stamp_s)}
     if with_meta:
+        meta_paths = dict(OUR_PATHS)
+        for m in others or {}:
+            base = method_path(m)
+            meta_paths[f"{base}.weatherFromTrue"] = (
+                "rad", f"Where the lumped weather force comes from, true, by the {m} method "
+                "(windward's estimate; the force points the opposite way)")
+            meta_paths[f"{base}.weatherFromSigma"] = ("rad", f"1-sigma uncertainty of the {m} "
+                                                             "estimate")
         up["meta"] = [{"path": p, "value": {"description": d, **({"units": u} if u else {})}}
                       for p, (u, d) in meta_paths.items()]
     return {"context": "vessels.self", "updates": [up]}
@@ -284,7 +287,6 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
     delay = backoff_s[0]
     meta_sent = False
     first_stamp = math.nan
-    last_stamp = math.nan
 
     def done() -> bool:
         return duration_s is not None and time.monotonic() - t_start >= duration_s
@@ -317,23 +319,22 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                             stamp = time.time()
                         if math.isnan(first_stamp):
                             first_stamp = stamp
-                        last_stamp = stamp
                         t_data = stamp - first_stamp
                         sample, stale = sample_of(state, v, t_data, now)
                         ests = {m: e.update(sample) for m, e in estimators.items()}
-                        last = (ests, stale, t_data, sample["heading_rad"])
+                        last = (ests, stale, t_data, sample["heading_rad"], stamp)
                     elif last is not None:
                         # no data: say so (stale) without feeding the estimator
-                        last = (last[0], True, last[2], last[3])
+                        last = (last[0], True, *last[2:])
                     if last is None or now < next_publish:
                         continue
                     # on the rate's grid, so that jitter in the data does not halve the rate
                     next_publish = max(next_publish + 1.0 / rate_hz, now - 0.5 / rate_hz)
-                    ests, stale, t_data, heading = last
+                    ests, stale, t_data, heading, stamp = last
                     e = ests[primary]
                     others = {m: o for m, o in ests.items() if m != primary}
                     await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent,
-                                                      stamp_s=last_stamp, others=others)))
+                                                      stamp_s=stamp, others=others)))
                     meta_sent = True
                     view = _view_of(e, stale, t_data, heading, primary, others)
                     if page is not None:
@@ -356,16 +357,9 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
     return state
 
 
-# a log's reference-sensor columns as the Signal K paths a boat's instruments use
-_REF_PATHS = {
-    "ref_wind_from_deg": ("environment.wind.directionTrue", math.radians),
-    "ref_wind_speed_mps": ("environment.wind.speedTrue", float),
-    "ref_wind_apparent_angle_deg": ("environment.wind.angleApparent",
-                                    lambda d: math.radians((d + 180.0) % 360.0 - 180.0)),
-    "ref_wind_apparent_speed_mps": ("environment.wind.speedApparent", float),
-    "ref_current_set_deg": ("environment.current.setTrue", math.radians),
-    "ref_current_drift_mps": ("environment.current.drift", float),
-}
+# a log's reference-sensor columns on the Signal K paths the reader takes them from
+_REF_PATHS = {sig: (path, factor) for path, (sig, factor) in SIGNALK_PATHS.items()
+              if sig.startswith("ref_")}
 _GEARS = {1: "Forward", 0: "Neutral", -1: "Reverse"}
 
 
@@ -417,9 +411,12 @@ def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7,
                 if ok(r, col):
                     vals.append({"path": f"{base}.drive.thrustAngle",
                                  "value": math.radians(r[col])})
-        for col, (path, conv) in _REF_PATHS.items():
+        for col, (path, factor) in _REF_PATHS.items():
             if ok(r, col):
-                vals.append({"path": path, "value": conv(r[col])})
+                value = r[col] / factor
+                if path.endswith("angleApparent"):  # relative to the bow: -pi..pi
+                    value = (value + math.pi) % (2 * math.pi) - math.pi
+                vals.append({"path": path, "value": value})
         if not vals:
             continue
         out.append((float(r["time_s"]), {"context": "vessels.self", "updates": [

@@ -64,13 +64,7 @@ def plot_log(log: Log, path: str | Path, title: str | None = None) -> Path:
     a.set_ylabel("direction [deg, from]")
     a.set_title("where the weather comes from (truth)")
     a.legend(loc="best", fontsize=8)
-    if title:
-        fig.suptitle(title)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=110, title=title)
 
 
 def _unwrap_near(deg: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -109,13 +103,7 @@ def plot_estimates(results: dict, path: str | Path, title: str | None = None) ->
     for ax, r in zip(axes[:, 0], results.values(), strict=True):
         plot_estimate(r, ax=ax)
     axes[-1, 0].set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title=title)
 
 
 def plot_identification(result, folder: str | Path, per_figure: int = 8) -> list[Path]:
@@ -140,10 +128,7 @@ def plot_identification(result, folder: str | Path, per_figure: int = 8) -> list
         axes[0, 0].legend(fontsize=7)
         for ax in axes[-1]:
             ax.set_xlabel("time in segment [s]", fontsize=8)
-        p = folder / f"segments-{f0 // per_figure + 1:02d}.png"
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(fig, folder / f"segments-{f0 // per_figure + 1:02d}.png", dpi=90))
     return paths
 
 
@@ -213,7 +198,12 @@ def bench_figures(table, out: Path) -> dict[str, Path]:
     return figs
 
 
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=100)
+def _save(fig, path: str | Path, dpi: int = 100, title: str | None = None) -> Path:
+    """Writes a figure (and its folder), then frees it."""
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path

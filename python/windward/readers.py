@@ -392,7 +392,7 @@ def _n2k_events(pgn: int, f: dict[str, tuple[Any, str | None]], t: float, i: int
 
 # ----------------------------------------------------------------------------- Signal K
 
-_SK = {  # path -> (signal, factor); radians to degrees at this edge
+SIGNALK_PATHS = {  # path -> (signal, factor); radians to degrees at this edge
     "navigation.headingTrue": ("heading_true_deg", 180.0 / math.pi),
     "navigation.headingMagnetic": ("heading_mag_deg", 180.0 / math.pi),
     "navigation.magneticVariation": ("variation_deg", 180.0 / math.pi),
@@ -421,8 +421,8 @@ def _delta_events(obj: dict[str, Any], i: int, ev: Events, rep: ReadReport,
             continue
         for pv in up.get("values", []):
             p, v = pv.get("path", ""), pv.get("value")
-            if p in _SK and isinstance(v, int | float):
-                sig, k = _SK[p]
+            if p in SIGNALK_PATHS and isinstance(v, int | float):
+                sig, k = SIGNALK_PATHS[p]
                 ev.add(t, sig, v * k, i)
                 used = True
             elif p == "navigation.position" and isinstance(v, dict):

@@ -52,6 +52,16 @@ pub struct DisturbanceVelocityState {
     pub last: Estimate,
 }
 
+impl DisturbanceVelocityState {
+    /// A new window: the open-loop model starts again from the measured velocity.
+    fn restart_window(&mut self, nu_measured: [f64; 3]) {
+        self.nu_hat = nu_measured;
+        self.e_int = [0.0; 2];
+        self.elapsed_s = 0.0;
+        self.heading_sc = [0.0; 2];
+    }
+}
+
 impl DisturbanceVelocity {
     /// Default rule: windows of 10 s, the mean of the last 6 (60 s).
     pub fn new(vessel: &Vessel) -> Result<Self, crate::CoreError> {
@@ -165,11 +175,8 @@ impl Method for DisturbanceVelocity {
         }
         if dt > super::GAP_S {
             // a gap: the window in progress is lost; a new one starts from the measurement
-            next.nu_hat = [s.u_mps, s.v_mps, r_meas];
+            next.restart_window([s.u_mps, s.v_mps, r_meas]);
             next.tau = tau;
-            next.e_int = [0.0; 2];
-            next.elapsed_s = 0.0;
-            next.heading_sc = [0.0; 2];
             let est = super::held(&state.last);
             next.last = est;
             return (next, est);
@@ -189,11 +196,7 @@ impl Method for DisturbanceVelocity {
             let (s_, c_) = psi.sin_cos();
             let f_ned = [c_ * f[0] - s_ * f[1], s_ * f[0] + c_ * f[1]];
             next.windows.push(f_ned, 1.0, 1.0, self.windows);
-            // restart the open-loop model from the measured state
-            next.nu_hat = [s.u_mps, s.v_mps, r_meas];
-            next.e_int = [0.0; 2];
-            next.elapsed_s = 0.0;
-            next.heading_sc = [0.0; 2];
+            next.restart_window([s.u_mps, s.v_mps, r_meas]);
         }
         let est = if next.windows.complete() == 0 {
             if next.elapsed_s > 0.0 {
