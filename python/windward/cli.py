@@ -32,6 +32,11 @@ out = Console(width=_WIDTH)
 err = Console(stderr=True, width=_WIDTH)
 
 
+def _say(msg: str) -> None:
+    """One line of news on stderr, as it is (no markup: addresses carry brackets)."""
+    err.print(msg, markup=False, highlight=False, soft_wrap=True)
+
+
 def _fail(e: Exception) -> None:
     err.print(f"error: {e}", markup=False, highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
@@ -213,9 +218,6 @@ def live(
     from windward.live_page import LivePage
     from windward.signalk import Access, TokenStore
 
-    def say(msg: str) -> None:
-        err.print(msg, markup=False, highlight=False, soft_wrap=True)
-
     def show(e: dict) -> None:
         v = e["view"]
         d = "-" if v["weather_from_deg"] is None else f"{v['weather_from_deg']:6.1f}"
@@ -229,15 +231,15 @@ def live(
     async def main() -> object:
         if not rate > 0:
             raise WindwardError(f"--rate: {rate} is not usable; expected a rate > 0 Hz")
-        access = Access(signalk, role="live", store=TokenStore(token_file), say=say)
+        access = Access(signalk, role="live", store=TokenStore(token_file), say=_say)
         lp = LivePage(page_host, page_port) if page else None
         if lp is not None:
             await lp.start()
-            say(f"live page at {lp.url}")
+            _say(f"live page at {lp.url}")
         try:
             return await run_live(signalk, vessel, method=method, rate_hz=rate,
                                   duration_s=duration, on_estimate=show, access=access,
-                                  page=lp, say=say)
+                                  page=lp, say=_say)
         finally:
             if lp is not None:
                 await lp.stop()
@@ -268,14 +270,11 @@ def replay(
     from windward.log import Log
     from windward.signalk import Access, TokenStore
 
-    def say(msg: str) -> None:
-        err.print(msg, markup=False, highlight=False, soft_wrap=True)
-
     try:
         log = Log.read(log_path)
-        access = Access(signalk, role="replay", store=TokenStore(token_file), say=say)
+        access = Access(signalk, role="replay", store=TokenStore(token_file), say=_say)
         n = asyncio.run(run(log.without_truth(), vessel, signalk, speed=speed, access=access,
-                            say=say))
+                            say=_say))
     except WindwardError as e:
         _fail(e)
     except KeyboardInterrupt:
