@@ -86,7 +86,9 @@ def test_nmea0183_without_time_sentences_is_timed_by_line_order():
 def test_nmea2000_plain_frames_from_a_real_yacht():
     log, rep = import_log(DATA / "susteranna-actisense-serial-head.raw")
     f = log.frame
-    assert rep.used > 1000 and sum(rep.skipped.values()) < 0.05 * rep.lines
+    assert rep.used > 1000 and rep.used + sum(rep.skipped.values()) == rep.lines
+    assert sum(n for r, n in rep.skipped.items() if r != "PGN not used") < 0.05 * rep.lines
+    assert rep.skipped["PGN not used"] > 0 and any("127257" in n for n in rep.notes)
     for c in ("heading_deg", "north_m", "east_m", "u_mps", "port_steering_deg",
               "port_shaft_rpm", "r_dps", "ref_wind_apparent_angle_deg"):
         assert f[c].notna().any(), c

@@ -23,6 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from windward.errors import ConfigError
+from windward.textfile import read_text
 
 _PRESETS = resources.files("windward") / "presets"
 
@@ -168,7 +169,7 @@ class QuadraticMap(_Strict):
     max_rpm: PositiveFloat
 
 
-_ID = re.compile(r"^[a-z][a-z0-9_]*$")
+THRUSTER_ID = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
 class Thruster(_Strict):
@@ -183,7 +184,7 @@ class Thruster(_Strict):
 
     @model_validator(mode="after")
     def _id_ok(self) -> Thruster:
-        if not _ID.match(self.id):
+        if not THRUSTER_ID.match(self.id):
             raise ValueError(
                 f"id {self.id!r} is not a column-safe name; expected lower case letters, "
                 "digits and _")
@@ -587,13 +588,13 @@ def _validate(model: type[BaseModel], data: Any, source: str) -> Any:
         raise ConfigError(f"{source}: {e}") from None
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """A TOML file's table; an unreadable file or bad TOML is one :class:`ConfigError` line."""
+    text = read_text(path, what, ConfigError)
     try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+        raise ConfigError(f"{what} {str(path)!r}: not valid TOML ({e})") from None
 
 
 def vessel_presets() -> list[str]:
@@ -618,7 +619,7 @@ def _vessel_data(ref: str, base_dir: str | None) -> dict[str, Any]:
         raise ConfigError(
             f"vessel: got {ref!r}; expected a preset ({', '.join(vessel_presets())}) "
             "or the path of a vessel .toml file")
-    return _read_toml(path)
+    return read_toml(path, "vessel")
 
 
 def load_vessel(ref: str | Path | dict[str, Any]) -> Vessel:
@@ -643,6 +644,6 @@ def load_scenario(ref: str | Path | dict[str, Any]) -> Scenario:
         raise ConfigError(
             f"scenario: got {name!r}; expected a built-in scenario "
             f"({', '.join(scenario_presets())}) or the path of a scenario .toml file")
-    data = _read_toml(path)
+    data = read_toml(path, "scenario")
     data["_base_dir"] = str(path.parent)
     return _validate(Scenario, data, str(path))

@@ -32,6 +32,7 @@ from windward import _core
 from windward.config import Vessel, load_vessel
 from windward.errors import ConfigError, LogError
 from windward.log import Log
+from windward.textfile import read_text
 
 METHODS: tuple[str, ...] = tuple(_core.METHOD_NAMES)
 STATUS = np.array(["converging", "ok", "unobservable"])
@@ -145,8 +146,11 @@ def load_arx(ref: str | Path) -> dict[str, Any]:
         if not p.exists():
             raise ConfigError(f"arx: got {str(ref)!r}; expected a vessel with a shipped ARX "
                               f"model ({', '.join(arx_presets())}) or an ARX .toml file")
-        text = p.read_text()
-    data = tomllib.loads(text)
+        text = read_text(p, "arx", ConfigError)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"arx {str(ref)!r}: not valid TOML ({e})") from None
     try:
         return {"dt_s": float(data["dt_s"]), "nk": int(data["nk"]),
                 "a": [[list(map(float, r)) for r in m] for m in data["a"]],

@@ -8,6 +8,8 @@ only the table.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +20,11 @@ import pandas as pd
 from windward.errors import LogError
 
 _META_KEY = b"windward"
+
+
+def is_log_file(path: str | Path, suffix: str) -> bool:
+    """Whether ``path`` ends in ``suffix`` (``.parquet`` or ``.csv``), in any letter case."""
+    return Path(path).suffix.lower() == suffix
 
 
 @dataclass
@@ -48,20 +55,20 @@ class Log:
     def write(self, path: str | Path) -> Path:
         """Writes ``.parquet`` (with metadata) or ``.csv``, by the file's suffix."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if path.suffix == ".parquet":
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-
-            table = pa.Table.from_pandas(self.frame, preserve_index=False)
-            meta = dict(table.schema.metadata or {})
-            meta[_META_KEY] = json.dumps(self.metadata).encode()
-            pq.write_table(table.replace_schema_metadata(meta), path)
-        elif path.suffix == ".csv":
-            self.frame.to_csv(path, index=False, float_format="%.10g")
-        else:
+        if not (is_log_file(path, ".parquet") or is_log_file(path, ".csv")):
             raise LogError(
                 f"output {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
+        with output_file(path) as target:
+            if is_log_file(path, ".parquet"):
+                import pyarrow as pa
+                import pyarrow.parquet as pq
+
+                table = pa.Table.from_pandas(self.frame, preserve_index=False)
+                meta = dict(table.schema.metadata or {})
+                meta[_META_KEY] = json.dumps(self.metadata).encode()
+                pq.write_table(table.replace_schema_metadata(meta), target)
+            else:
+                self.frame.to_csv(target, index=False, float_format="%.10g")
         return path
 
     @classmethod
@@ -70,18 +77,21 @@ class Log:
         path = Path(path)
         if not path.exists():
             raise LogError(f"log {str(path)!r}: no such file")
+        if path.is_dir():
+            raise LogError(f"log {str(path)!r}: is a directory; expected a file")
         try:
-            if path.suffix == ".parquet":
+            if is_log_file(path, ".parquet"):
                 import pyarrow.parquet as pq
 
                 table = pq.read_table(path)
                 raw = (table.schema.metadata or {}).get(_META_KEY)
                 meta = json.loads(raw) if raw else {}
                 return cls(table.to_pandas(), meta)
-            if path.suffix == ".csv":
+            if is_log_file(path, ".csv"):
                 return cls(pd.read_csv(path), {})
-        except (OSError, ValueError) as e:
-            raise LogError(f"log {str(path)!r}: cannot be read ({e})") from None
+        except (OSError, ValueError, UnicodeError) as e:
+            first = (str(e).splitlines() or [type(e).__name__])[0][:200]
+            raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
         raise LogError(f"log {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
 
     def summary(self) -> dict[str, float]:
@@ -104,3 +114,31 @@ class Log:
 def _circular_mean_deg(angles_deg: pd.Series) -> float:
     a = np.radians(np.asarray(angles_deg, dtype=float))
     return float(np.degrees(np.arctan2(np.sin(a).mean(), np.cos(a).mean())) % 360.0)
+
+
+@contextmanager
+def output_file(path: str | Path, what: str = "output") -> Iterator[Path]:
+    """Where to write ``path``: a temporary file beside it, moved into place when the block
+    ends; any failure (a directory in the way, no permission, a full disk) becomes one
+    :class:`LogError` line naming the path, and no half-written file is left behind."""
+    import os
+    import tempfile
+
+    p = Path(path)
+    if p.is_dir():
+        raise LogError(f"{what} {str(p)!r}: is a directory; expected a file path")
+    tmp: Path | None = None
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=p.suffix, dir=p.parent)
+        os.close(fd)
+        tmp = Path(name)
+        yield tmp
+        os.replace(tmp, p)
+        tmp = None
+    except OSError as e:
+        raise LogError(f"{what} {str(p)!r}: cannot be written ({e.strerror or e}); expected "
+                       "a writable path") from None
+    finally:
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)

@@ -7,19 +7,26 @@ when no speed log gives them, rudder and engine signals per thruster, and refere
 current in ``ref_*`` columns (estimators never read them). Parsing is delegated to well-kept
 libraries: pynmea2 for NMEA 0183, nmea2000 (canboat's PGN database) for NMEA 2000.
 
-A broken line (bad checksum, truncated, unknown sentence, time going backwards, a unit that
-does not match) is counted by reason in the :class:`ReadReport` and skipped; it never stops the
-import, and the valid lines around it are kept.
+Every line of a source is either used or counted as skipped with its reason in the
+:class:`ReadReport` (bad checksum, truncated, unknown sentence, a field that cannot be read,
+a time stamp out of line with its neighbours, a PGN not used, ...): a broken line never stops
+the import, and the valid lines around it are kept. The time base is robust (docs/readers.md):
+a short run of stamps that jumps away from its neighbours and back is rejected line by line,
+a stamp behind the time already reached is dropped, and the grid covers only the stretches
+that have data, so one corrupt stamp costs one line, never the log or the memory.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import math
+import re
 import tomllib
 from collections import Counter
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from datetime import UTC, date, datetime, time
+from datetime import UTC, date, datetime, timedelta
 from pathlib import Path
 from typing import Any, Literal
 
@@ -28,15 +35,32 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from windward.errors import LogError
-from windward.log import Log
+from windward.log import Log, is_log_file
+from windward.textfile import decode, read_bytes, read_text
 
 KNOT_MPS = 1852.0 / 3600.0
 EARTH_RADIUS_M = 6_371_000.0
 
+#: A stamp this far (s) out of line with its neighbours is a corrupt stamp, not a gap.
+TIME_TOLERANCE_S = 1.0
+#: A run of at most this many lines that jumps away and back is a corrupt stretch.
+OUTLIER_RUN_LINES = 10
+#: A stretch without any data longer than this (s) is left out of the time base.
+GRID_GAP_S = 30.0
+#: The time base's rate must lie in (0, MAX_RATE_HZ].
+MAX_RATE_HZ = 100.0
+
+# the exceptions a parser or a field conversion raises on a malformed line
+_LINE_ERRORS = (ValueError, TypeError, AttributeError, KeyError, IndexError, OverflowError,
+                ArithmeticError, LookupError)
+
 
 @dataclass
 class ReadReport:
-    """What a reader made of its source: lines read, used, and skipped by reason."""
+    """What a reader made of its source: lines read, used, and skipped by reason.
+
+    Every non-empty line is counted once: ``lines == used + sum(skipped.values())``.
+    """
 
     source: str
     lines: int = 0
@@ -47,7 +71,17 @@ class ReadReport:
 
     def skip(self, reason: str, line_no: int) -> None:
         self.skipped[reason] += 1
-        self.examples.setdefault(reason, line_no)
+        if reason not in self.examples or line_no < self.examples[reason]:
+            self.examples[reason] = line_no
+
+    def merge(self, other: ReadReport) -> None:
+        """Adds another report of lines of the same source (e.g. a raw log's NMEA lines)."""
+        self.used += other.used
+        for reason, n in other.skipped.items():
+            self.skipped[reason] += n
+            line = other.examples[reason]
+            self.examples[reason] = min(self.examples.get(reason, line), line)
+        self.notes += [n for n in other.notes if n not in self.notes]
 
     def summary(self) -> str:
         parts = [f"{self.source}: {self.lines} lines, {self.used} used"]
@@ -58,57 +92,196 @@ class ReadReport:
 
 @dataclass
 class Events:
-    """Signal events: (time_s or NaN, signal, value, line number)."""
+    """Signal events: (time_s, signal, value, line number)."""
 
     rows: list[tuple[float, str, float, int]] = field(default_factory=list)
 
-    def add(self, t: float, signal: str, value: float | None, line_no: int) -> None:
+    def add(self, t: float, signal: str, value: Any, line_no: int) -> None:
         if value is None:
             return
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TypeError(f"{signal}: {value!r} is not a number")
         v = float(value)
-        if math.isfinite(v):
+        if math.isfinite(v) and math.isfinite(t):
             self.rows.append((t, signal, v, line_no))
 
+    def drop_lines(self, lines: set[int]) -> None:
+        if lines:
+            self.rows = [r for r in self.rows if r[3] not in lines]
 
-def _numbered(text: list[str], rep: ReadReport):
-    """(line number, stripped line) of every non-empty line, counting them in the report."""
-    for i, raw in enumerate(text, start=1):
+
+Line = tuple[int, str]  # (line number in the source, stripped text)
+
+
+def source_lines(text: str) -> list[Line]:
+    """The non-empty lines of a text with their numbers in the file.
+
+    Only ``\\n`` ends a line (``\\r`` before it is dropped), so a form feed or a stray
+    carriage return inside a line never shifts the numbers an editor shows.
+    """
+    out = []
+    for i, raw in enumerate(text.split("\n"), start=1):
         line = raw.strip()
         if line:
-            rep.lines += 1
-            yield i, line
+            out.append((i, line))
+    return out
+
+
+def _file_lines(path: str | Path) -> list[Line]:
+    return source_lines(read_text(path, "log", LogError, strict=False))
+
+
+_TIME_ONLY = "time only"  # a line that carries only time (ZDA): used, no signal
+
+
+def _use_line(rep: ReadReport, ev: Events, i: int, fn: Callable[[], str | None]) -> bool:
+    """Runs one line's event function; counts the line as used or skipped by reason.
+
+    ``fn`` returns None when it used the line, a reason when it skips it; a malformed field
+    (any conversion error) skips the line with its partial events taken back.
+    """
+    mark = len(ev.rows)
+    try:
+        reason = fn()
+    except _LINE_ERRORS:
+        del ev.rows[mark:]
+        reason = "a field cannot be read"
+    if reason is None and len(ev.rows) == mark:
+        reason = "no usable value"
+    if reason is None or reason == _TIME_ONLY:
+        rep.used += 1
+        return True
+    rep.skip(reason, i)
+    return False
+
+
+def time_outliers(t: np.ndarray, tol_s: float = TIME_TOLERANCE_S,
+                  short: int = OUTLIER_RUN_LINES) -> np.ndarray:
+    """Why each stamp (in line order) is rejected, or "" when it is kept.
+
+    The stamps are cut into runs where they jump by more than ``tol_s`` either way. A run of
+    at most ``short`` lines whose successor comes back to where its predecessor was (or that
+    is the first run and lies ahead of a longer successor) is a corrupt stretch: "time out of line
+    with its neighbours". Of the rest, a stamp more than ``tol_s`` behind the latest kept
+    stamp is "time going backwards". A gap forward that does not come back is kept: it is a
+    gap, which :func:`align` leaves out of the time base.
+    """
+    t = np.asarray(t, dtype=float)
+    n = len(t)
+    reason = np.full(n, "", dtype=object)
+    if n == 0:
+        return reason
+    d = np.diff(t)
+    cuts = np.flatnonzero(np.abs(d) > tol_s) + 1
+    starts = np.r_[0, cuts]
+    ends = np.r_[cuts, n]
+    for j in range(len(starts) - 1):  # the last run has no successor to return to
+        s, e = starts[j], ends[j]
+        if e - s > short:
+            continue
+        nxt = t[starts[j + 1]]
+        if nxt >= t[e - 1] - tol_s:
+            continue  # the successor goes on from this run
+        first_and_ahead = j == 0 and ends[j + 1] - starts[j + 1] > e - s
+        if first_and_ahead or (j > 0 and nxt >= t[ends[j - 1] - 1] - tol_s):
+            reason[s:e] = "time out of line with its neighbours"
+    idx = np.flatnonzero(reason == "")
+    if len(idx):
+        tk = t[idx]
+        back = tk < np.maximum.accumulate(tk) - tol_s
+        reason[idx[back]] = "time going backwards"
+    return reason
+
+
+def _reject_times(stamps: list[tuple[int, float]], rep: ReadReport) -> set[int]:
+    """Line numbers whose stamp :func:`time_outliers` rejects, counted in the report."""
+    if not stamps:
+        return set()
+    lines = np.array([s[0] for s in stamps])
+    reasons = time_outliers(np.array([s[1] for s in stamps]))
+    bad = set()
+    for k in np.flatnonzero(reasons != ""):
+        rep.skip(str(reasons[k]), int(lines[k]))
+        bad.add(int(lines[k]))
+    return bad
 
 
 # ----------------------------------------------------------------------------- NMEA 0183
 
+_EPOCH = date(1970, 1, 1)
 
-def _nmea_time(ts: time | None, d: date | None) -> float | None:
+
+def _time_of_day_s(ts: Any) -> float | None:
     if ts is None:
         return None
-    day = d or date(1970, 1, 1)
-    return datetime.combine(day, ts.replace(tzinfo=ts.tzinfo or UTC)).timestamp()
+    return ts.hour * 3600.0 + ts.minute * 60.0 + ts.second + ts.microsecond * 1e-6
+
+
+def _absolute_times(stamps: list[tuple[float, date | None]]) -> tuple[list[float], bool]:
+    """Unix times for (time of day, date or None) stamps in line order.
+
+    A stamp without a date (GGA) takes the date of the dated stamps (RMC, ZDA) around it:
+    the last one before it, or for stamps before the first date, that first date counted
+    back over any midnight between. A time of day more than 12 h below the previous one is
+    the next day (a log across UTC midnight). Returns the times and whether any date was
+    known (without one, the day is 1970-01-01).
+    """
+    out: list[float] = []
+    cur: date | None = None
+    prov_day = 0  # day count before the first date is known
+    pending: list[tuple[int, int]] = []  # (index, provisional day) awaiting a date
+    last_tod: float | None = None
+    for j, (tod, d) in enumerate(stamps):
+        rolled = last_tod is not None and tod < last_tod - 43200.0
+        last_tod = tod
+        if d is not None:
+            if cur is None:
+                now_day = prov_day + (1 if rolled else 0)
+                for jj, day_k in pending:
+                    base = d - timedelta(days=now_day - day_k)
+                    out[jj] = _unix(base, stamps[jj][0])
+            cur = d
+        elif cur is not None:
+            if rolled:
+                cur = cur + timedelta(days=1)
+        else:
+            if rolled:
+                prov_day += 1
+            pending.append((j, prov_day))
+        day = cur if cur is not None else _EPOCH + timedelta(days=prov_day)
+        out.append(_unix(day, tod))
+    return out, cur is not None
+
+
+def _unix(d: date, tod_s: float) -> float:
+    return datetime(d.year, d.month, d.day, tzinfo=UTC).timestamp() + tod_s
 
 
 def read_nmea0183(path: str | Path, *, line_interval_s: float = 0.1,
-                  lines: list[str] | None = None, times: list[float] | None = None,
+                  lines: list[Line] | None = None, times: list[float] | None = None,
                   thrusters: tuple[str, ...] = ("port", "stbd")
                   ) -> tuple[Events, ReadReport]:
     """NMEA 0183 sentences (HDT, HDG, HDM, RMC, GGA, VTG, VHW, RSA, RPM, ROT, MWV, MWD, ZDA).
 
-    Time comes from RMC, GGA and ZDA; the sentences between take their time from their
-    neighbours (linear in line number). A log without any time sentence is timed by line order
-    at ``line_interval_s``. ``times`` (e.g. from a Signal K raw log) gives each line its time.
+    Time comes from RMC, GGA and ZDA (dates from RMC and ZDA, see :func:`_absolute_times`);
+    the sentences between take their time from their neighbours (linear in line order). A
+    log without any time sentence is timed by line order at ``line_interval_s``. ``lines``
+    gives (line number, text) pairs instead of reading ``path``; ``times`` (e.g. from a
+    Signal K raw log) then gives each of those lines its time.
     """
     import pynmea2
 
     src = str(path)
-    text = lines if lines is not None else Path(path).read_text(errors="replace").splitlines()
-    rep = ReadReport(src)
+    text = lines if lines is not None else _file_lines(path)
+    rep = ReadReport(src, lines=len(text))
     parsed: list[tuple[int, Any]] = []
-    stamp: dict[int, float] = {}
-    last_time = -math.inf
-    day: date | None = None
-    for i, line in _numbered(text, rep):
+    stamp_at: list[int] = []  # index into parsed of each time-bearing sentence
+    stamp_val: list[tuple[float, date | None]] = []
+    given: list[float] = []
+    for k, (i, line) in enumerate(text):
+        if line.startswith("#"):
+            rep.skip("comment", i)
+            continue
         if not line.startswith(("$", "!")):
             rep.skip("not an NMEA sentence", i)
             continue
@@ -123,31 +296,42 @@ def read_nmea0183(path: str | Path, *, line_interval_s: float = 0.1,
         except pynmea2.SentenceTypeError:
             rep.skip("unknown sentence", i)
             continue
-        except (pynmea2.ParseError, ValueError, TypeError):
+        except (pynmea2.ParseError, *_LINE_ERRORS):
             rep.skip("cannot be parsed (truncated?)", i)
             continue
-        t = None
-        kind = msg.sentence_type
-        try:
-            if kind == "ZDA" and msg.timestamp is not None:
-                day = date(int(msg.year), int(msg.month), int(msg.day))
-                t = _nmea_time(msg.timestamp, day)
-            elif kind == "RMC" and msg.timestamp is not None:
-                day = msg.datestamp or day
-                t = _nmea_time(msg.timestamp, day)
-            elif kind == "GGA" and msg.timestamp is not None:
-                t = _nmea_time(msg.timestamp, day)
-        except (ValueError, TypeError, AttributeError):
-            t = None
         if times is not None:
-            t = times[i - 1]
-        if t is not None:
-            if t < last_time:
-                rep.skip("time going backwards", i)
-                continue
-            last_time = t
-            stamp[len(parsed)] = t
+            stamp_at.append(len(parsed))
+            given.append(float(times[k]))
+        else:
+            tod, day = None, None
+            try:
+                kind = msg.sentence_type
+                if kind in ("ZDA", "RMC", "GGA"):
+                    tod = _time_of_day_s(msg.timestamp)
+                if kind == "ZDA" and tod is not None:
+                    day = date(int(msg.year), int(msg.month), int(msg.day))
+                elif kind == "RMC" and tod is not None:
+                    day = msg.datestamp
+            except _LINE_ERRORS:
+                if tod is None:
+                    rep.skip("time field cannot be read", i)
+                    continue
+                day = None
+            if tod is not None:
+                stamp_at.append(len(parsed))
+                stamp_val.append((tod, day))
         parsed.append((i, msg))
+    if times is None and stamp_val:
+        given, dated = _absolute_times(stamp_val)
+        if not dated:
+            rep.notes.append("no date in the log (RMC or ZDA): times are of 1970-01-01")
+    # a corrupt stamp costs its own line: reject it before the others are timed from it
+    bad = _reject_times([(parsed[j][0], t) for j, t in zip(stamp_at, given, strict=True)], rep)
+    keep = [k for k, (i, _) in enumerate(parsed) if i not in bad]
+    kept_stamp = {j: t for j, t in zip(stamp_at, given, strict=True) if parsed[j][0] not in bad}
+    parsed = [parsed[k] for k in keep]
+    new_index = {old: new for new, old in enumerate(keep)}
+    stamp = {new_index[j]: t for j, t in kept_stamp.items()}
     # times for every parsed sentence: interpolate between time-bearing ones by position
     if stamp:
         k = np.array(sorted(stamp))
@@ -168,21 +352,22 @@ def read_nmea0183(path: str | Path, *, line_interval_s: float = 0.1,
                              "per sentence")
     ev = Events()
     for (i, msg), t in zip(parsed, t_all, strict=True):
-        ok = _nmea_events(msg, float(t), i, ev, rep, thrusters)
-        if ok:
-            rep.used += 1
+        _use_line(rep, ev, i, lambda m=msg, t=float(t), i=i: _nmea_events(m, t, i, ev,
+                                                                             thrusters))
     return ev, rep
 
 
 def _f(x: Any) -> float | None:
+    """A number from a sentence's field; None when the field is empty or not a number."""
     try:
         return None if x in (None, "") else float(x)
     except (TypeError, ValueError):
         return None
 
 
-def _nmea_events(msg: Any, t: float, i: int, ev: Events, rep: ReadReport,
-                 thrusters: tuple[str, ...]) -> bool:
+def _nmea_events(msg: Any, t: float, i: int, ev: Events,
+                 thrusters: tuple[str, ...]) -> str | None:
+    """The events of one sentence; None when used, else the reason it is skipped."""
     k = msg.sentence_type
     speed_unit = {"N": KNOT_MPS, "M": 1.0, "K": 1000.0 / 3600.0}
     if k == "HDT":
@@ -198,8 +383,7 @@ def _nmea_events(msg: Any, t: float, i: int, ev: Events, rep: ReadReport,
             ev.add(t, "variation_deg", var if msg.var_dir == "E" else -var, i)
     elif k == "RMC":
         if getattr(msg, "status", "A") != "A":
-            rep.skip("RMC not valid (status V)", i)
-            return False
+            return "RMC not valid (status V)"
         ev.add(t, "lat_deg", msg.latitude if msg.lat else None, i)
         ev.add(t, "lon_deg", msg.longitude if msg.lon else None, i)
         sog, cog = _f(msg.spd_over_grnd), _f(msg.true_course)
@@ -209,9 +393,10 @@ def _nmea_events(msg: Any, t: float, i: int, ev: Events, rep: ReadReport,
         if var is not None and msg.mag_var_dir in ("E", "W"):
             ev.add(t, "variation_deg", var if msg.mag_var_dir == "E" else -var, i)
     elif k == "GGA":
-        if msg.lat:
-            ev.add(t, "lat_deg", msg.latitude, i)
-            ev.add(t, "lon_deg", msg.longitude, i)
+        if not msg.lat:
+            return _TIME_ONLY  # no fix: the sentence still times its neighbours
+        ev.add(t, "lat_deg", msg.latitude, i)
+        ev.add(t, "lon_deg", msg.longitude, i)
     elif k == "VTG":
         ev.add(t, "cog_deg", _f(msg.true_track), i)
         kts, kmh = _f(msg.spd_over_grnd_kts), _f(msg.spd_over_grnd_kmph)
@@ -229,8 +414,7 @@ def _nmea_events(msg: Any, t: float, i: int, ev: Events, rep: ReadReport,
             ev.add(t, f"{thrusters[0]}_steering_deg", port, i)
     elif k == "RPM":
         if msg.source != "E":
-            rep.skip("RPM of a shaft, not an engine", i)
-            return False
+            return "RPM of a shaft, not an engine"
         n = int(_f(msg.engine_no) or 0)
         tid = thrusters[n - 1] if 1 <= n <= len(thrusters) else thrusters[0]
         ev.add(t, f"{tid}_engine_rpm", _f(msg.speed), i)
@@ -240,8 +424,7 @@ def _nmea_events(msg: Any, t: float, i: int, ev: Events, rep: ReadReport,
     elif k == "MWV":
         unit = speed_unit.get(msg.wind_speed_units)
         if unit is None:
-            rep.skip("unit mismatch (MWV speed unit)", i)
-            return False
+            return "unit mismatch (MWV speed unit)"
         a, s = _f(msg.wind_angle), _f(msg.wind_speed)
         ref = "apparent" if msg.reference == "R" else "true"
         ev.add(t, f"ref_wind_{ref}_angle_deg", a, i)
@@ -252,12 +435,11 @@ def _nmea_events(msg: Any, t: float, i: int, ev: Events, rep: ReadReport,
         kn = _f(msg.wind_speed_knots)
         ev.add(t, "ref_wind_speed_mps", ms if ms is not None else (
             None if kn is None else kn * KNOT_MPS), i)
-    elif k in ("ZDA",):
-        pass
+    elif k == "ZDA":
+        return _TIME_ONLY
     else:
-        rep.skip(f"sentence {k} not used", i)
-        return False
-    return True
+        return f"sentence {k} not used"
+    return None
 
 
 # ----------------------------------------------------------------------------- NMEA 2000
@@ -268,51 +450,86 @@ def _n2k_instance(v: Any) -> int:
         return 1 if "starboard" in v.lower() else 0
     try:
         return int(v)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return 0
 
 
+def _analyzer_line(line: str) -> tuple[int, float, dict[str, tuple[Any, str | None]]]:
+    obj = json.loads(line)
+    if not isinstance(obj, dict) or not isinstance(obj.get("timestamp"), str):
+        raise ValueError("not an analyzer record with a timestamp")
+    pgn = obj["pgn"]
+    if not isinstance(pgn, int) or isinstance(pgn, bool):
+        raise ValueError(f"pgn {pgn!r} is not a number")
+    fields = obj.get("fields", {})
+    if not isinstance(fields, dict):
+        raise ValueError("fields is not an object")
+    return pgn, pd.Timestamp(obj["timestamp"]).timestamp(), _analyzer_fields(fields)
+
+
 def read_nmea2000(path: str | Path, *, thrusters: tuple[str, ...] = ("port", "stbd"),
-                  lines: list[str] | None = None) -> tuple[Events, ReadReport]:
+                  lines: list[Line] | None = None) -> tuple[Events, ReadReport]:
     """NMEA 2000: canboat's plain text frames (Actisense and canboat tools) decoded with the
-    nmea2000 library, or canboat analyzer JSON lines (``{"pgn": .., "fields": {..}}``)."""
+    nmea2000 library, or canboat analyzer JSON lines (``{"pgn": .., "fields": {..}}``).
+
+    Each line carries its own time; :func:`time_outliers` rejects the corrupt ones."""
     from nmea2000.decoder import NMEA2000Decoder
 
-    text = lines if lines is not None else Path(path).read_text(errors="replace").splitlines()
-    rep = ReadReport(str(path))
+    # the decoder logs each PGN it lacks a definition for; the report counts them instead
+    logging.getLogger("nmea2000").addHandler(logging.NullHandler())
+    text = lines if lines is not None else _file_lines(path)
+    rep = ReadReport(str(path), lines=len(text))
     ev = Events()
     dec = NMEA2000Decoder()
-    last_t = -math.inf
-    for i, line in _numbered(text, rep):
+    frames: list[tuple[int, int, dict, float]] = []
+    for i, line in text:
+        if line.startswith("#"):
+            rep.skip("comment", i)
+            continue
         if line.startswith("{"):
             try:
-                obj = json.loads(line)
-                pgn = int(obj["pgn"])
-                t = pd.Timestamp(obj["timestamp"]).timestamp()
-                fields = _analyzer_fields(obj.get("fields", {}))
-            except (ValueError, KeyError, TypeError):
+                pgn, t, fields = _analyzer_line(line)
+            except _LINE_ERRORS:
                 rep.skip("broken JSON line", i)
                 continue
         else:
             try:
                 m = dec.decode(line)
+                if m is None:
+                    rep.skip("fast-packet part (assembled later) or unknown PGN", i)
+                    continue
+                pgn = int(m.PGN)
+                ts = m.timestamp
+                t = ts.replace(tzinfo=ts.tzinfo or UTC).timestamp() if ts else math.nan
+                fields = {f.id: (f.value, f.unit_of_measurement) for f in m.fields}
             except Exception:  # noqa: BLE001 - the decoder raises several kinds
                 rep.skip("truncated or malformed frame", i)
                 continue
-            if m is None:
-                rep.skip("fast-packet part (assembled later) or unknown PGN", i)
-                continue
-            pgn = m.PGN
-            t = m.timestamp.replace(tzinfo=m.timestamp.tzinfo or UTC).timestamp() \
-                if m.timestamp else math.nan
-            fields = {f.id: (f.value, f.unit_of_measurement) for f in m.fields}
-        if math.isfinite(t) and t < last_t - 1e-6:
-            rep.skip("time going backwards", i)
+        if not math.isfinite(t):
+            rep.skip("no time stamp", i)
             continue
-        last_t = max(last_t, t)
-        if _n2k_events(pgn, fields, t, i, ev, rep, thrusters):
-            rep.used += 1
+        frames.append((i, pgn, fields, t))
+    bad = _reject_times([(i, t) for i, _, _, t in frames], rep)
+    unused: Counter = Counter()
+    for i, pgn, fields, t in frames:
+        if i in bad:
+            continue
+        if pgn not in N2K_PGNS:
+            rep.skip("PGN not used", i)
+            unused[pgn] += 1
+        else:
+            _use_line(rep, ev, i, lambda p=pgn, f=fields, t=t, i=i: _n2k_events(
+                p, f, t, i, ev, thrusters))
+    if unused:
+        kinds = ", ".join(str(p) for p, _ in unused.most_common(8))
+        more = f" and {len(unused) - 8} more" if len(unused) > 8 else ""
+        rep.notes.append(f"PGNs not used: {kinds}{more}")
     return ev, rep
+
+
+#: The PGNs windward reads: heading, rate of turn, rudder, engine, transmission, position,
+#: COG/SOG, wind, current.
+N2K_PGNS = frozenset({127250, 127251, 127245, 127488, 127493, 129025, 129026, 130306, 130577})
 
 
 _ANALYZER = {  # canboat analyzer JSON names -> decoder ids; its angles are in degrees
@@ -329,7 +546,7 @@ def _analyzer_fields(fields: dict[str, Any]) -> dict[str, tuple[Any, str | None]
     out = {}
     for k, v in fields.items():
         key = _ANALYZER.get(k, k)
-        if key in _ANALYZER_DEG and isinstance(v, int | float):
+        if key in _ANALYZER_DEG and isinstance(v, int | float) and not isinstance(v, bool):
             out[key] = (math.radians(v), "rad" if key != "rate" else "rad/s")
         else:
             out[key] = (v, None)
@@ -337,7 +554,8 @@ def _analyzer_fields(fields: dict[str, Any]) -> dict[str, tuple[Any, str | None]
 
 
 def _n2k_events(pgn: int, f: dict[str, tuple[Any, str | None]], t: float, i: int, ev: Events,
-                rep: ReadReport, thrusters: tuple[str, ...]) -> bool:
+                thrusters: tuple[str, ...]) -> str | None:
+    """The events of one decoded PGN; None when used, else the reason it is skipped."""
     def val(k: str) -> Any:
         return f.get(k, (None, None))[0]
 
@@ -355,9 +573,9 @@ def _n2k_events(pgn: int, f: dict[str, tuple[Any, str | None]], t: float, i: int
         n = _n2k_instance(val("instance"))
         for tid in (thrusters if val("instance") is None else thrusters[n:n + 1]):
             ev.add(t, f"{tid}_steering_deg", pos, i)
-    elif pgn in (127488, 127489):
+    elif pgn == 127488:
         n = _n2k_instance(val("instance"))
-        if n < len(thrusters) and pgn == 127488:
+        if n < len(thrusters):
             ev.add(t, f"{thrusters[n]}_engine_rpm", _f(val("speed")), i)
     elif pgn == 127493:
         n = _n2k_instance(val("instance"))
@@ -386,8 +604,8 @@ def _n2k_events(pgn: int, f: dict[str, tuple[Any, str | None]], t: float, i: int
         ev.add(t, "ref_current_set_deg", deg(val("set")), i)
         ev.add(t, "ref_current_drift_mps", _f(val("drift")), i)
     else:
-        return False
-    return True
+        return f"PGN {pgn} not used"
+    return None
 
 
 # ----------------------------------------------------------------------------- Signal K
@@ -409,19 +627,56 @@ SIGNALK_PATHS = {  # path -> (signal, factor); radians to degrees at this edge
     "environment.current.setTrue": ("ref_current_set_deg", 180.0 / math.pi),
     "environment.current.drift": ("ref_current_drift_mps", 1.0),
 }
+_GEAR = {"Forward": 1.0, "Neutral": 0.0, "Reverse": -1.0}
 
 
-def _delta_events(obj: dict[str, Any], i: int, ev: Events, rep: ReadReport,
-                  thrusters: tuple[str, ...], t_default: float | None = None) -> bool:
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _updates(obj: Any) -> list[dict[str, Any]]:
+    """A delta's updates, checked for shape; raises ValueError naming what is wrong."""
+    if not isinstance(obj, dict):
+        raise ValueError("a delta is a JSON object")
+    ups = obj.get("updates", [])
+    if not isinstance(ups, list) or not all(isinstance(u, dict) for u in ups):
+        raise ValueError("updates is not a list of objects")
+    for u in ups:
+        vals = u.get("values", [])
+        if not isinstance(vals, list) or not all(isinstance(pv, dict) for pv in vals):
+            raise ValueError("values is not a list of objects")
+        if not isinstance(u.get("timestamp", ""), str):
+            raise ValueError("timestamp is not a string")
+    return ups
+
+
+def _update_time(up: dict[str, Any], t_default: float | None) -> float | None:
+    ts = up.get("timestamp")
+    return pd.Timestamp(ts).timestamp() if ts else t_default
+
+
+def _delta_time(obj: Any, t_default: float | None) -> float:
+    """The time of a delta line: its first update's (or the raw log's stamp); NaN if none."""
+    for up in _updates(obj):
+        t = _update_time(up, t_default)
+        if t is not None:
+            return float(t)
+    return math.nan if t_default is None else t_default
+
+
+def _delta_events(obj: Any, i: int, ev: Events, thrusters: tuple[str, ...],
+                  t_default: float | None = None) -> str | None:
+    """The events of one delta; None when used, else the reason it is skipped."""
     used = False
-    for up in obj.get("updates", []):
-        ts = up.get("timestamp")
-        t = pd.Timestamp(ts).timestamp() if ts else t_default
+    for up in _updates(obj):
+        t = _update_time(up, t_default)
         if t is None:
             continue
         for pv in up.get("values", []):
             p, v = pv.get("path", ""), pv.get("value")
-            if p in SIGNALK_PATHS and isinstance(v, int | float):
+            if not isinstance(p, str):
+                raise ValueError("path is not a string")
+            if p in SIGNALK_PATHS and _is_number(v):
                 sig, k = SIGNALK_PATHS[p]
                 ev.add(t, sig, v * k, i)
                 used = True
@@ -430,11 +685,11 @@ def _delta_events(obj: dict[str, Any], i: int, ev: Events, rep: ReadReport,
                 ev.add(t, "lon_deg", v.get("longitude"), i)
                 used = True
             elif p == "environment.current" and isinstance(v, dict):
-                if "setTrue" in v:
+                if v.get("setTrue") is not None:
                     ev.add(t, "ref_current_set_deg", math.degrees(v["setTrue"]), i)
                 ev.add(t, "ref_current_drift_mps", v.get("drift"), i)
                 used = True
-            elif p == "steering.rudderAngle" and isinstance(v, int | float):
+            elif p == "steering.rudderAngle" and _is_number(v):
                 for tid in thrusters:
                     ev.add(t, f"{tid}_steering_deg", math.degrees(v), i)
                 used = True
@@ -442,76 +697,79 @@ def _delta_events(obj: dict[str, Any], i: int, ev: Events, rep: ReadReport,
                 parts = p.split(".")
                 if len(parts) >= 3 and parts[1] in thrusters:
                     tid, leaf = parts[1], ".".join(parts[2:])
-                    if leaf == "revolutions" and isinstance(v, int | float):
+                    if leaf == "revolutions" and _is_number(v):
                         ev.add(t, f"{tid}_engine_rpm", 60.0 * v, i)
                         used = True
                     elif leaf == "transmission.gear" and isinstance(v, str):
-                        ev.add(t, f"{tid}_gear", {"Forward": 1.0, "Neutral": 0.0,
-                                                  "Reverse": -1.0}.get(v), i)
+                        ev.add(t, f"{tid}_gear", _GEAR.get(v), i)
                         used = True
-                    elif leaf == "drive.thrustAngle" and isinstance(v, int | float):
+                    elif leaf == "drive.thrustAngle" and _is_number(v):
                         ev.add(t, f"{tid}_steering_deg", math.degrees(v), i)
                         used = True
-    return used
+    return None if used else "delta without a used path"
+
+
+_RAW = re.compile(r"^(\d+);([^;]*);(.*)$")
 
 
 def read_signalk(path: str | Path, *, thrusters: tuple[str, ...] = ("port", "stbd")
                  ) -> tuple[Events, ReadReport]:
     """Signal K: delta JSON lines, or the server's raw log (``millis;discriminator;data`` with
-    N = NMEA 0183, I = Signal K delta, A = Actisense NMEA 2000)."""
-    text = Path(path).read_text(errors="replace").splitlines()
-    rep = ReadReport(str(path))
+    N = NMEA 0183, I = Signal K delta, A = Actisense NMEA 2000).
+
+    Raw-log lines keep their numbers in the file whichever reader decodes them."""
+    text = _file_lines(path)
+    rep = ReadReport(str(path), lines=len(text))
     ev = Events()
-    n0183: list[str] = []
+    n0183: list[Line] = []
     n0183_t: list[float] = []
-    n2k: list[str] = []
-    for i, line in _numbered(text, rep):
+    n2k: list[Line] = []
+    deltas: list[tuple[int, Any, float | None, float]] = []
+    for i, line in text:
+        if line.startswith("#"):
+            rep.skip("comment", i)
+            continue
         if line.startswith("{"):
-            try:
-                obj = json.loads(line)
-            except ValueError:
-                rep.skip("broken JSON line", i)
-                continue
-            if _delta_events(obj, i, ev, rep, thrusters):
-                rep.used += 1
-            else:
-                rep.skip("delta without a used path", i)
-            continue
-        parts = line.split(";", 2)
-        if len(parts) != 3 or not parts[0].isdigit():
-            rep.skip("not a Signal K raw-log line", i)
-            continue
-        millis, disc, data = int(parts[0]), parts[1], parts[2]
-        t = millis / 1000.0
-        if disc == "I":
-            try:
-                obj = json.loads(data)
-            except ValueError:
-                rep.skip("broken JSON line", i)
-                continue
-            if _delta_events(obj, i, ev, rep, thrusters, t_default=t):
-                rep.used += 1
-            else:
-                rep.skip("delta without a used path", i)
-        elif disc == "N":
-            n0183.append(data)
-            n0183_t.append(t)
-        elif disc == "A":
-            n2k.append(data)
+            data, t_default = line, None
         else:
-            rep.skip(f"unknown discriminator {disc!r}", i)
-    if n0183:
-        e2, r2 = read_nmea0183(path, lines=n0183, times=n0183_t, thrusters=thrusters)
-        ev.rows += e2.rows
-        rep.used += r2.used
-        rep.skipped.update(r2.skipped)
-        for k, v in r2.examples.items():
-            rep.examples.setdefault(k, v)
-    if n2k:
-        e3, r3 = read_nmea2000(path, lines=n2k, thrusters=thrusters)
-        ev.rows += e3.rows
-        rep.used += r3.used
-        rep.skipped.update(r3.skipped)
+            m = _RAW.match(line)
+            if m is None:
+                rep.skip("not a Signal K raw-log line", i)
+                continue
+            millis, disc, data = int(m.group(1)), m.group(2), m.group(3)
+            t_default = millis / 1000.0
+            if disc == "N":
+                n0183.append((i, data))
+                n0183_t.append(t_default)
+                continue
+            if disc == "A":
+                n2k.append((i, data))
+                continue
+            if disc != "I":
+                rep.skip(f"unknown discriminator {disc!r}", i)
+                continue
+        try:
+            obj = json.loads(data)
+            t_line = _delta_time(obj, t_default)
+        except _LINE_ERRORS:
+            rep.skip("broken JSON line", i)
+            continue
+        if not math.isfinite(t_line):
+            rep.skip("delta without a time stamp", i)
+            continue
+        deltas.append((i, obj, t_default, t_line))
+    bad = _reject_times([(i, t) for i, _, _, t in deltas], rep)
+    for i, obj, t_default, _ in deltas:
+        if i not in bad:
+            _use_line(rep, ev, i, lambda o=obj, i=i, t0=t_default: _delta_events(
+                o, i, ev, thrusters, t_default=t0))
+    for lines_, reader in ((n0183, lambda: read_nmea0183(path, lines=n0183, times=n0183_t,
+                                                          thrusters=thrusters)),
+                           (n2k, lambda: read_nmea2000(path, lines=n2k, thrusters=thrusters))):
+        if lines_:
+            e2, r2 = reader()
+            ev.rows += e2.rows
+            rep.merge(r2)
     return ev, rep
 
 
@@ -551,13 +809,13 @@ _UNIT_KIND = {"_deg": ("deg", "rad"), "_mps": ("mps", "kn", "kmh"), "_pct": ("pc
 
 
 def load_mapping(path: str | Path) -> CsvMapping:
+    """A CSV mapping file (TOML), validated; raises :class:`LogError` naming the bad field."""
     from windward.config import _format_error
 
     p = Path(path)
+    text = read_text(p, "mapping", LogError)
     try:
-        return CsvMapping.model_validate(tomllib.loads(p.read_text()))
-    except FileNotFoundError:
-        raise LogError(f"mapping {str(p)!r}: no such file") from None
+        return CsvMapping.model_validate(tomllib.loads(text))
     except tomllib.TOMLDecodeError as e:
         raise LogError(f"mapping {str(p)!r}: not valid TOML ({e})") from None
     except ValidationError as e:
@@ -566,32 +824,48 @@ def load_mapping(path: str | Path) -> CsvMapping:
 
 def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
                     ) -> tuple[Events, ReadReport]:
+    """A CSV from another source, through a mapping; a row whose time cannot be read, or is
+    out of line with its neighbours, is skipped and counted (line numbers count the header)."""
+    import io
+
     m = mapping if isinstance(mapping, CsvMapping) else load_mapping(mapping)
-    frame = pd.read_csv(path)
+    text = decode(read_bytes(path, "log", LogError), strict=False)
+    try:
+        frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as e:
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise LogError(f"log {str(path)!r}: not a readable CSV ({first}); expected a header "
+                       "line and comma-separated rows") from None
     rep = ReadReport(str(path), lines=len(frame))
     missing = [c.column for c in [m.time, *m.signals.values()] if c.column not in frame.columns]
     if missing:
         raise LogError(f"mapping: columns {missing} are not in {str(path)!r} (it has "
-                       f"{list(frame.columns)}); expected the CSV's own column names")
+                       f"{list(frame.columns)[:20]}); expected the CSV's own column names")
     for name, c in m.signals.items():
         kinds = next((v for k, v in _UNIT_KIND.items() if name.endswith(k)), None)
         if kinds is not None and c.unit not in kinds:
             raise LogError(f"mapping: signals.{name}.unit is {c.unit!r}; expected one of "
                            f"{list(kinds)} for a {name.rsplit('_', 1)[1]} signal")
     if m.time.unit == "iso":
-        t = pd.to_datetime(frame[m.time.column], errors="coerce", utc=True)
-        tt = (t - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy()
+        t = pd.to_datetime(frame[m.time.column], errors="coerce", utc=True, format="mixed")
+        tt = (t - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy(dtype=float)
     else:
         tt = pd.to_numeric(frame[m.time.column], errors="coerce").to_numpy(dtype=float)
-    ev = Events()
+    line_no = np.arange(len(frame)) + 2  # the header is line 1
     bad_time = ~np.isfinite(tt)
     for k in np.flatnonzero(bad_time):
-        rep.skip("time cannot be read", int(k) + 2)
+        rep.skip("time cannot be read", int(line_no[k]))
+    ok = np.flatnonzero(~bad_time)
+    reasons = time_outliers(tt[ok])
+    for k in np.flatnonzero(reasons != ""):
+        rep.skip(str(reasons[k]), int(line_no[ok[k]]))
+    bad_time[ok[reasons != ""]] = True
+    ev = Events()
     for name, c in m.signals.items():
         vals = pd.to_numeric(frame[c.column], errors="coerce").to_numpy(dtype=float)
         vals = vals * _FACTOR[c.unit] * c.sign
         for k in np.flatnonzero(np.isfinite(vals) & ~bad_time):
-            ev.rows.append((float(tt[k]), name, float(vals[k]), int(k) + 2))
+            ev.rows.append((float(tt[k]), name, float(vals[k]), int(line_no[k])))
     rep.used = int((~bad_time).sum())
     return ev, rep
 
@@ -599,23 +873,56 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
 # ----------------------------------------------------------------------------- alignment
 
 
+def check_rate(rate_hz: Any, field_name: str = "--rate") -> float:
+    """A time-base rate, checked: a finite number in (0, MAX_RATE_HZ] Hz."""
+    try:
+        r = float(rate_hz)
+    except (TypeError, ValueError):
+        r = math.nan
+    if not (math.isfinite(r) and 0.0 < r <= MAX_RATE_HZ):
+        raise LogError(f"{field_name}: {rate_hz!r} is not usable; expected a rate in "
+                       f"(0, {MAX_RATE_HZ:g}] Hz")
+    return r
+
+
+def _grid(times: np.ndarray, rate_hz: float, gap_s: float) -> np.ndarray:
+    """The time base: ``rate_hz`` over each stretch of data, stretches cut where no event
+    arrives for more than ``gap_s``. Never longer than the data justify: at most
+    ``gap_s * rate_hz + 1`` rows per distinct event time."""
+    u = np.unique(times)
+    cut = np.flatnonzero(np.diff(u) > gap_s) + 1
+    parts = []
+    for a, b in zip(np.r_[0, cut], np.r_[cut, len(u)], strict=True):
+        t0, t1 = u[a], u[b - 1]
+        n = int(math.floor((t1 - t0) * rate_hz + 1e-9)) + 1
+        parts.append(t0 + np.arange(n) / rate_hz)
+    return np.concatenate(parts)
+
+
 def align(ev: Events, rep: ReadReport, *, rate_hz: float = 10.0, max_hold_s: float = 2.0
           ) -> Log:
     """Puts the events on one time base (``rate_hz``) in the log schema.
 
     Each signal holds its last value for up to ``max_hold_s`` (a slower sensor), then is NaN.
-    Heading is the true heading, or the magnetic heading plus deviation and variation; surge
-    and sway come from SOG and COG relative to the heading when no speed log gives them;
-    position is NED metres around the first fix.
+    Stretches of more than ``GRID_GAP_S`` without any data are left out: ``time_s`` jumps
+    over them (the estimators restart their motion states after a gap). Heading is the true
+    heading, or the magnetic heading plus deviation and variation; surge and sway come from
+    SOG and COG relative to the heading when no speed log gives them; position is NED metres
+    around the first fix.
     """
+    rate_hz = check_rate(rate_hz, "rate_hz")
     if not ev.rows:
         raise LogError(f"{rep.source}: no usable data ({rep.summary()})")
     df = pd.DataFrame(ev.rows, columns=["t", "signal", "value", "line"])
     df = df[np.isfinite(df["t"])]
-    t0 = float(df["t"].min())
-    t1 = float(df["t"].max())
-    n = int(math.floor((t1 - t0) * rate_hz)) + 1
-    grid = t0 + np.arange(n) / rate_hz
+    t_ev = df["t"].to_numpy()
+    grid = _grid(t_ev, rate_hz, max(GRID_GAP_S, 2.0 * max_hold_s))
+    n = len(grid)
+    t0 = float(grid[0])
+    span = float(t_ev.max() - t0)
+    if n < span * rate_hz - 1e-6:
+        rep.notes.append(f"{span - (n - 1) / rate_hz:.0f} s without data left out of the "
+                         f"time base (gaps over {GRID_GAP_S:g} s)")
     out = pd.DataFrame({"time_s": grid - t0})
     for sig, g in df.groupby("signal", sort=True):
         g = g.sort_values("t", kind="stable")
@@ -673,29 +980,68 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
             rep.notes.append(f"no source for {name}")
 
 
-def detect(path: str | Path) -> str:
-    """``nmea0183``, ``nmea2000``, ``signalk`` or ``log`` (our own Parquet/CSV)."""
-    p = Path(path)
-    if p.suffix in (".parquet",):
-        return "log"
-    head = p.read_text(errors="replace")[:4000].splitlines()
-    head = [ln.strip() for ln in head if ln.strip()]
-    if not head:
-        raise LogError(f"{str(p)!r}: empty file")
-    first = head[0]
-    if first.startswith(("$", "!")):
+_CANBOAT = re.compile(r"^\d{4}-\d\d-\d\d[T-]\d\d:\d\d:\d\d(\.\d+)?Z?,\d+,\d+,\d+,\d+,\d+,")
+FORMATS = ("nmea0183", "nmea2000", "signalk")
+
+
+def _classify(line: str) -> str | None:
+    if line.startswith(("$", "!")):
         return "nmea0183"
-    if first.startswith("{"):
-        return "nmea2000" if '"pgn"' in first else "signalk"
-    if ";" in first and first.split(";", 1)[0].isdigit():
+    if line.startswith("{"):
+        return "nmea2000" if '"pgn"' in line else "signalk"
+    if _RAW.match(line):
         return "signalk"
-    if first[:4].isdigit() and first.count(",") >= 6 and "T" in first[:20]:
+    if _CANBOAT.match(line):
         return "nmea2000"
-    if p.suffix == ".csv":
+    return None
+
+
+def detect(path: str | Path, *, sample_lines: int = 200) -> str:
+    """``nmea0183``, ``nmea2000``, ``signalk`` or ``log`` (our own Parquet/CSV).
+
+    The most common format among the first ``sample_lines`` lines that have one decides, so
+    a partial first line, comments, a header or a byte-order mark do not hide the format.
+    """
+    p = Path(path)
+    if is_log_file(p, ".parquet"):
         return "log"
+    data = read_bytes(p, "log", LogError)[:256 * 1024]
+    votes: Counter = Counter()
+    seen = 0
+    for _, line in source_lines(decode(data, strict=False)):
+        if line.startswith("#"):
+            continue
+        seen += 1
+        kind = _classify(line)
+        if kind is not None:
+            votes[kind] += 1
+        if seen >= sample_lines:
+            break
+    if votes:
+        return votes.most_common(1)[0][0]
+    if is_log_file(p, ".csv"):
+        return "log"
+    if seen == 0:
+        raise LogError(f"{str(p)!r}: empty file")
     raise LogError(f"{str(p)!r}: format not recognised; expected NMEA 0183, NMEA 2000 "
                    "(canboat plain or analyzer JSON), Signal K (delta or raw log), or a CSV "
                    "with --mapping")
+
+
+def check_thrusters(ids: Iterable[str]) -> tuple[str, ...]:
+    """Thruster ids for the readers' engine and rudder instances, checked like a vessel's."""
+    from windward.config import THRUSTER_ID
+
+    out = tuple(ids)
+    bad = [t for t in out if not THRUSTER_ID.match(t)]
+    if not out or bad:
+        raise LogError(f"--thrusters: {','.join(out)!r} has ids {bad or ['(none)']} that are "
+                       "not column-safe; expected lower case letters, digits and _, "
+                       "comma-separated")
+    if len(set(out)) != len(out):
+        raise LogError(f"--thrusters: {','.join(out)!r} names a thruster twice; expected "
+                       "unique ids")
+    return out
 
 
 def import_log(path: str | Path, *, mapping: str | Path | None = None,
@@ -703,6 +1049,12 @@ def import_log(path: str | Path, *, mapping: str | Path | None = None,
                thrusters: tuple[str, ...] = ("port", "stbd")) -> tuple[Log, ReadReport]:
     """Reads any supported source into the log schema; returns the log and its read report."""
     p = Path(path)
+    rate_hz = check_rate(rate_hz)
+    thrusters = check_thrusters(thrusters)
+    if fmt not in ("auto", "log", *FORMATS):
+        raise LogError(f"--format {fmt!r}: expected auto, {', '.join(FORMATS)} or log")
+    if p.is_dir():
+        raise LogError(f"log {str(p)!r}: is a directory; expected a file")
     if not p.exists():
         raise LogError(f"{str(p)!r}: no such file")
     if mapping is not None:
@@ -713,8 +1065,6 @@ def import_log(path: str | Path, *, mapping: str | Path | None = None,
         log = Log.read(p)
         return log, ReadReport(str(p), lines=len(log), used=len(log))
     reader = {"nmea0183": read_nmea0183, "nmea2000": read_nmea2000,
-              "signalk": read_signalk}.get(kind)
-    if reader is None:
-        raise LogError(f"--format {kind!r}: expected auto, nmea0183, nmea2000 or signalk")
+              "signalk": read_signalk}[kind]
     ev, rep = reader(p, thrusters=thrusters)
     return align(ev, rep, rate_hz=rate_hz), rep
