@@ -104,7 +104,7 @@ def test_replay_feeds_every_sample_through_a_server_restart():
         await hub.start()
         port = hub.port
         feeder = asyncio.create_task(replay(log, "thesis-30ft", f"ws://127.0.0.1:{port}",
-                                            speed=20.0, backoff_s=0.1))
+                                            speed=20.0, backoff_s=(0.1, 0.5)))
         await asyncio.sleep(1.0)
         await hub.stop()
         await asyncio.sleep(0.5)

@@ -42,6 +42,28 @@ def _fail(e: Exception) -> None:
     raise typer.Exit(code=2)
 
 
+def _at_least(option: str, value: int | None, low: int) -> None:
+    """Refuses an integer option below ``low`` in one line."""
+    if value is not None and value < low:
+        raise WindwardError(f"{option}: {value} is not usable; expected a whole number >= {low}")
+
+
+PICTURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _picture_path(option: str, path: Path | None) -> None:
+    if path is not None and path.suffix.lower() not in PICTURE_SUFFIXES:
+        raise WindwardError(f"{option} {str(path)!r}: suffix {path.suffix!r}; expected one of "
+                            f"{', '.join(PICTURE_SUFFIXES)}")
+
+
+def _output_path(option: str, path: Path) -> None:
+    if path.suffix.lower() not in (".parquet", ".csv"):
+        raise WindwardError(f"{option} {str(path)!r}: expected a .parquet or .csv file")
+    if path.is_dir():
+        raise WindwardError(f"{option} {str(path)!r}: is a directory; expected a file path")
+
+
 @app.command()
 def simulate(
     scenario: Annotated[str, typer.Argument(help="built-in scenario name or scenario .toml")],
@@ -54,11 +76,11 @@ def simulate(
     from windward.sim import simulate as run
 
     try:
+        _at_least("--seed", seed, 0)
         scn = load_scenario(scenario)
         if seed is not None:
             scn = scn.with_changes(seed=seed)
-        if output.suffix not in (".parquet", ".csv"):
-            raise WindwardError(f"--output {str(output)!r}: expected a .parquet or .csv file")
+        _output_path("--output", output)
         with out.status(f"simulating {scn.name} ({scn.duration_s:g} s)"):
             log = run(scn)
         log.write(output)
@@ -115,19 +137,20 @@ def _estimate_table(title: str, results: dict) -> Table:
 
 
 def _write_estimates(results: dict, path: Path) -> None:
+    from windward.log import output_file
+
+    _output_path("--output", path)
     frames = []
     for name, r in results.items():
         df = r.to_pandas()
         df.insert(0, "method", name)
         frames.append(df)
-    out = pd.concat(frames, ignore_index=True)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix == ".parquet":
-        out.to_parquet(path, index=False)
-    elif path.suffix == ".csv":
-        out.to_csv(path, index=False, float_format="%.8g")
-    else:
-        raise WindwardError(f"--output {str(path)!r}: expected a .parquet or .csv file")
+    table = pd.concat(frames, ignore_index=True)
+    with output_file(path, "--output") as target:
+        if path.suffix.lower() == ".parquet":
+            table.to_parquet(target, index=False)
+        else:
+            table.to_csv(target, index=False, float_format="%.8g")
 
 
 @app.command()
@@ -145,15 +168,28 @@ def estimate(
         "--arx", help="ARX model file for the arx method")] = None,
     mapping: Annotated[Path | None, typer.Option(
         "--mapping", help="CSV mapping file, for a CSV from another source")] = None,
+    fmt: Annotated[str, typer.Option(
+        "--format", help="auto, log, nmea0183, nmea2000 or signalk")] = "auto",
 ) -> None:
     """Estimate where the weather comes from, per method (logs: ours, NMEA, Signal K, CSV)."""
     from windward.estimate import estimate as run
-    from windward.readers import import_log
+    from windward.estimate import estimate_file
+    from windward.readers import detect, import_log
 
     try:
-        log, _ = import_log(log_path, mapping=mapping)
-        with out.status(f"estimating over {len(log)} samples"):
-            results = run(log, vessel, methods=method, rls_lambda_per_s=rls, arx=arx)
+        if output is not None:
+            _output_path("--output", output)
+        _picture_path("--plot", plot)
+        if not log_path.is_file():
+            import_log(log_path)  # names what is wrong with the path in one line
+        kind = fmt if fmt != "auto" or mapping is not None else detect(log_path)
+        with out.status(f"estimating {log_path.name}"):
+            if mapping is None and kind == "log":  # our own schema: read block by block
+                results = estimate_file(log_path, vessel, methods=method,
+                                        rls_lambda_per_s=rls, arx=arx)
+            else:
+                log, _ = import_log(log_path, mapping=mapping, fmt=fmt)
+                results = run(log, vessel, methods=method, rls_lambda_per_s=rls, arx=arx)
         if output is not None:
             _write_estimates(results, output)
         if plot is not None:
@@ -186,6 +222,7 @@ def import_(
     from windward.readers import import_log
 
     try:
+        _output_path("--output", output)
         log, rep = import_log(source, mapping=mapping, fmt=fmt, rate_hz=rate,
                               thrusters=tuple(t.strip() for t in thrusters.split(",")))
         log.write(output)
@@ -229,8 +266,13 @@ def live(
                   highlight=False)
 
     async def main() -> object:
-        if not rate > 0:
-            raise WindwardError(f"--rate: {rate} is not usable; expected a rate > 0 Hz")
+        if not (math.isfinite(rate) and 0 < rate <= 100):
+            raise WindwardError(f"--rate: {rate} is not usable; expected a rate in (0, 100] Hz")
+        if not 0 <= page_port <= 65535:
+            raise WindwardError(f"--page-port: {page_port} is not usable; expected a port "
+                                "from 0 to 65535")
+        if duration is not None and not (math.isfinite(duration) and duration > 0):
+            raise WindwardError(f"--duration: {duration} is not usable; expected seconds > 0")
         access = Access(signalk, role="live", store=TokenStore(token_file), say=_say)
         lp = LivePage(page_host, page_port) if page else None
         if lp is not None:
@@ -271,6 +313,8 @@ def replay(
     from windward.signalk import Access, TokenStore
 
     try:
+        if not (math.isfinite(speed) and speed > 0):
+            raise WindwardError(f"--speed: {speed} is not usable; expected a number > 0")
         log = Log.read(log_path)
         access = Access(signalk, role="replay", store=TokenStore(token_file), say=_say)
         n = asyncio.run(run(log.without_truth(), vessel, signalk, speed=speed, access=access,
@@ -296,6 +340,9 @@ def trials(
     from windward.identify import simulate_trials, trials_program
 
     try:
+        _at_least("--seed", seed, 0)
+        if output.exists() and not output.is_dir():
+            raise WindwardError(f"--output {str(output)!r}: is a file; expected a folder")
         prog = trials_program(vessel, seed=seed)
         output.mkdir(parents=True, exist_ok=True)
         (output / "checklist.md").write_text(prog.checklist())
@@ -330,6 +377,8 @@ def identify(
     from windward.log import Log
 
     try:
+        if output.suffix.lower() != ".toml" or output.is_dir():
+            raise WindwardError(f"--output {str(output)!r}: expected a .toml file path")
         logs = [Log.read(p) for p in trial_logs]
         with out.status("identifying"):
             res = run(logs, base, method=method, name=output.stem)
@@ -365,6 +414,11 @@ def bench(
     from windward.bench import run_bench, summary_table
 
     try:
+        _at_least("--workers", workers, 1)
+        _at_least("--seeds", seeds, 1)
+        _at_least("--seed", seed, 0)
+        if output.exists() and not output.is_dir():
+            raise WindwardError(f"--output {str(output)!r}: is a file; expected a folder")
         with Progress(TextColumn("{task.description}"), BarColumn(),
                       TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
                       console=err) as bar:
@@ -470,12 +524,26 @@ def demo(
               f"estimates picture: {est_fig}")
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line each on stderr (a log's values read as missing, ...)."""
+    text = str(message).splitlines()[0] if str(message) else category.__name__
+    err.print(f"warning: {text}", markup=False, highlight=False, soft_wrap=True)
+
+
 def main() -> None:
     """Entry point of the ``windward`` script."""
+    import warnings
+
+    warnings.showwarning = _show_warning
     try:
         app()
     except WindwardError as e:  # a last guard: never a traceback for bad input
-        err.print(f"error: {e}", markup=False, highlight=False)
+        err.print(f"error: {e}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(2)
+    except OSError as e:  # a path the system refuses (a full disk, no permission, ...)
+        where = f"{e.filename}: " if e.filename else ""
+        err.print(f"error: {where}{e.strerror or e}; expected a usable path", markup=False,
+                  highlight=False, soft_wrap=True)
         sys.exit(2)
 
 

@@ -22,6 +22,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from windward import _core
 from windward.errors import ConfigError
 from windward.textfile import read_text
 
@@ -30,12 +31,13 @@ _PRESETS = resources.files("windward") / "presets"
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 Probability = Annotated[float, Field(ge=0, lt=1)]
+Triple = Annotated[list[PositiveFloat], Field(min_length=3, max_length=3)]
 Matrix3 = Annotated[list[Annotated[list[float], Field(min_length=3, max_length=3)]],
                     Field(min_length=3, max_length=3)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
 
 
 # ----------------------------------------------------------------------------- vessel
@@ -226,6 +228,16 @@ class Vessel(_Strict):
             raise ValueError(f"thruster ids {dup} appear more than once; expected unique ids")
         return self
 
+    @model_validator(mode="after")
+    def _core_checks(self) -> Vessel:
+        # the core's physical checks (finite damping, thrusters on the hull, thrust bounds):
+        # the rules live once, in the core, and a vessel file hears of them when it is loaded
+        try:
+            _core.check_vessel(self.to_core_json())
+        except ValueError as e:
+            raise ValueError(str(e).removeprefix("vessel.")) from None
+        return self
+
     def to_core(self) -> dict[str, Any]:
         """The vessel in the Rust core's form (SI, radians)."""
         return {
@@ -258,7 +270,7 @@ class Initial(_Strict):
 class WindConfig(_Strict):
     """Mean wind from ``from_deg`` with Gauss-Markov gusts and direction changes."""
 
-    speed_mps: NonNegFloat = 0.0
+    speed_mps: Annotated[float, Field(ge=0, le=100)] = 0.0  # beyond the strongest gusts
     from_deg: float = 0.0
     gust_std_mps: NonNegFloat = 0.0
     gust_time_constant_s: PositiveFloat = 10.0
@@ -283,7 +295,7 @@ class WavesConfig(_Strict):
 class CurrentConfig(_Strict):
     """Current flowing *to* ``to_deg`` (its set), with Gauss-Markov variations."""
 
-    speed_mps: NonNegFloat = 0.0
+    speed_mps: Annotated[float, Field(ge=0, le=10)] = 0.0  # beyond the fastest tidal races
     to_deg: float = 0.0
     speed_std_mps: NonNegFloat = 0.0
     speed_time_constant_s: PositiveFloat = 300.0
@@ -301,9 +313,9 @@ class WeatherChange(_Strict):
 class ControllerConfig(_Strict):
     """Nonlinear PID station keeper; bandwidths default from the vessel's length."""
 
-    bandwidth_radps: tuple[PositiveFloat, PositiveFloat, PositiveFloat] | None = None
+    bandwidth_radps: Triple | None = None
     damping_ratio: PositiveFloat = 1.0
-    reference_bandwidth_radps: tuple[PositiveFloat, PositiveFloat, PositiveFloat] | None = None
+    reference_bandwidth_radps: Triple | None = None
     reference_speed_mps: PositiveFloat = 0.5
     reference_yaw_rate_dps: PositiveFloat = 5.0
     integral_limit_fraction: Annotated[float, Field(gt=0, le=1)] = 0.7
@@ -478,6 +490,16 @@ class Scenario(_Strict):
                 raise ValueError(f"{name} times {times} are not in increasing order")
         return self
 
+    @model_validator(mode="after")
+    def _core_checks(self) -> Scenario:
+        # the simulator's checks before any work: run length, thrust lags and stiffness
+        # against dt_s (the rules live in the core, windward_core::sim::check)
+        try:
+            _core.check_scenario(self.to_core_json())
+        except ValueError as e:
+            raise ValueError(str(e)) from None
+        return self
+
     def core_setpoints(self) -> list[dict[str, float]]:
         i = self.initial
         cur = [i.north_m, i.east_m, i.heading_deg]
@@ -560,6 +582,16 @@ class Scenario(_Strict):
 # ----------------------------------------------------------------------------- loading
 
 
+def _shown(value: Any, limit: int = 80) -> str:
+    """A value as an error message shows it: a list by its length, anything long cut."""
+    if isinstance(value, list | tuple) and len(repr(value)) > limit:
+        return f"a list of {len(value)} items"
+    if isinstance(value, dict) and len(repr(value)) > limit:
+        return f"a table of {len(value)} keys"
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _format_error(err: ValidationError, source: str) -> str:
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first["loc"] if not str(p).startswith("function-after"))
@@ -568,10 +600,11 @@ def _format_error(err: ValidationError, source: str) -> str:
     if kind == "missing":
         text = f"{loc}: missing; expected a value"
     elif kind == "extra_forbidden":
-        text = f"{loc}: unknown key (value {first['input']!r}); expected one of the documented keys"
+        text = (f"{loc}: unknown key (value {_shown(first['input'])}); expected one of the "
+                "documented keys")
     elif loc:
-        text = f"{loc}: got {first['input']!r}; expected: {msg}" if "input" in first and not \
-            isinstance(first["input"], dict) else f"{loc}: {msg}"
+        text = f"{loc}: got {_shown(first['input'])}; expected: {msg}" if "input" in first \
+            and not isinstance(first["input"], dict) else f"{loc}: {msg}"
     else:
         text = msg
     more = len(err.errors()) - 1

@@ -17,3 +17,7 @@ class ConfigError(WindwardError):
 
 class LogError(WindwardError):
     """A log that cannot be read, or lacks what is asked of it."""
+
+
+class LogWarning(UserWarning):
+    """Something in a log that windward read as missing, so that the rest can be used."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -30,12 +31,12 @@ import pandas as pd
 
 from windward import _core
 from windward.config import Vessel, load_vessel
-from windward.errors import ConfigError, LogError
+from windward.errors import ConfigError, LogError, LogWarning
 from windward.log import Log
 from windward.textfile import read_text
 
 METHODS: tuple[str, ...] = tuple(_core.METHOD_NAMES)
-STATUS = np.array(["converging", "ok", "unobservable"])
+STATUS = np.array(["converging", "ok", "unobservable"], dtype=object)  # 8 bytes a sample
 
 _REQUIRED = ("time_s", "north_m", "east_m", "heading_deg", "u_mps", "v_mps")
 
@@ -72,62 +73,222 @@ def _log_thruster_ids(columns: Iterable[str]) -> list[str]:
     return sorted(ids)
 
 
-def core_columns(log: Log | pd.DataFrame, vessel: Vessel) -> dict[str, Any]:
-    """The boat's signals in the core's form (SI, radians); raises LogError naming what is missing.
-
-    Only these columns are read: position, heading, surge and sway velocity, yaw rate when
-    present, and each thruster's helm signals. Truth and reference columns never are.
-    """
-    frame = log.frame if isinstance(log, Log) else log
-    missing = [c for c in _REQUIRED if c not in frame.columns]
+def check_columns(columns: Iterable[str], vessel: Vessel) -> None:
+    """Raises :class:`LogError` naming what a log lacks for the vessel, or has too much of."""
+    columns = list(columns)
+    missing = [c for c in _REQUIRED if c not in columns]
     if missing:
         raise LogError(f"log: missing required columns {missing}; expected the schema of "
                        "docs/log-format.md")
     needed = thruster_signals(vessel)
-    lacking = {tid: [c for c in cols if c not in frame.columns] for tid, cols in needed.items()}
+    lacking = {tid: [c for c in cols if c not in columns] for tid, cols in needed.items()}
     lacking = {k: v for k, v in lacking.items() if v}
     if lacking:
-        in_log = _log_thruster_ids(frame.columns)
+        in_log = _log_thruster_ids(columns)
         raise LogError(
             f"log: no signals for thrusters {sorted(lacking)} of vessel {vessel.name!r} "
             f"(missing {sum(lacking.values(), [])}); the log has thrusters {in_log}")
-    extra = sorted(set(_log_thruster_ids(frame.columns)) - set(needed))
+    extra = sorted(set(_log_thruster_ids(columns)) - set(needed))
     if extra:
         raise LogError(f"log: thrusters {extra} are not in vessel {vessel.name!r} "
                        f"(its thrusters: {sorted(needed)}); expected the vessel the log is from")
 
-    def col(name: str) -> np.ndarray:
-        return np.ascontiguousarray(frame[name].to_numpy(dtype=float))
 
-    time = col("time_s")
+def read_columns(vessel: Vessel, *, truth: bool = True) -> list[str]:
+    """The log columns estimation reads for the vessel (and the truth, for scoring)."""
+    cols = [*_REQUIRED, "r_dps"] + sum(thruster_signals(vessel).values(), [])
+    return cols + (["true_weather_from_deg"] if truth else [])
+
+
+@dataclass
+class LogCheck:
+    """What the sample checks found over a log read block by block (see :func:`core_columns`).
+
+    A row whose time is missing or behind the time already reached, and a helm value outside
+    its range (throttle beyond 0-100 %, a gear other than -1, 0, 1), is made missing: the
+    methods skip that sample and keep the rest.
+    """
+
+    rows: int = 0
+    latest_time_s: float = -math.inf
+    first_time_s: float = math.nan
+    bad_time: int = 0
+    backwards: int = 0
+    out_of_line: int = 0
+    first_backwards: int = -1
+    not_numeric: dict[str, tuple[int, Any, int]] = field(default_factory=dict)
+    out_of_range: dict[str, tuple[int, float, int]] = field(default_factory=dict)
+
+    def number(self, frame: pd.DataFrame, name: str) -> np.ndarray:
+        """A column as floats; text that is not a number is counted and becomes NaN."""
+        col = frame[name]
+        try:  # a copy: the checks may mark samples missing, never in the caller's frame
+            return np.array(col.to_numpy(dtype=float), dtype=float, copy=True)
+        except (TypeError, ValueError):
+            num = pd.to_numeric(col, errors="coerce")
+            bad = np.flatnonzero(num.isna().to_numpy() & col.notna().to_numpy())
+            if len(bad):
+                n, first, row = self.not_numeric.get(name, (0, col.iloc[bad[0]],
+                                                            self.rows + int(bad[0])))
+                self.not_numeric[name] = (n + len(bad), first, row)
+            return np.ascontiguousarray(num.to_numpy(dtype=float))
+
+    def in_range(self, name: str, values: np.ndarray, ok: np.ndarray) -> np.ndarray:
+        bad = np.flatnonzero(~ok & np.isfinite(values))
+        if len(bad):
+            n, first, row = self.out_of_range.get(name, (0, float(values[bad[0]]),
+                                                         self.rows + int(bad[0])))
+            self.out_of_range[name] = (n + len(bad), first, row)
+            values = values.copy()
+            values[bad] = np.nan
+        return values
+
+    def times(self, time: np.ndarray, reasons: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Times for the core and the mask of rows whose time is not usable.
+
+        ``reasons`` are :func:`windward.readers.time_outliers` over the whole log's finite
+        times (a stamp out of line with its neighbours, or behind the time reached); without
+        them, a stamp behind the latest one is the only reason. An unusable row gets the
+        latest usable time, so the times the core sees never go backwards.
+        """
+        from windward.readers import TIME_TOLERANCE_S
+
+        finite = np.isfinite(time)
+        self.bad_time += int((~finite).sum())
+        if reasons is None:
+            t = np.where(finite, time, -np.inf)
+            reached = np.maximum.accumulate(np.r_[self.latest_time_s, t])[:-1]
+            back = finite & (t < reached - TIME_TOLERANCE_S)
+        else:
+            back = finite & (reasons != "")
+            self.out_of_line += int((finite & (reasons == _OUT_OF_LINE)).sum())
+        if back.any() and self.first_backwards < 0:
+            self.first_backwards = self.rows + int(np.flatnonzero(back)[0])
+        self.backwards += int(back.sum())
+        unusable = ~finite | back
+        use = np.where(unusable, np.nan, time)
+        if not math.isfinite(self.first_time_s) and (~unusable).any():
+            self.first_time_s = float(use[~unusable][0])
+        carry = self.latest_time_s if math.isfinite(self.latest_time_s) else self.first_time_s
+        filled = pd.Series(np.r_[carry, use]).ffill().to_numpy()[1:]
+        filled = np.maximum.accumulate(np.where(np.isfinite(filled), filled, -np.inf))
+        start = self.first_time_s if math.isfinite(self.first_time_s) else 0.0
+        filled = np.where(np.isfinite(filled), filled, start)
+        if len(filled):
+            self.latest_time_s = max(self.latest_time_s, float(filled[-1]))
+        return filled, unusable
+
+    def finish(self) -> None:
+        """Raises for a log nothing can be estimated from; warns of what was made missing."""
+        if self.rows == 0:
+            raise LogError("log: no rows; expected samples in the schema of docs/log-format.md")
+        usable = self.rows - self.bad_time - self.backwards
+        if usable < 2 or not self.latest_time_s > self.first_time_s:
+            raise LogError(
+                f"log: time_s does not advance ({usable} of {self.rows} rows usable"
+                + (f", {self.backwards} going backwards" if self.backwards else "")
+                + (f", {self.bad_time} not a time" if self.bad_time else "")
+                + "); expected increasing times in seconds")
+        if self.backwards:
+            _warn(f"log: time_s goes backwards or out of line with its neighbours at "
+                  f"{self.backwards} rows (first at row {self.first_backwards}); those "
+                  "samples are skipped")
+        if self.bad_time:
+            _warn(f"log: time_s is missing or not finite at {self.bad_time} rows; those "
+                  "samples are skipped")
+        for name, (n, first, row) in self.not_numeric.items():
+            _warn(f"log: {name} has {n} values that are not numbers (first {first!r} at row "
+                  f"{row}); read as missing")
+        for name, (n, first, row) in self.out_of_range.items():
+            _warn(f"log: {name} has {n} values out of range (first {first:g} at row {row}; "
+                  f"expected {_RANGES[name.rsplit('_', 1)[-1]]}); read as missing")
+
+
+_RANGES = {"pct": "0 to 100 %", "gear": "-1, 0 or 1"}
+_OUT_OF_LINE = "time out of line with its neighbours"
+
+
+def time_reasons(time_s: Any) -> np.ndarray:
+    """:func:`windward.readers.time_outliers` of a log's time column, "" for a row kept (a
+    missing time is left to :class:`LogCheck`)."""
+    from windward.readers import time_outliers
+
+    t = pd.to_numeric(pd.Series(np.asarray(time_s)), errors="coerce").to_numpy(dtype=float)
+    out = np.full(len(t), "", dtype=object)
+    ok = np.flatnonzero(np.isfinite(t))
+    out[ok] = time_outliers(t[ok])
+    return out
+
+
+def _warn(message: str) -> None:
+    warnings.warn(LogWarning(message), stacklevel=3)
+
+
+def core_columns(log: Log | pd.DataFrame, vessel: Vessel,
+                 check: LogCheck | None = None,
+                 reasons: np.ndarray | None = None) -> dict[str, Any]:
+    """The boat's signals in the core's form (SI, radians); raises LogError naming what is missing.
+
+    Only these columns are read: position, heading, surge and sway velocity, yaw rate when
+    present, and each thruster's helm signals. Truth and reference columns never are. With
+    ``check`` (a :class:`LogCheck` carried over the blocks of one log) the rows are checked:
+    a sample with an unusable time or helm value is made missing (its heading NaN), so every
+    method skips it. Without, the whole log is one block, checked, and its findings warned.
+    """
+    frame = log.frame if isinstance(log, Log) else log
+    check_columns(frame.columns, vessel)
+    whole = check is None
+    chk = LogCheck() if whole else check
+    raw_time = chk.number(frame, "time_s")
+    if whole and reasons is None:
+        reasons = time_reasons(raw_time)
+    time, unusable = chk.times(raw_time, reasons)
     n = len(time)
     nan = np.full(n, np.nan)
     zeros = np.zeros(n)
+    heading = np.radians(chk.number(frame, "heading_deg"))
     cols: dict[str, Any] = {
         "time_s": time,
-        "north_m": col("north_m"),
-        "east_m": col("east_m"),
-        "heading_rad": np.radians(col("heading_deg")),
-        "u_mps": col("u_mps"),
-        "v_mps": col("v_mps"),
-        "r_radps": np.radians(col("r_dps")) if "r_dps" in frame.columns else nan.copy(),
+        "north_m": chk.number(frame, "north_m"),
+        "east_m": chk.number(frame, "east_m"),
+        "heading_rad": heading,
+        "u_mps": chk.number(frame, "u_mps"),
+        "v_mps": chk.number(frame, "v_mps"),
+        "r_radps": (np.radians(chk.number(frame, "r_dps")) if "r_dps" in frame.columns
+                    else nan.copy()),
         "throttle": [], "gear": [], "shaft_rpm": [], "angle_rad": [],
     }
     for t in vessel.thrusters:
         if t.map.kind == "linear":
-            cols["throttle"].append(col(f"{t.id}_throttle_pct") / 100.0)
-            cols["gear"].append(col(f"{t.id}_gear"))
+            thr = chk.number(frame, f"{t.id}_throttle_pct")
+            thr = chk.in_range(f"{t.id}_throttle_pct", thr, (thr >= 0.0) & (thr <= 100.0))
+            gear = chk.number(frame, f"{t.id}_gear")
+            gear = chk.in_range(f"{t.id}_gear", gear, np.isin(gear, (-1.0, 0.0, 1.0)))
+            cols["throttle"].append(thr / 100.0)
+            cols["gear"].append(gear)
             cols["shaft_rpm"].append(zeros)
         else:
             cols["throttle"].append(zeros)
             cols["gear"].append(zeros)
-            cols["shaft_rpm"].append(col(f"{t.id}_shaft_rpm"))
+            cols["shaft_rpm"].append(chk.number(frame, f"{t.id}_shaft_rpm"))
         if t.mount.kind == "steerable":
-            cols["angle_rad"].append(np.radians(col(f"{t.id}_steering_deg")))
+            cols["angle_rad"].append(np.radians(chk.number(frame, f"{t.id}_steering_deg")))
         elif t.mount.kind == "azimuth":
-            cols["angle_rad"].append(np.radians(col(f"{t.id}_azimuth_deg")))
+            cols["angle_rad"].append(np.radians(chk.number(frame, f"{t.id}_azimuth_deg")))
         else:
             cols["angle_rad"].append(zeros)
+    if unusable.any():  # a sample at no usable time: every signal missing, every method skips
+        for key, v in cols.items():
+            if key == "time_s":
+                continue
+            for arr in (v if isinstance(v, list) else [v]):
+                if arr is zeros:
+                    continue
+                arr[unusable] = np.nan
+    chk.rows += n
+    if whole:
+        chk.finish()
     return cols
 
 
@@ -246,6 +407,11 @@ def _method_config(name: str, vessel: Vessel, rls_lambda_per_s: float | None,
                    arx: str | Path | dict | None) -> dict[str, Any]:
     if name not in METHODS:
         raise ConfigError(f"method: got {name!r}; expected one of {', '.join(METHODS)} or all")
+    if rls_lambda_per_s is not None and not (
+            isinstance(rls_lambda_per_s, int | float) and 0.0 < rls_lambda_per_s < 1.0):
+        raise ConfigError(f"rls_lambda_per_s (--rls): {rls_lambda_per_s!r} is not usable; "
+                          "expected a forgetting "
+                          "factor per second in (0, 1), e.g. 0.95")
     cfg: dict[str, Any] = {"name": name, "rls_lambda_per_s": rls_lambda_per_s}
     if name == "arx":
         if arx is None:
@@ -268,6 +434,10 @@ def resolve_methods(methods: str | Sequence[str], vessel: Vessel,
     return list(methods)
 
 
+#: Rows estimated at a time: memory stays bounded by the output, not by the log.
+BLOCK_ROWS = 65_536
+
+
 def estimate(log: Log | pd.DataFrame, vessel: str | Path | Vessel,
              methods: str | Sequence[str] = "all", rls_lambda_per_s: float | None = None,
              arx: str | Path | dict | None = None) -> dict[str, EstimateResult]:
@@ -275,46 +445,135 @@ def estimate(log: Log | pd.DataFrame, vessel: str | Path | Vessel,
 
     ``vessel`` is a preset name, a vessel TOML or a :class:`Vessel`. ``rls_lambda_per_s``
     (e.g. 0.95) smooths every method's output by RLS (thesis §4.5). ``arx`` is the ARX model
-    for the ``arx`` method (default: the one shipped for the vessel).
+    for the ``arx`` method (default: the one shipped for the vessel). The log is estimated
+    in blocks of :data:`BLOCK_ROWS` rows, each method's state carried from block to block
+    (equal to one pass, tested). Samples the checks of :class:`LogCheck` find unusable are
+    skipped with a :class:`~windward.errors.LogWarning`; a log with nothing to estimate from
+    raises :class:`~windward.errors.LogError`.
     """
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     frame = log.frame if isinstance(log, Log) else log
-    cols = core_columns(frame, v)
-    truth = (frame["true_weather_from_deg"].to_numpy(dtype=float)
-             if "true_weather_from_deg" in frame.columns else None)
-    vjson = v.to_core_json()
-    out: dict[str, EstimateResult] = {}
-    for name in resolve_methods(methods, v, arx):
-        cfg = _method_config(name, v, rls_lambda_per_s, arx)
+    check_columns(frame.columns, v)
+    blocks = (frame.iloc[a:a + BLOCK_ROWS] for a in range(0, max(len(frame), 1), BLOCK_ROWS))
+    return estimate_blocks(blocks, v, methods=methods, rls_lambda_per_s=rls_lambda_per_s,
+                           arx=arx, rows=len(frame), reasons=time_reasons(frame["time_s"]))
+
+
+def estimate_file(path: str | Path, vessel: str | Path | Vessel,
+                  methods: str | Sequence[str] = "all", rls_lambda_per_s: float | None = None,
+                  arx: str | Path | dict | None = None) -> dict[str, EstimateResult]:
+    """:func:`estimate` on a log file (Parquet or CSV in the log schema), read block by
+    block and only the columns estimation needs: memory is bounded by the output."""
+    from windward.log import log_blocks, log_column
+
+    v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
+    columns, rows, blocks = log_blocks(path, read_columns(v), BLOCK_ROWS)
+    check_columns(columns, v)
+    reasons = time_reasons(log_column(path, "time_s"))  # one column: 8 bytes a row
+    return estimate_blocks(blocks, v, methods=methods, rls_lambda_per_s=rls_lambda_per_s,
+                           arx=arx, rows=rows, reasons=reasons)
+
+
+class _Output:
+    """A column filled block by block: preallocated when the row count is known."""
+
+    def __init__(self, rows: int | None, dtype: Any) -> None:
+        self.array = np.empty(rows, dtype=dtype) if rows is not None else None
+        self.parts: list[np.ndarray] = []
+        self.at = 0
+        self.dtype = dtype
+
+    def put(self, values: np.ndarray) -> None:
+        if self.array is not None:
+            self.array[self.at:self.at + len(values)] = values
+            self.at += len(values)
+        else:
+            self.parts.append(np.asarray(values, dtype=self.dtype))
+
+    def result(self) -> np.ndarray:
+        if self.array is not None:
+            return self.array[:self.at]
+        return np.concatenate(self.parts) if self.parts else np.empty(0, dtype=self.dtype)
+
+
+_RESULT_COLUMNS = (("weather_from_deg", "weather_from_rad", float),
+                   ("relative_deg", "relative_rad", float), ("force_n", "force_n", float),
+                   ("sigma_deg", "sigma_rad", float), ("status", "status", object),
+                   ("skipped", "skipped", bool))
+
+
+def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
+                    methods: str | Sequence[str] = "all",
+                    rls_lambda_per_s: float | None = None,
+                    arx: str | Path | dict | None = None,
+                    rows: int | None = None,
+                    reasons: np.ndarray | None = None) -> dict[str, EstimateResult]:
+    """:func:`estimate` over a log given as consecutive blocks of rows (``rows`` in all,
+    when known, so that the outputs are allocated once; ``reasons``: :func:`time_reasons`
+    of the whole time column)."""
+    names = resolve_methods(methods, vessel, arx)
+    if not names:
+        raise ConfigError(f"method: got {methods!r}; expected one or more of "
+                          f"{', '.join(METHODS)}, comma-separated, or all")
+    vjson = vessel.to_core_json()
+    runners = {}
+    for name in names:
+        cfg = _method_config(name, vessel, rls_lambda_per_s, arx)
         try:
-            r = _core.estimate(json.dumps(cfg), vjson, cols)
+            runners[name] = _core.Estimator(json.dumps(cfg), vjson)
         except ValueError as e:
             raise ConfigError(f"method {name}: {e}") from None
-        out[name] = EstimateResult(
-            method=name,
-            time_s=cols["time_s"],
-            weather_from_deg=np.degrees(r["weather_from_rad"]),
-            relative_deg=np.degrees(r["relative_rad"]),
-            force_n=r["force_n"],
-            sigma_deg=np.degrees(r["sigma_rad"]),
-            status=STATUS[r["status"]],
-            skipped=r["skipped"],
-            truth_from_deg=truth,
-        )
-    if out:
-        _add_sanity_check(out, v, cols)
-    return out
+    actuators = _core.Actuators(vjson)
+    out = {name: {key: _Output(rows, dt) for key, _, dt in _RESULT_COLUMNS} for name in names}
+    time_in, time_core, yaw = (_Output(rows, float) for _ in range(3))
+    truth: _Output | None = None
+    chk = LogCheck()
+    at = 0
+    for block in blocks:
+        if len(block) == 0:
+            continue
+        why = None if reasons is None else reasons[at:at + len(block)]
+        at += len(block)
+        cols = core_columns(block, vessel, chk, why)
+        time_in.put(pd.to_numeric(block["time_s"], errors="coerce").to_numpy(dtype=float))
+        time_core.put(cols["time_s"])
+        if "true_weather_from_deg" in block.columns:
+            truth = truth or _Output(rows, float)
+            truth.put(chk.number(block, "true_weather_from_deg"))
+        yaw.put(actuators.run(cols)["n_nm"])
+        for name, est in runners.items():
+            r = est.run(cols)
+            o = out[name]
+            for key, core_key, _ in _RESULT_COLUMNS:
+                v = r[core_key]
+                if key.endswith("_deg"):
+                    v = np.degrees(v)
+                elif key == "status":
+                    v = STATUS[v]
+                o[key].put(v)
+    chk.finish()
+    t = time_in.result()
+    truth_deg = truth.result() if truth is not None else None
+    # thesis §4.6: the actuators' mean yaw moment over 60 s, beside every method's estimates
+    mean_n = rolling_mean(np.maximum.accumulate(time_core.result()), yaw.result(), 60.0)
+    results = {}
+    for name in names:
+        o = {key: out[name][key].result() for key, _, _ in _RESULT_COLUMNS}
+        results[name] = EstimateResult(method=name, time_s=t, truth_from_deg=truth_deg,
+                                       extra={"actuator_yaw_moment_nm": mean_n}, **o)
+    return results
 
 
-def _add_sanity_check(results: dict[str, EstimateResult], vessel: Vessel,
-                      cols: dict[str, Any]) -> None:
-    """Thesis §4.6: the actuators' mean yaw moment over 60 s; near zero means the bow or the
-    stern is into the weather. Reported beside every method's estimates."""
-    tau = _core.actuator_tau(vessel.to_core_json(), cols)
-    t = pd.Series(tau["n_nm"], index=pd.to_timedelta(cols["time_s"], unit="s"))
-    mean_n = t.rolling("60s", min_periods=1).mean().to_numpy()
-    for r in results.values():
-        r.extra["actuator_yaw_moment_nm"] = mean_n
+def rolling_mean(time_s: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
+    """Mean of the finite ``x`` over the window (t - window_s, t] of non-decreasing times."""
+    ok = np.isfinite(x)
+    cs = np.r_[0.0, np.cumsum(np.where(ok, x, 0.0))]
+    cn = np.r_[0, np.cumsum(ok)]
+    lo = np.searchsorted(time_s, time_s - window_s, side="right")
+    k = np.arange(1, len(time_s) + 1)
+    count = cn[k] - cn[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, (cs[k] - cs[lo]) / np.maximum(count, 1), np.nan)
 
 
 def streaming(method: str, vessel: str | Path | Vessel, rls_lambda_per_s: float | None = None,

@@ -258,6 +258,27 @@ def _view_of(e: dict[str, Any], stale: bool, t_data: float, heading_rad: float |
                        for m, o in (others or {}).items()]}
 
 
+@dataclass
+class Backoff:
+    """Reconnection delays: from ``first_s``, doubling up to ``most_s``; reset on success."""
+
+    first_s: float = 0.5
+    most_s: float = 8.0
+    delay_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.delay_s = self.first_s
+
+    def reset(self) -> None:
+        self.delay_s = self.first_s
+
+    def step(self) -> float:
+        """The delay to wait now; the next one is twice as long, up to ``most_s``."""
+        d = self.delay_s
+        self.delay_s = min(2.0 * d, self.most_s)
+        return d
+
+
 async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                    rate_hz: float = 10.0, duration_s: float | None = None,
                    on_estimate: Callable[[dict[str, Any]], None] | None = None,
@@ -284,7 +305,7 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
     access = access or Access(url, role="live", say=say)
     stream = stream_url(url)
     t_start = time.monotonic()
-    delay = backoff_s[0]
+    backoff = Backoff(*backoff_s)
     meta_sent = False
     first_stamp = math.nan
 
@@ -297,7 +318,7 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
             async with websockets.connect(stream, open_timeout=5,
                                           additional_headers=headers) as ws:
                 say(f"connected to {access.base}")
-                delay = backoff_s[0]
+                backoff.reset()
                 meta_sent = False  # a restarted server has forgotten the metadata
                 await ws.send(json.dumps(SUBSCRIBE))
                 next_publish = time.monotonic()
@@ -349,11 +370,11 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                 continue
             if done():
                 break
+            delay = backoff.step()
             say(f"lost {access.base}: {_why(e)}; reconnecting in {delay:.1f} s")
             if page is not None:
                 page.publish({"status": "disconnected", "time_s": None})
             await asyncio.sleep(delay)
-            delay = min(2.0 * delay, backoff_s[1])
     return state
 
 
@@ -426,7 +447,7 @@ def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7,
 
 
 async def replay(log: Log, vessel: Vessel | str, url: str, *, speed: float = 1.0,
-                 backoff_s: float = 0.5, access: Access | None = None,
+                 backoff_s: tuple[float, float] = (0.5, 8.0), access: Access | None = None,
                  say: Callable[[str], None] = lambda _m: None) -> int:
     """Feeds a log into a Signal K server as deltas, in real time (``speed`` 1) or faster;
     returns how many were sent. The deltas are stamped from now on, at the log's pace (an
@@ -442,11 +463,13 @@ async def replay(log: Log, vessel: Vessel | str, url: str, *, speed: float = 1.0
     stream = stream_url(url)
     sent = 0
     t0 = time.monotonic()
+    backoff = Backoff(*backoff_s)
     while sent < len(items):
         try:
             headers = await access.headers()
             async with websockets.connect(stream, open_timeout=5,
                                           additional_headers=headers) as ws:
+                backoff.reset()
                 while sent < len(items):
                     t, delta = items[sent]
                     wait = t0 + (t - t_first) / speed - time.monotonic()
@@ -458,6 +481,7 @@ async def replay(log: Log, vessel: Vessel | str, url: str, *, speed: float = 1.0
             if _rejected(e) and access.token() is not None:
                 access.forget_token()
                 continue
-            say(f"lost {access.base}: {_why(e)}; reconnecting in {backoff_s:.1f} s")
-            await asyncio.sleep(backoff_s)
+            delay = backoff.step()
+            say(f"lost {access.base}: {_why(e)}; reconnecting in {delay:.1f} s")
+            await asyncio.sleep(delay)
     return sent

@@ -127,6 +127,10 @@ def output_file(path: str | Path, what: str = "output") -> Iterator[Path]:
     p = Path(path)
     if p.is_dir():
         raise LogError(f"{what} {str(p)!r}: is a directory; expected a file path")
+    for parent in p.parents:
+        if parent.exists() and not parent.is_dir():
+            raise LogError(f"{what} {str(p)!r}: {str(parent)!r} is a file, not a folder; "
+                           "expected a path in a folder")
     tmp: Path | None = None
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -142,3 +146,64 @@ def output_file(path: str | Path, what: str = "output") -> Iterator[Path]:
     finally:
         if tmp is not None:
             tmp.unlink(missing_ok=True)
+
+
+def log_blocks(path: str | Path, columns: list[str], rows: int
+               ) -> tuple[list[str], int | None, Iterator[pd.DataFrame]]:
+    """A log file read in blocks of ``rows``, only the wanted ``columns`` that it has.
+
+    Returns the file's column names, its row count (None for CSV, which is not counted
+    ahead) and the blocks. Errors are one :class:`LogError` line naming the file."""
+    path = Path(path)
+    if not path.exists():
+        raise LogError(f"log {str(path)!r}: no such file")
+    if path.is_dir():
+        raise LogError(f"log {str(path)!r}: is a directory; expected a file")
+    try:
+        if is_log_file(path, ".parquet"):
+            import pyarrow.parquet as pq
+
+            pf = pq.ParquetFile(path)
+            names = list(pf.schema_arrow.names)
+            wanted = [c for c in columns if c in names]
+            blocks = (b.to_pandas() for b in pf.iter_batches(batch_size=rows, columns=wanted))
+            return names, pf.metadata.num_rows, _guarded(path, blocks)
+        if is_log_file(path, ".csv"):
+            names = list(pd.read_csv(path, nrows=0).columns)
+            wanted = [c for c in columns if c in names]
+            reader = pd.read_csv(path, usecols=wanted, chunksize=rows)
+            return names, None, _guarded(path, iter(reader))
+    except (OSError, ValueError, UnicodeError) as e:
+        first = (str(e).splitlines() or [type(e).__name__])[0][:200]
+        raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
+    raise LogError(f"log {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
+
+
+def _guarded(path: Path, blocks: Iterator[pd.DataFrame]) -> Iterator[pd.DataFrame]:
+    try:
+        yield from blocks
+    except (OSError, ValueError, UnicodeError) as e:
+        first = (str(e).splitlines() or [type(e).__name__])[0][:200]
+        raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
+
+
+def log_column(path: str | Path, name: str) -> np.ndarray:
+    """One column of a log file (Parquet or CSV), read alone; NaN-filled when it is absent."""
+    path = Path(path)
+    try:
+        if is_log_file(path, ".parquet"):
+            import pyarrow.parquet as pq
+
+            pf = pq.ParquetFile(path)
+            if name not in pf.schema_arrow.names:
+                return np.full(pf.metadata.num_rows, np.nan)
+            col = pq.read_table(path, columns=[name]).column(0).to_pandas()
+        else:
+            head = list(pd.read_csv(path, nrows=0).columns)
+            if name not in head:
+                return np.full(0, np.nan)
+            col = pd.read_csv(path, usecols=[name])[name]
+    except (OSError, ValueError, UnicodeError) as e:
+        first = (str(e).splitlines() or [type(e).__name__])[0][:200]
+        raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
+    return pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)

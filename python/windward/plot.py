@@ -202,8 +202,12 @@ def _save(fig, path: str | Path, dpi: int = 100, title: str | None = None) -> Pa
     """Writes a figure (and its folder), then frees it."""
     if title:
         fig.suptitle(title)
+    from windward.log import output_file
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    try:
+        with output_file(path, "picture") as target:
+            fig.savefig(target, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)
     return path

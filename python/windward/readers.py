@@ -43,8 +43,6 @@ EARTH_RADIUS_M = 6_371_000.0
 
 #: A stamp this far (s) out of line with its neighbours is a corrupt stamp, not a gap.
 TIME_TOLERANCE_S = 1.0
-#: A run of at most this many lines that jumps away and back is a corrupt stretch.
-OUTLIER_RUN_LINES = 10
 #: A stretch without any data longer than this (s) is left out of the time base.
 GRID_GAP_S = 30.0
 #: The time base's rate must lie in (0, MAX_RATE_HZ].
@@ -117,8 +115,12 @@ def source_lines(text: str) -> list[Line]:
     """The non-empty lines of a text with their numbers in the file.
 
     Only ``\\n`` ends a line (``\\r`` before it is dropped), so a form feed or a stray
-    carriage return inside a line never shifts the numbers an editor shows.
+    carriage return inside a line never shifts the numbers an editor shows; a file whose
+    lines end in a lone ``\\r`` (old Mac) has those as its ends.
     """
+    lone_cr = text.count("\r") - text.count("\r\n")
+    if lone_cr > text.count("\n"):  # old Mac endings: a lone CR ends each line
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
     out = []
     for i, raw in enumerate(text.split("\n"), start=1):
         line = raw.strip()
@@ -155,42 +157,74 @@ def _use_line(rep: ReadReport, ev: Events, i: int, fn: Callable[[], str | None])
     return False
 
 
-def time_outliers(t: np.ndarray, tol_s: float = TIME_TOLERANCE_S,
-                  short: int = OUTLIER_RUN_LINES) -> np.ndarray:
+def time_outliers(t: np.ndarray, tol_s: float = TIME_TOLERANCE_S) -> np.ndarray:
     """Why each stamp (in line order) is rejected, or "" when it is kept.
 
-    The stamps are cut into runs where they jump by more than ``tol_s`` either way. A run of
-    at most ``short`` lines whose successor comes back to where its predecessor was (or that
-    is the first run and lies ahead of a longer successor) is a corrupt stretch: "time out of line
-    with its neighbours". Of the rest, a stamp more than ``tol_s`` behind the latest kept
-    stamp is "time going backwards". A gap forward that does not come back is kept: it is a
-    gap, which :func:`align` leaves out of the time base.
+    The stamps are cut into runs where they jump by more than ``tol_s`` either way (within a
+    run, jitter below ``tol_s`` is kept). Of the runs, the chain that holds the most stamps
+    with time going forward (each run starting no more than ``tol_s`` before the end of the
+    one before it) is the log's time; a forward jump between runs is a gap and is kept
+    (:func:`align` leaves it out of the time base). A run off that chain is rejected line by
+    line: "time going backwards" when it starts behind the time the chain had reached, else
+    "time out of line with its neighbours" (a corrupt stamp ahead). So one bad stamp, or a
+    short stretch of them, costs its own lines, never the rest of the log.
     """
     t = np.asarray(t, dtype=float)
     n = len(t)
     reason = np.full(n, "", dtype=object)
     if n == 0:
         return reason
-    d = np.diff(t)
-    cuts = np.flatnonzero(np.abs(d) > tol_s) + 1
+    cuts = np.flatnonzero(np.abs(np.diff(t)) > tol_s) + 1
+    if len(cuts) == 0:
+        return reason
     starts = np.r_[0, cuts]
     ends = np.r_[cuts, n]
-    for j in range(len(starts) - 1):  # the last run has no successor to return to
-        s, e = starts[j], ends[j]
-        if e - s > short:
+    lo = np.minimum.reduceat(t, starts)
+    hi = np.maximum.reduceat(t, starts)
+    on_chain = _heaviest_chain(lo, hi, ends - starts, tol_s)
+    reached = -np.inf
+    for j in range(len(starts)):
+        if on_chain[j]:
+            reached = max(reached, hi[j])
             continue
-        nxt = t[starts[j + 1]]
-        if nxt >= t[e - 1] - tol_s:
-            continue  # the successor goes on from this run
-        first_and_ahead = j == 0 and ends[j + 1] - starts[j + 1] > e - s
-        if first_and_ahead or (j > 0 and nxt >= t[ends[j - 1] - 1] - tol_s):
-            reason[s:e] = "time out of line with its neighbours"
-    idx = np.flatnonzero(reason == "")
-    if len(idx):
-        tk = t[idx]
-        back = tk < np.maximum.accumulate(tk) - tol_s
-        reason[idx[back]] = "time going backwards"
+        why = "time going backwards" if lo[j] < reached - tol_s else \
+            "time out of line with its neighbours"
+        reason[starts[j]:ends[j]] = why
     return reason
+
+
+def _heaviest_chain(lo: np.ndarray, hi: np.ndarray, weight: np.ndarray, tol_s: float
+                    ) -> np.ndarray:
+    """Which runs form the heaviest chain in order with ``lo[next] >= hi[prev] - tol_s``:
+    a weighted longest non-decreasing subsequence, O(m log m) with a Fenwick tree of
+    prefix maxima over the runs' ends."""
+    m = len(lo)
+    keys = np.unique(hi)
+    size = len(keys)
+    tree_w = np.zeros(size + 1)
+    tree_j = np.full(size + 1, -1, dtype=np.int64)
+    best_w = np.zeros(m)
+    prev = np.full(m, -1, dtype=np.int64)
+    for j in range(m):
+        q = int(np.searchsorted(keys, lo[j] + tol_s, side="right"))  # ends <= lo + tol
+        w, arg = 0.0, -1
+        while q > 0:
+            if tree_w[q] > w:
+                w, arg = tree_w[q], tree_j[q]
+            q -= q & -q
+        best_w[j] = w + weight[j]
+        prev[j] = arg
+        r = int(np.searchsorted(keys, hi[j])) + 1
+        while r <= size:
+            if best_w[j] > tree_w[r]:
+                tree_w[r], tree_j[r] = best_w[j], j
+            r += r & -r
+    on = np.zeros(m, dtype=bool)
+    j = int(np.argmax(best_w))
+    while j >= 0:
+        on[j] = True
+        j = int(prev[j])
+    return on
 
 
 def _reject_times(stamps: list[tuple[int, float]], rep: ReadReport) -> set[int]:
@@ -223,8 +257,8 @@ def _absolute_times(stamps: list[tuple[float, date | None]]) -> tuple[list[float
     A stamp without a date (GGA) takes the date of the dated stamps (RMC, ZDA) around it:
     the last one before it, or for stamps before the first date, that first date counted
     back over any midnight between. A time of day more than 12 h below the previous one is
-    the next day (a log across UTC midnight). Returns the times and whether any date was
-    known (without one, the day is 1970-01-01).
+    the next day (a log across UTC midnight), more than 12 h above it the day before.
+    Returns the times and whether any date was known (without one, the day is 1970-01-01).
     """
     out: list[float] = []
     cur: date | None = None
@@ -233,6 +267,7 @@ def _absolute_times(stamps: list[tuple[float, date | None]]) -> tuple[list[float
     last_tod: float | None = None
     for j, (tod, d) in enumerate(stamps):
         rolled = last_tod is not None and tod < last_tod - 43200.0
+        unrolled = last_tod is not None and tod > last_tod + 43200.0
         last_tod = tod
         if d is not None:
             if cur is None:
@@ -244,9 +279,10 @@ def _absolute_times(stamps: list[tuple[float, date | None]]) -> tuple[list[float
         elif cur is not None:
             if rolled:
                 cur = cur + timedelta(days=1)
+            elif unrolled:
+                cur = cur - timedelta(days=1)
         else:
-            if rolled:
-                prov_day += 1
+            prov_day += 1 if rolled else (-1 if unrolled else 0)
             pending.append((j, prov_day))
         day = cur if cur is not None else _EPOCH + timedelta(days=prov_day)
         out.append(_unix(day, tod))

@@ -10,6 +10,9 @@ pub enum CoreError {
         value: String,
         expected: String,
     },
+    /// The simulated state turned NaN or infinite.
+    #[error("simulation: the state turned non-finite at t = {time_s} s; expected forces, speeds and dt_s the model can integrate (weather within physical bounds, a smaller dt_s)")]
+    Diverged { time_s: f64 },
     /// The mass matrix could not be inverted.
     #[error("mass_matrix: not invertible (expected symmetric positive definite)")]
     SingularMass,
@@ -18,13 +21,47 @@ pub enum CoreError {
 impl CoreError {
     pub fn invalid(
         field: impl Into<String>,
-        value: impl ToString,
+        value: impl Shown,
         expected: impl Into<String>,
     ) -> Self {
         CoreError::InvalidParameter {
             field: field.into(),
-            value: value.to_string(),
+            value: value.shown(),
             expected: expected.into(),
         }
+    }
+}
+
+/// A value as an error message shows it: numbers short (1e200, not 201 digits).
+pub trait Shown {
+    fn shown(&self) -> String;
+}
+
+impl Shown for f64 {
+    fn shown(&self) -> String {
+        let a = self.abs();
+        if a == 0.0 || !a.is_finite() || (1e-4..1e9).contains(&a) {
+            format!("{self}")
+        } else {
+            format!("{self:e}")
+        }
+    }
+}
+
+impl Shown for usize {
+    fn shown(&self) -> String {
+        self.to_string()
+    }
+}
+
+impl Shown for &str {
+    fn shown(&self) -> String {
+        (*self).to_string()
+    }
+}
+
+impl Shown for String {
+    fn shown(&self) -> String {
+        self.clone()
     }
 }

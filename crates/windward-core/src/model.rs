@@ -19,6 +19,7 @@
 //! `tau_env = tau_wind + tau_wave + (d(nu) - d(nu_r))`: the last term is the current's force.
 use crate::error::CoreError;
 use crate::thruster::Thruster;
+use crate::error::Shown;
 use crate::MAX_THRUSTERS;
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
@@ -112,7 +113,22 @@ pub struct EnvForces {
     pub current: [f64; 3],
 }
 
+/// Largest thrust one thruster may give, N: ten times the biggest azimuth thrusters built;
+/// beyond it a description is a typo, and its squares overflow the allocation's weights.
+pub const MAX_THRUST_N: f64 = 1e8;
+
 impl Model {
+    /// Largest rate of the linearised free motion, 1/s: a bound on the spectral radius of
+    /// M^-1 D_L (the row-sum norm) and of each thruster's lag 1/T. An explicit integrator
+    /// needs `dt_s` times this to stay below its stability limit.
+    pub fn stiffness_per_s(&self) -> f64 {
+        let dl = Matrix3::from_fn(|i, j| self.vessel.damping.linear[i][j]);
+        let a = self.m_inv * dl;
+        let rows = (0..3).map(|i| a.row(i).iter().map(|x| x.abs()).sum::<f64>());
+        let lag = self.lag_inv_per_s[..self.n_thrusters].iter().copied();
+        rows.chain(lag).fold(0.0, f64::max)
+    }
+
     /// Checks the vessel's physics and precomputes M^-1.
     pub fn new(vessel: Vessel) -> Result<Self, CoreError> {
         let pos = |field: &str, v: f64| -> Result<(), CoreError> {
@@ -154,17 +170,63 @@ impl Model {
                 format!("1 to {MAX_THRUSTERS} thrusters"),
             ));
         }
+        let d = &vessel.damping;
+        let w = &vessel.windage;
+        let scalars = [
+            d.surge_linear_astern,
+            d.surge_quadratic_ahead,
+            d.surge_quadratic_astern,
+            d.sway_quadratic,
+            d.yaw_quadratic,
+            w.frontal_area_m2,
+            w.lateral_area_m2,
+            w.c_x,
+            w.c_y,
+            w.c_n,
+            vessel.x_g_m,
+        ];
+        if d.linear
+            .iter()
+            .flatten()
+            .chain(&scalars)
+            .any(|x| !x.is_finite())
+        {
+            return Err(CoreError::invalid(
+                "vessel.damping / vessel.windage",
+                "NaN or infinity",
+                "finite numbers",
+            ));
+        }
+        let reach = vessel.length_m;
         for (i, t) in vessel.thrusters.iter().enumerate() {
             pos(
                 &format!("vessel.thrusters[{i}].time_constant_s"),
                 t.time_constant_s,
             )?;
-            if t.max_thrust_ahead_n() <= 0.0 || !t.max_thrust_ahead_n().is_finite() {
-                return Err(CoreError::invalid(
-                    format!("vessel.thrusters[{i}].map"),
-                    t.max_thrust_ahead_n(),
-                    "a positive largest thrust ahead",
-                ));
+            for (name, v) in [("x_m", t.x_m), ("y_m", t.y_m)] {
+                if !(v.is_finite() && v.abs() <= reach) {
+                    return Err(CoreError::invalid(
+                        format!("vessel.thrusters[{i}].{name}"),
+                        v,
+                        format!(
+                            "a position on the hull, within length_m = {reach} m of the origin"
+                        ),
+                    ));
+                }
+            }
+            for (what, f) in [
+                ("ahead", t.max_thrust_ahead_n()),
+                ("astern", t.max_thrust_astern_n()),
+            ] {
+                if !(f.is_finite() && (0.0..=MAX_THRUST_N).contains(&f))
+                    || (what == "ahead" && f <= 0.0)
+                {
+                    return Err(CoreError::invalid(
+                        format!("vessel.thrusters[{i}].map"),
+                        format!("{} N largest thrust {what}", f.shown()),
+                        format!("a largest thrust {what} above 0 and at most {MAX_THRUST_N:e} N"),
+                    ));
+                }
             }
         }
         let m_inv = m.try_inverse().ok_or(CoreError::SingularMass)?;

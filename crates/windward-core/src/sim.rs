@@ -250,6 +250,13 @@ fn axis_capacity(model: &Model, alloc: &Allocator) -> [f64; 3] {
     cap
 }
 
+/// Longest run, in integration steps (about 12 days at 20 ms).
+pub const MAX_STEPS: usize = 50_000_000;
+/// Longest log, in rows (about 55 h at 10 Hz; some 800 MB of columns).
+pub const MAX_ROWS: usize = 2_000_000;
+/// RK4's real-axis stability limit is 2.78; `dt_s` times the stiffest rate stays below this.
+pub const MAX_STIFFNESS: f64 = 2.5;
+
 fn check_scenario(s: &Scenario) -> Result<(), CoreError> {
     let pos = |field: &str, v: f64| {
         if v.is_finite() && v > 0.0 {
@@ -261,6 +268,35 @@ fn check_scenario(s: &Scenario) -> Result<(), CoreError> {
     pos("duration_s", s.duration_s)?;
     pos("dt_s", s.dt_s)?;
     pos("truth_window_s", s.truth_window_s)?;
+    let steps = s.duration_s / s.dt_s;
+    if steps > MAX_STEPS as f64 {
+        return Err(CoreError::invalid(
+            "duration_s",
+            s.duration_s,
+            format!("at most {MAX_STEPS} steps of dt_s = {} s", s.dt_s),
+        ));
+    }
+    let rows = s.duration_s * s.sensors.log_rate_hz;
+    if rows.is_nan() || rows > MAX_ROWS as f64 {
+        return Err(CoreError::invalid(
+            "duration_s",
+            s.duration_s,
+            format!(
+                "at most {MAX_ROWS} log rows ({:.0} h at sensors.log_rate_hz = {} Hz)",
+                MAX_ROWS as f64 / s.sensors.log_rate_hz / 3600.0,
+                s.sensors.log_rate_hz
+            ),
+        ));
+    }
+    for (i, t) in s.vessel.thrusters.iter().enumerate() {
+        if t.time_constant_s < s.dt_s {
+            return Err(CoreError::invalid(
+                format!("vessel.thrusters[{i}].time_constant_s"),
+                t.time_constant_s,
+                format!("a thrust lag no shorter than the step dt_s = {} s", s.dt_s),
+            ));
+        }
+    }
     if let Control::OpenLoop { segments } = &s.control {
         for (i, seg) in segments.iter().enumerate() {
             if seg.commands.len() != s.vessel.thrusters.len() {
@@ -275,11 +311,32 @@ fn check_scenario(s: &Scenario) -> Result<(), CoreError> {
     Ok(())
 }
 
+/// Checks a scenario the way [`run`] does, before any work: every parameter, the run's
+/// length, and that RK4 at `dt_s` is stable for the vessel (its stiffest rate and its
+/// thrust lags). Returns the model ready to step.
+pub fn check(scn: &Scenario) -> Result<Model, CoreError> {
+    check_scenario(scn)?;
+    let model = Model::new(scn.vessel.clone())?;
+    let stiff = model.stiffness_per_s() * scn.dt_s;
+    if stiff > MAX_STIFFNESS {
+        return Err(CoreError::invalid(
+            "dt_s",
+            scn.dt_s,
+            format!(
+                "a step below {:.3e} s: the vessel's damping over its mass reaches {:.3e} 1/s, \
+                 and RK4 needs dt_s times that below {MAX_STIFFNESS}",
+                MAX_STIFFNESS / model.stiffness_per_s(),
+                model.stiffness_per_s()
+            ),
+        ));
+    }
+    Ok(model)
+}
+
 /// Runs one scenario to its end. Allocation happens only here, before the loop: every
 /// column is reserved for the whole run.
 pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
-    check_scenario(scn)?;
-    let model = Model::new(scn.vessel.clone())?;
+    let model = check(scn)?;
     let alloc = Allocator::new(&model);
     let dt = scn.dt_s;
     let n_steps = (scn.duration_s / dt).round() as usize;
@@ -553,6 +610,13 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
         }
         // 6. integrate
         x = rk4_step(&model, &x, &input, dt);
+        let finite = x.eta.iter().chain(&x.nu).all(|v| v.is_finite())
+            && x.thrust_n[..nt].iter().all(|v| v.is_finite());
+        if !finite {
+            return Err(CoreError::Diverged {
+                time_s: (k + 1) as f64 * dt,
+            });
+        }
     }
 
     let mut log = SimLog { names, columns };

@@ -92,6 +92,14 @@ fn check_vessel(vessel_json: &str) -> PyResult<()> {
     Model::new(vessel).map(|_| ()).map_err(core_err)
 }
 
+/// Checks a scenario (core-form JSON) the way the simulator does, before any work; raises
+/// ValueError naming the field.
+#[pyfunction]
+fn check_scenario(scenario_json: &str) -> PyResult<()> {
+    let scn: Scenario = parse("scenario", scenario_json)?;
+    sim::check(&scn).map(|_| ()).map_err(core_err)
+}
+
 /// Log columns in the core's form (SI, radians), each thruster's signals as a list of arrays.
 struct Columns {
     time_s: Vec<f64>,
@@ -196,24 +204,63 @@ fn pipeline(method_json: &str, vessel_json: &str) -> PyResult<(Pipeline, usize)>
     Ok((Pipeline::new(&cfg, &vessel).map_err(core_err)?, n))
 }
 
-fn estimates_to_dict<'py>(
-    py: Python<'py>,
-    est: &[estimators::Estimate],
-) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    let col = |f: fn(&estimators::Estimate) -> f64| est.iter().map(f).collect::<Vec<f64>>();
-    d.set_item(
-        "weather_from_rad",
-        col(|e| e.weather_from_rad).into_pyarray(py),
-    )?;
-    d.set_item("relative_rad", col(|e| e.relative_rad).into_pyarray(py))?;
-    d.set_item("force_n", col(|e| e.force_n).into_pyarray(py))?;
-    d.set_item("sigma_rad", col(|e| e.sigma_rad).into_pyarray(py))?;
-    let status: Vec<u8> = est.iter().map(|e| e.status as u8).collect();
-    d.set_item("status", status.into_pyarray(py))?;
-    let skipped: Vec<bool> = est.iter().map(|e| e.skipped).collect();
-    d.set_item("skipped", skipped.into_pyarray(py))?;
-    Ok(d)
+/// Estimates over a block of samples, as columns: what `estimate` and `Estimator.run` return.
+#[derive(Default)]
+struct EstimateColumns {
+    weather_from_rad: Vec<f64>,
+    relative_rad: Vec<f64>,
+    force_n: Vec<f64>,
+    sigma_rad: Vec<f64>,
+    status: Vec<u8>,
+    skipped: Vec<bool>,
+}
+
+impl EstimateColumns {
+    fn with_capacity(n: usize) -> Self {
+        EstimateColumns {
+            weather_from_rad: Vec::with_capacity(n),
+            relative_rad: Vec::with_capacity(n),
+            force_n: Vec::with_capacity(n),
+            sigma_rad: Vec::with_capacity(n),
+            status: Vec::with_capacity(n),
+            skipped: Vec::with_capacity(n),
+        }
+    }
+
+    fn push(&mut self, e: &estimators::Estimate) {
+        self.weather_from_rad.push(e.weather_from_rad);
+        self.relative_rad.push(e.relative_rad);
+        self.force_n.push(e.force_n);
+        self.sigma_rad.push(e.sigma_rad);
+        self.status.push(e.status as u8);
+        self.skipped.push(e.skipped);
+    }
+
+    fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("weather_from_rad", self.weather_from_rad.into_pyarray(py))?;
+        d.set_item("relative_rad", self.relative_rad.into_pyarray(py))?;
+        d.set_item("force_n", self.force_n.into_pyarray(py))?;
+        d.set_item("sigma_rad", self.sigma_rad.into_pyarray(py))?;
+        d.set_item("status", self.status.into_pyarray(py))?;
+        d.set_item("skipped", self.skipped.into_pyarray(py))?;
+        Ok(d)
+    }
+}
+
+/// Runs the pipeline from `state` over the columns' samples, one at a time (batch is the
+/// streaming update in a loop, so the two agree exactly); the state is left after the last.
+fn run_block(
+    pipe: &Pipeline,
+    state: &mut <Pipeline as Method>::State,
+    cols: &Columns,
+) -> EstimateColumns {
+    let n = cols.time_s.len();
+    let mut out = EstimateColumns::with_capacity(n);
+    for k in 0..n {
+        out.push(&pipe.update(state, &cols.sample(k)));
+    }
+    out
 }
 
 /// Runs a method (core-form JSON) over a whole log's columns; returns arrays per output.
@@ -226,11 +273,73 @@ fn estimate<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let (pipe, n) = pipeline(method_json, vessel_json)?;
     let cols = Columns::from_dict(columns, n)?;
-    let est = py.detach(|| {
-        let samples: Vec<Sample> = (0..cols.time_s.len()).map(|k| cols.sample(k)).collect();
-        estimators::run(&pipe, &samples)
-    });
-    estimates_to_dict(py, &est)
+    let mut state = pipe.init();
+    let out = py.detach(|| run_block(&pipe, &mut state, &cols));
+    out.into_dict(py)
+}
+
+/// The actuator force the estimators' thruster model gives, sample by sample, with the
+/// thrust lag carried from one block of samples to the next.
+#[pyclass]
+struct Actuators {
+    model: estimators::ActuatorModel,
+    state: estimators::ActuatorState,
+    prev_time_s: f64,
+    n: usize,
+}
+
+#[pymethods]
+impl Actuators {
+    #[new]
+    fn new(vessel_json: &str) -> PyResult<Self> {
+        let vessel: Vessel = parse("vessel", vessel_json)?;
+        Model::new(vessel.clone()).map_err(core_err)?; // physics and thruster count
+        Ok(Actuators {
+            model: estimators::ActuatorModel::new(&vessel, false),
+            state: estimators::ActuatorState::default(),
+            prev_time_s: f64::NAN,
+            n: vessel.thrusters.len(),
+        })
+    }
+
+    /// [X, Y, N] (body) for a block of columns: dict of `x_n`, `y_n`, `n_nm`.
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        columns: &Bound<'py, PyDict>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let cols = Columns::from_dict(columns, self.n)?;
+        let len = cols.time_s.len();
+        let mut out = [
+            Vec::with_capacity(len),
+            Vec::with_capacity(len),
+            Vec::with_capacity(len),
+        ];
+        for k in 0..len {
+            let s = cols.sample(k);
+            let dt = estimators::time_step(self.prev_time_s, s.time_s);
+            match self.model.tau(&self.state, &s, dt) {
+                Some((st, tau)) => {
+                    self.state = st;
+                    self.prev_time_s = s.time_s;
+                    for (o, v) in out.iter_mut().zip(tau) {
+                        o.push(v);
+                    }
+                }
+                None => {
+                    for o in out.iter_mut() {
+                        o.push(f64::NAN);
+                    }
+                }
+            }
+        }
+        let d = PyDict::new(py);
+        let [x, y, nn] = out;
+        d.set_item("x_n", x.into_pyarray(py))?;
+        d.set_item("y_n", y.into_pyarray(py))?;
+        d.set_item("n_nm", nn.into_pyarray(py))?;
+        Ok(d)
+    }
 }
 
 /// The actuator force [X, Y, N] (body) the estimators' thruster model gives for a log.
@@ -240,37 +349,7 @@ fn actuator_tau<'py>(
     vessel_json: &str,
     columns: &Bound<'py, PyDict>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let vessel: Vessel = parse("vessel", vessel_json)?;
-    let n = vessel.thrusters.len();
-    let cols = Columns::from_dict(columns, n)?;
-    let act = estimators::ActuatorModel::new(&vessel, false);
-    let mut state = estimators::ActuatorState::default();
-    let mut out = [Vec::new(), Vec::new(), Vec::new()];
-    let mut prev = f64::NAN;
-    for k in 0..cols.time_s.len() {
-        let s = cols.sample(k);
-        let dt = estimators::time_step(prev, s.time_s);
-        match act.tau(&state, &s, dt) {
-            Some((st, tau)) => {
-                state = st;
-                prev = s.time_s;
-                for i in 0..3 {
-                    out[i].push(tau[i]);
-                }
-            }
-            None => {
-                for o in out.iter_mut() {
-                    o.push(f64::NAN);
-                }
-            }
-        }
-    }
-    let d = PyDict::new(py);
-    let [x, y, nn] = out;
-    d.set_item("x_n", x.into_pyarray(py))?;
-    d.set_item("y_n", y.into_pyarray(py))?;
-    d.set_item("n_nm", nn.into_pyarray(py))?;
-    Ok(d)
+    Actuators::new(vessel_json)?.run(py, columns)
 }
 
 /// Open-loop response [u, v, r] of a vessel (core-form JSON) to a trial log's helm signals,
@@ -423,6 +502,19 @@ impl Estimator {
         d.set_item("skipped", e.skipped)?;
         Ok(d)
     }
+
+    /// Runs on over a block of samples given as columns (the form of `estimate`), from the
+    /// state the previous call left: a log estimated block by block equals one batch run.
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        columns: &Bound<'py, PyDict>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let cols = Columns::from_dict(columns, self.n)?;
+        let (pipe, state) = (&self.pipe, &mut self.state);
+        let out = py.detach(|| run_block(pipe, state, &cols));
+        out.into_dict(py)
+    }
 }
 
 #[pymodule]
@@ -432,11 +524,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(trial_response, m)?)?;
     m.add_function(wrap_pyfunction!(helm_commands, m)?)?;
     m.add_class::<Estimator>()?;
+    m.add_class::<Actuators>()?;
     m.add("METHOD_NAMES", estimators::METHOD_NAMES.to_vec())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(allocate, m)?)?;
     m.add_function(wrap_pyfunction!(check_vessel, m)?)?;
+    m.add_function(wrap_pyfunction!(check_scenario, m)?)?;
     m.add("MAX_THRUSTERS", MAX_THRUSTERS)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -126,11 +126,19 @@ impl ArxModel {
     }
 
     pub fn check(&self) -> Result<(), CoreError> {
-        if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
+        if !(self.dt_s.is_finite() && (MIN_DT_S..=MAX_DT_S).contains(&self.dt_s)) {
             return Err(CoreError::invalid(
                 "arx.dt_s",
                 self.dt_s,
-                "a positive sample time",
+                format!("a sample time from {MIN_DT_S} to {MAX_DT_S} s"),
+            ));
+        }
+        let finite = |m: &[[[f64; 2]; 2]]| m.iter().flatten().flatten().all(|x| x.is_finite());
+        if !finite(&self.a) || !finite(&self.b) {
+            return Err(CoreError::invalid(
+                "arx.a / arx.b",
+                "NaN or infinity",
+                "finite coefficients",
             ));
         }
         if self.a.is_empty() || self.a.len() > MAX_ORDER {
@@ -150,6 +158,10 @@ impl ArxModel {
         Ok(())
     }
 }
+
+/// Sample times an ARX model may have, s: a model's window is `10 s / dt_s` samples.
+pub const MIN_DT_S: f64 = 1e-3;
+pub const MAX_DT_S: f64 = 10.0;
 
 impl Arx {
     /// Default rule: windows of 10 s, the mean of the last 6.

@@ -634,6 +634,7 @@ pub struct Pipeline {
 
 impl Pipeline {
     pub fn new(cfg: &MethodConfig, vessel: &Vessel) -> Result<Self, crate::CoreError> {
+        crate::model::Model::new(vessel.clone())?; // the vessel's physics, thruster count
         let method = match cfg.name.as_str() {
             "baseline" => AnyMethod::Baseline(baseline::Baseline::new(vessel, false)),
             "baseline-gain-free" => AnyMethod::Baseline(baseline::Baseline::new(vessel, true)),
