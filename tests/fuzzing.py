@@ -92,6 +92,19 @@ SAMPLES = {"nmea0183": lambda: list(_merrimac()), "nmea0183-timed": lambda: list
 _READER_FORMAT = {"nmea0183": "nmea0183", "nmea0183-timed": "nmea0183",
                   "nmea2000": "nmea2000", "signalk-deltas": "signalk", "signalk-raw": "signalk"}
 
+NUMBER_FIELDS = [
+    ("wind", "speed_mps"), ("wind", "gust_std_mps"), ("current", "speed_mps"),
+    ("waves", "mean_force_n"), ("waves", "oscillation_std_n"), ("initial", "u_mps"),
+    ("initial", "r_dps"), ("vessel", "length_m"), ("vessel.mass", "mass_kg"),
+    ("vessel.mass", "inertia_z_kgm2"), ("vessel.damping", "sway_linear"),
+    ("vessel.damping", "yaw_quadratic"), ("vessel.windage", "lateral_area_m2"),
+    ("vessel.thrusters.0", "x_m"), ("vessel.thrusters.0", "time_constant_s"),
+    ("vessel.thrusters.0.map", "gain_n"), ("vessel.thrusters.0.map", "reverse_factor"),
+    ("vessel.thrusters.0.mount", "max_steering_deg"), ("", "dt_s"), ("", "duration_s"),
+    ("", "truth_window_s"), ("sensors", "log_rate_hz"), ("sensors.heading", "noise_std_deg"),
+    ("controller", "damping_ratio"), ("controller", "rate_hz"),
+]
+
 _BYTES = [b for b in range(256) if b not in (0x0A, 0x0D)]  # new lines are their own op
 
 
@@ -111,6 +124,50 @@ def mutations(n_lines: int):
     return st.fixed_dictionaries({
         "ending": st.sampled_from(["\n", "\r\n", "\r"]), "bom": st.booleans(),
         "ops": st.lists(op, min_size=1, max_size=5)})
+
+
+def random_mutations(rng: Any, n_lines: int) -> dict[str, Any]:
+    """The same mutations as :func:`mutations`, drawn from a numpy Generator (long runs)."""
+    def line() -> int:
+        return int(rng.integers(0, n_lines))
+
+    def pos() -> int:
+        return int(rng.integers(0, 401))
+
+    ops = []
+    for _ in range(int(rng.integers(1, 6))):
+        kind = str(rng.choice(["flip", "truncate", "long", "nul", "swap", "duplicate", "cr"]))
+        if kind == "flip":
+            ops.append((kind, line(), pos(), int(rng.choice(_BYTES))))
+        elif kind in ("truncate", "nul"):
+            ops.append((kind, line(), pos()))
+        elif kind == "long":
+            ops.append((kind, line(), int(rng.integers(1000, 50_001))))
+        elif kind in ("swap", "duplicate"):
+            ops.append((kind, line(), line()))
+        else:
+            ops.append((kind, int(rng.integers(0, max(n_lines - 1, 1)))))
+    return {"ending": str(rng.choice(["\n", "\r\n", "\r"])), "bom": bool(rng.integers(0, 2)),
+            "ops": ops}
+
+
+def random_value(rng: Any) -> Any:
+    """A value for a scenario field, within or far outside its range, or of the wrong type."""
+    kind = int(rng.integers(0, 7))
+    if kind == 0:
+        return float(rng.choice([math.nan, math.inf, -math.inf, 0.0, -1.0, 1e-300, 1e-12,
+                                 1e12, 1e200, 1e308]))
+    if kind == 1:
+        return float(rng.uniform(-1e3, 1e3))
+    if kind == 2:
+        return float(10.0 ** rng.uniform(-15, 15) * rng.choice([-1, 1]))
+    if kind == 3:
+        return int(rng.integers(-(2 ** 62), 2 ** 62))
+    if kind == 4:
+        return str(rng.choice(["", "3", "abc", "1e3", "nan"]))
+    if kind == 5:
+        return bool(rng.integers(0, 2))
+    return [float(x) for x in rng.normal(size=int(rng.integers(0, 4)))]
 
 
 def mutate(lines: list[str], m: dict[str, Any]) -> tuple[bytes, dict[int, int | None]]:
@@ -262,11 +319,20 @@ def _base() -> dict[str, Any]:
     if not _BASE:
         import windward as ww
 
-        s = ww.load_scenario("thesis-facing").model_dump(mode="json")
+        s = _without_none(ww.load_scenario("thesis-facing").model_dump(mode="json"))
         s["duration_s"] = 3.0
         s["controller"] = {"rate_hz": 10.0}
         _BASE.update(s)
     return copy.deepcopy(_BASE)
+
+
+def _without_none(x: Any) -> Any:
+    """A dump without None values (TOML has no null: a key left out takes its default)."""
+    if isinstance(x, dict):
+        return {k: _without_none(v) for k, v in x.items() if v is not None}
+    if isinstance(x, list):
+        return [_without_none(v) for v in x]
+    return x
 
 
 def scenario_outcome(field_path: tuple[str, str], value: Any, path: Path) -> ScenarioOutcome:

@@ -20,7 +20,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fuzzing import FORMATS, SAMPLES, mutate, mutations, reader_outcome, scenario_outcome
+from fuzzing import (
+    FORMATS,
+    NUMBER_FIELDS,
+    SAMPLES,
+    mutate,
+    mutations,
+    reader_outcome,
+    scenario_outcome,
+)
 
 READER_SETTINGS = settings(max_examples=30, deadline=None, derandomize=True,
                            suppress_health_check=list(HealthCheck))
@@ -45,18 +53,6 @@ def test_reader_survives_mutations_and_keeps_every_untouched_line(tmp_path_facto
     assert not lost, (muts, sorted(lost)[:10])
 
 
-NUMBER_FIELDS = [
-    ("wind", "speed_mps"), ("wind", "gust_std_mps"), ("current", "speed_mps"),
-    ("waves", "mean_force_n"), ("waves", "oscillation_std_n"), ("initial", "u_mps"),
-    ("initial", "r_dps"), ("vessel", "length_m"), ("vessel.mass", "mass_kg"),
-    ("vessel.mass", "inertia_z_kgm2"), ("vessel.damping", "sway_linear"),
-    ("vessel.damping", "yaw_quadratic"), ("vessel.windage", "lateral_area_m2"),
-    ("vessel.thrusters.0", "x_m"), ("vessel.thrusters.0", "time_constant_s"),
-    ("vessel.thrusters.0.map", "gain_n"), ("vessel.thrusters.0.map", "reverse_factor"),
-    ("vessel.thrusters.0.mount", "max_steering_deg"), ("", "dt_s"), ("", "duration_s"),
-    ("", "truth_window_s"), ("sensors", "log_rate_hz"), ("sensors.heading", "noise_std_deg"),
-    ("controller", "damping_ratio"), ("controller", "rate_hz"),
-]
 
 VALUES = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True, width=64),
@@ -81,8 +77,11 @@ def test_scenario_field_out_of_range_is_refused_or_runs_finite(tmp_path_factory,
         assert out.finite, (field, value)
 
 
-def test_fuzz_helpers_find_a_planted_loss(tmp_path):
-    """The fuzz test's own check: a reader that lost a line would be caught."""
+def test_fuzz_helpers_run_the_base_scenario_and_find_a_planted_loss(tmp_path):
+    """The fuzz tests' own checks: the unchanged scenario runs (so a refusal means the
+    value), and a reader that lost a line would be caught."""
+    ok = scenario_outcome(("wind", "speed_mps"), 3.0, tmp_path / "s.toml")
+    assert ok.error is None and ok.crash is None and ok.finite, ok
     lines = SAMPLES["nmea2000"]()
     path = tmp_path / "x.nmea2000"
     path.write_bytes(("\n".join(lines) + "\n").encode())

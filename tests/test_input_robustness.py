@@ -150,8 +150,14 @@ def test_a_backward_time_jump_skips_the_rows_behind_and_keeps_the_rest(boat_log)
     g.loc[500:, "time_s"] -= 30.0
     r, warned = kalman(g, "baseline")
     assert any("backwards" in w for w in warned)
-    # rows more than 1 s (TIME_TOLERANCE_S) behind the time reached are skipped
-    assert r.skipped[500:789].all() and not r.skipped[800:].any()
+    # the clock went back 30 s at row 500: the longer consistent stretch (rows 500 on) is
+    # the log's time, the shorter one before it is skipped, nothing else
+    assert r.skipped[:500].all() and not r.skipped[510:].any()
+    g.loc[:1000, "time_s"] -= 30.0  # now the stretch after the step is the shorter one
+    g.loc[500:1000, "time_s"] += 30.0
+    g.loc[1001:, "time_s"] -= 30.0
+    r, _ = kalman(g, "baseline")
+    assert r.skipped[1001:].all() and not r.skipped[10:1000].any()
 
 
 @pytest.mark.parametrize("what,frame_of", [

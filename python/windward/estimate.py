@@ -36,7 +36,7 @@ from windward.log import Log
 from windward.textfile import read_text
 
 METHODS: tuple[str, ...] = tuple(_core.METHOD_NAMES)
-STATUS = np.array(["converging", "ok", "unobservable"], dtype=object)  # 8 bytes a sample
+STATUS = ("converging", "ok", "unobservable")  # the core's status codes, in order
 
 _REQUIRED = ("time_s", "north_m", "east_m", "heading_deg", "u_mps", "v_mps")
 
@@ -161,8 +161,8 @@ class LogCheck:
             reached = np.maximum.accumulate(np.r_[self.latest_time_s, t])[:-1]
             back = finite & (t < reached - TIME_TOLERANCE_S)
         else:
-            back = finite & (reasons != "")
-            self.out_of_line += int((finite & (reasons == _OUT_OF_LINE)).sum())
+            back = finite & (reasons != 0)
+            self.out_of_line += int((finite & (reasons == 2)).sum())
         if back.any() and self.first_backwards < 0:
             self.first_backwards = self.rows + int(np.flatnonzero(back)[0])
         self.backwards += int(back.sum())
@@ -206,18 +206,20 @@ class LogCheck:
 
 
 _RANGES = {"pct": "0 to 100 %", "gear": "-1, 0 or 1"}
-_OUT_OF_LINE = "time out of line with its neighbours"
+_TIME_REASONS = ("", "time going backwards", "time out of line with its neighbours")
 
 
 def time_reasons(time_s: Any) -> np.ndarray:
-    """:func:`windward.readers.time_outliers` of a log's time column, "" for a row kept (a
-    missing time is left to :class:`LogCheck`)."""
+    """Per row, whether :func:`windward.readers.time_outliers` rejects its time (a code of
+    :data:`_TIME_REASONS`, 0 for a row kept; a missing time is left to :class:`LogCheck`)."""
     from windward.readers import time_outliers
 
     t = pd.to_numeric(pd.Series(np.asarray(time_s)), errors="coerce").to_numpy(dtype=float)
-    out = np.full(len(t), "", dtype=object)
+    out = np.zeros(len(t), dtype=np.uint8)
     ok = np.flatnonzero(np.isfinite(t))
-    out[ok] = time_outliers(t[ok])
+    why = time_outliers(t[ok])
+    for code, reason in enumerate(_TIME_REASONS[1:], start=1):
+        out[ok[why == reason]] = code
     return out
 
 
@@ -498,7 +500,7 @@ class _Output:
 
 _RESULT_COLUMNS = (("weather_from_deg", "weather_from_rad", float),
                    ("relative_deg", "relative_rad", float), ("force_n", "force_n", float),
-                   ("sigma_deg", "sigma_rad", float), ("status", "status", object),
+                   ("sigma_deg", "sigma_rad", float), ("status", "status", np.uint8),
                    ("skipped", "skipped", bool))
 
 
@@ -548,8 +550,6 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                 v = r[core_key]
                 if key.endswith("_deg"):
                     v = np.degrees(v)
-                elif key == "status":
-                    v = STATUS[v]
                 o[key].put(v)
     chk.finish()
     t = time_in.result()
@@ -559,21 +559,30 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     results = {}
     for name in names:
         o = {key: out[name][key].result() for key, _, _ in _RESULT_COLUMNS}
+        # one byte a sample, compared with strings like an array of them
+        o["status"] = pd.Categorical.from_codes(o["status"], categories=list(STATUS))
         results[name] = EstimateResult(method=name, time_s=t, truth_from_deg=truth_deg,
                                        extra={"actuator_yaw_moment_nm": mean_n}, **o)
     return results
 
 
-def rolling_mean(time_s: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
-    """Mean of the finite ``x`` over the window (t - window_s, t] of non-decreasing times."""
+def rolling_mean(time_s: np.ndarray, x: np.ndarray, window_s: float,
+                 block: int = 1 << 20) -> np.ndarray:
+    """Mean of the finite ``x`` over the window (t - window_s, t] of non-decreasing times,
+    computed a block at a time so that its temporaries stay small."""
     ok = np.isfinite(x)
     cs = np.r_[0.0, np.cumsum(np.where(ok, x, 0.0))]
-    cn = np.r_[0, np.cumsum(ok)]
-    lo = np.searchsorted(time_s, time_s - window_s, side="right")
-    k = np.arange(1, len(time_s) + 1)
-    count = cn[k] - cn[lo]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(count > 0, (cs[k] - cs[lo]) / np.maximum(count, 1), np.nan)
+    cn = np.r_[0, np.cumsum(ok, dtype=np.int64)]
+    out = np.empty(len(time_s))
+    for a in range(0, len(time_s), block):
+        t = time_s[a:a + block]
+        lo = np.searchsorted(time_s, t - window_s, side="right")
+        hi = np.arange(a + 1, a + 1 + len(t))
+        count = cn[hi] - cn[lo]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out[a:a + len(t)] = np.where(count > 0, (cs[hi] - cs[lo]) / np.maximum(count, 1),
+                                         np.nan)
+    return out
 
 
 def streaming(method: str, vessel: str | Path | Vessel, rls_lambda_per_s: float | None = None,
