@@ -92,3 +92,20 @@ def test_fuzz_helpers_run_the_base_scenario_and_find_a_planted_loss(tmp_path):
     assert out.lost_lines(set()) == {some}
     assert math.isfinite(out.rows) and json.dumps(list(FORMATS))
     assert isinstance(Path(path), Path) and np.isfinite(out.reference_rows)
+
+
+FOUND = [  # mutations the long fuzz run (benchmarks/fuzz_long.py) once crashed on
+    ("nmea0183-timed", {"ending": "\r", "bom": False,
+                        "ops": [("flip", 35, 392, 145), ("nul", 198, 392)]}),
+]
+
+
+@pytest.mark.parametrize("kind,muts", FOUND)
+def test_mutations_found_by_the_long_fuzz_run(tmp_path, kind, muts):
+    lines = SAMPLES[kind]()
+    text, where = mutate(lines, muts)
+    (tmp_path / "files").mkdir()
+    path = tmp_path / "files" / f"x.{kind}"
+    path.write_bytes(text)
+    out = reader_outcome(kind, path, lines, where)
+    assert out.crash is None and not out.lost_lines(where), out.crash

@@ -527,7 +527,7 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
             raise ConfigError(f"method {name}: {e}") from None
     actuators = _core.Actuators(vjson)
     out = {name: {key: _Output(rows, dt) for key, _, dt in _RESULT_COLUMNS} for name in names}
-    time_in, time_core, yaw = (_Output(rows, float) for _ in range(3))
+    time_in, yaw = _Output(rows, float), _Output(rows, float)
     truth: _Output | None = None
     chk = LogCheck()
     at = 0
@@ -538,7 +538,6 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
         at += len(block)
         cols = core_columns(block, vessel, chk, why)
         time_in.put(pd.to_numeric(block["time_s"], errors="coerce").to_numpy(dtype=float))
-        time_core.put(cols["time_s"])
         if "true_weather_from_deg" in block.columns:
             truth = truth or _Output(rows, float)
             truth.put(chk.number(block, "true_weather_from_deg"))
@@ -555,7 +554,9 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     t = time_in.result()
     truth_deg = truth.result() if truth is not None else None
     # thesis §4.6: the actuators' mean yaw moment over 60 s, beside every method's estimates
-    mean_n = rolling_mean(np.maximum.accumulate(time_core.result()), yaw.result(), 60.0)
+    t_reached = np.maximum.accumulate(np.where(np.isfinite(t), t, -np.inf))
+    mean_n = rolling_mean(t_reached, yaw.result(), 60.0, in_place=True)
+    del t_reached
     results = {}
     for name in names:
         o = {key: out[name][key].result() for key, _, _ in _RESULT_COLUMNS}
@@ -567,13 +568,17 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
 
 
 def rolling_mean(time_s: np.ndarray, x: np.ndarray, window_s: float,
-                 block: int = 1 << 20) -> np.ndarray:
-    """Mean of the finite ``x`` over the window (t - window_s, t] of non-decreasing times,
-    computed a block at a time so that its temporaries stay small."""
+                 block: int = 1 << 20, in_place: bool = False) -> np.ndarray:
+    """Mean of the finite ``x`` over the window (t - window_s, t] of non-decreasing times
+    (a time of -inf: no window), a block at a time so that its temporaries stay small;
+    ``in_place`` writes the means over ``x`` (its sums are taken first)."""
     ok = np.isfinite(x)
-    cs = np.r_[0.0, np.cumsum(np.where(ok, x, 0.0))]
-    cn = np.r_[0, np.cumsum(ok, dtype=np.int64)]
-    out = np.empty(len(time_s))
+    cs = np.zeros(len(x) + 1)
+    np.cumsum(np.where(ok, x, 0.0), out=cs[1:])
+    cn = np.zeros(len(x) + 1, dtype=np.int32 if len(x) < 2**31 else np.int64)
+    np.cumsum(ok, out=cn[1:])
+    del ok
+    out = x if in_place else np.empty(len(x))
     for a in range(0, len(time_s), block):
         t = time_s[a:a + block]
         lo = np.searchsorted(time_s, t - window_s, side="right")

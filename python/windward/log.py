@@ -166,7 +166,10 @@ def log_blocks(path: str | Path, columns: list[str], rows: int
             pf = pq.ParquetFile(path)
             names = list(pf.schema_arrow.names)
             wanted = [c for c in columns if c in names]
-            blocks = (b.to_pandas() for b in pf.iter_batches(batch_size=rows, columns=wanted))
+            # row group by row group: iter_batches reads ahead through the whole file
+            blocks = (g.iloc[a:a + rows] for i in range(pf.num_row_groups)
+                      for g in [pf.read_row_group(i, columns=wanted).to_pandas()]
+                      for a in range(0, len(g), rows))
             return names, pf.metadata.num_rows, _guarded(path, blocks)
         if is_log_file(path, ".csv"):
             names = list(pd.read_csv(path, nrows=0).columns)

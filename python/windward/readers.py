@@ -27,6 +27,7 @@ from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from datetime import UTC, date, datetime, timedelta
+from datetime import time as dt_time
 from pathlib import Path
 from typing import Any, Literal
 
@@ -246,7 +247,7 @@ _EPOCH = date(1970, 1, 1)
 
 
 def _time_of_day_s(ts: Any) -> float | None:
-    if ts is None:
+    if not isinstance(ts, dt_time):
         return None
     return ts.hour * 3600.0 + ts.minute * 60.0 + ts.second + ts.microsecond * 1e-6
 
@@ -348,6 +349,8 @@ def read_nmea0183(path: str | Path, *, line_interval_s: float = 0.1,
                     day = date(int(msg.year), int(msg.month), int(msg.day))
                 elif kind == "RMC" and tod is not None:
                     day = msg.datestamp
+                if not isinstance(day, date):
+                    day = None  # a corrupt date field: timed by its neighbours' date
             except _LINE_ERRORS:
                 if tod is None:
                     rep.skip("time field cannot be read", i)
