@@ -236,3 +236,17 @@ def test_no_time_in_a_log_is_not_a_grid_of_years(tmp_path):
     lines = [gga("120000"), rmc("120001"), hdt(5.0)]
     log, rep = import_log_lines(lines)
     assert len(log) < 100 and math.isfinite(log.frame["time_s"].iloc[-1])
+
+
+@pytest.mark.parametrize("line", [
+    "1" * 400 + ";N;" + hdt(45.0),  # milliseconds beyond any float
+    '{"updates":' + "[" * 50000,  # nesting deeper than the JSON parser recurses
+    "[" * 100000,
+])
+def test_pathological_lines_skip_their_line_only(tmp_path, line):
+    good = json.dumps({"updates": [{"timestamp": "2026-06-13T12:00:00Z", "values": [
+        {"path": "navigation.headingTrue", "value": 0.5}]}]})
+    p = tmp_path / "x.log"
+    p.write_text(good + "\n" + line + "\n" + good.replace(":00Z", ":01Z") + "\n")
+    _, rep = read_signalk(p)
+    assert rep.used == 2 and sum(rep.skipped.values()) == 1 and rep.examples and accounted(rep)

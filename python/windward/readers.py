@@ -51,7 +51,7 @@ MAX_RATE_HZ = 100.0
 
 # the exceptions a parser or a field conversion raises on a malformed line
 _LINE_ERRORS = (ValueError, TypeError, AttributeError, KeyError, IndexError, OverflowError,
-                ArithmeticError, LookupError)
+                ArithmeticError, LookupError, RecursionError)
 
 
 @dataclass
@@ -748,7 +748,7 @@ def _delta_events(obj: Any, i: int, ev: Events, thrusters: tuple[str, ...],
     return None if used else "delta without a used path"
 
 
-_RAW = re.compile(r"^(\d+);([^;]*);(.*)$")
+_RAW = re.compile(r"^(\d{1,15});([^;]*);(.*)$")  # milliseconds: up to the year 33658
 
 
 def read_signalk(path: str | Path, *, thrusters: tuple[str, ...] = ("port", "stbd")

@@ -18,8 +18,8 @@
 //! The environmental force lumped by the thesis (eq. 4.1) is
 //! `tau_env = tau_wind + tau_wave + (d(nu) - d(nu_r))`: the last term is the current's force.
 use crate::error::CoreError;
-use crate::thruster::Thruster;
 use crate::error::Shown;
+use crate::thruster::Thruster;
 use crate::MAX_THRUSTERS;
 use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
