@@ -97,6 +97,9 @@ def test_fuzz_helpers_run_the_base_scenario_and_find_a_planted_loss(tmp_path):
 FOUND = [  # mutations the long fuzz run (benchmarks/fuzz_long.py) once crashed on
     ("nmea0183-timed", {"ending": "\r", "bom": False,
                         "ops": [("flip", 35, 392, 145), ("nul", 198, 392)]}),
+    ("signalk-raw", {"ending": "\r", "bom": False,  # two chains of equal weight
+                     "ops": [("swap", 183, 210), ("swap", 5, 259), ("long", 136, 32224),
+                             ("swap", 204, 177)]}),
 ]
 
 

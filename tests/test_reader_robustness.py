@@ -250,3 +250,21 @@ def test_pathological_lines_skip_their_line_only(tmp_path, line):
     p.write_text(good + "\n" + line + "\n" + good.replace(":00Z", ":01Z") + "\n")
     _, rep = read_signalk(p)
     assert rep.used == 2 and sum(rep.skipped.values()) == 1 and rep.examples and accounted(rep)
+
+
+def test_both_chain_searches_keep_equally_many_lines():
+    """The exact search (ties broken by least overlap) and the fast one for many runs
+    (Fenwick tree) find chains of the same weight, and each is a valid chain."""
+    from windward.readers import _heaviest_chain, _heaviest_chain_fast
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        m = int(rng.integers(1, 60))
+        lo = np.cumsum(rng.normal(0.5, 2.0, m))
+        hi = lo + rng.uniform(0, 1.5, m)
+        w = rng.integers(1, 20, m).astype(float)
+        a, b = _heaviest_chain(lo, hi, w, 1.0), _heaviest_chain_fast(lo, hi, w, 1.0)
+        assert w[a].sum() == w[b].sum()
+        for on in (a, b):
+            k = np.flatnonzero(on)
+            assert (lo[k[1:]] >= hi[k[:-1]] - 1.0).all()

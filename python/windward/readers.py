@@ -196,9 +196,41 @@ def time_outliers(t: np.ndarray, tol_s: float = TIME_TOLERANCE_S) -> np.ndarray:
 
 def _heaviest_chain(lo: np.ndarray, hi: np.ndarray, weight: np.ndarray, tol_s: float
                     ) -> np.ndarray:
-    """Which runs form the heaviest chain in order with ``lo[next] >= hi[prev] - tol_s``:
-    a weighted longest non-decreasing subsequence, O(m log m) with a Fenwick tree of
-    prefix maxima over the runs' ends."""
+    """Which runs form the heaviest chain in order with ``lo[next] >= hi[prev] - tol_s``
+    (a weighted longest non-decreasing subsequence). Of chains equally heavy, the one whose
+    links overlap least in time wins: a run ahead of its neighbours never ties with the
+    neighbour it displaced. Exact in O(m^2) (vectorised) up to 4096 runs; beyond, O(m log m)
+    with a Fenwick tree of prefix maxima, ties broken by the earlier end."""
+    m = len(lo)
+    if m > 4096:
+        return _heaviest_chain_fast(lo, hi, weight, tol_s)
+    count = np.zeros(m)
+    overlap = np.zeros(m)
+    prev = np.full(m, -1, dtype=np.int64)
+    for j in range(m):
+        cand = np.flatnonzero(hi[:j] <= lo[j] + tol_s)
+        count[j], overlap[j] = weight[j], 0.0
+        if len(cand):
+            c = count[cand]
+            best = cand[c == c.max()]
+            o = overlap[best] + np.maximum(hi[best] - lo[j], 0.0)
+            k = int(np.argmin(o))
+            count[j] += c.max()
+            overlap[j] = o[k]
+            prev[j] = best[k]
+    top = np.flatnonzero(count == count.max())
+    j = int(top[np.argmin(overlap[top])])
+    on = np.zeros(m, dtype=bool)
+    while j >= 0:
+        on[j] = True
+        j = int(prev[j])
+    return on
+
+
+def _heaviest_chain_fast(lo: np.ndarray, hi: np.ndarray, weight: np.ndarray, tol_s: float
+                         ) -> np.ndarray:
+    """:func:`_heaviest_chain` for many runs: O(m log m) with a Fenwick tree of prefix
+    maxima over the runs' ends; of predecessors equally heavy, the one that ends earliest."""
     m = len(lo)
     keys = np.unique(hi)
     size = len(keys)
@@ -209,15 +241,17 @@ def _heaviest_chain(lo: np.ndarray, hi: np.ndarray, weight: np.ndarray, tol_s: f
     for j in range(m):
         q = int(np.searchsorted(keys, lo[j] + tol_s, side="right"))  # ends <= lo + tol
         w, arg = 0.0, -1
-        while q > 0:
-            if tree_w[q] > w:
-                w, arg = tree_w[q], tree_j[q]
+        while q > 0:  # the heaviest predecessor; of equal ones, the one ending earliest
+            cand = tree_j[q]
+            if tree_w[q] > w or (cand >= 0 and tree_w[q] == w and arg >= 0
+                                 and hi[cand] < hi[arg]):
+                w, arg = tree_w[q], cand
             q -= q & -q
         best_w[j] = w + weight[j]
         prev[j] = arg
         r = int(np.searchsorted(keys, hi[j])) + 1
         while r <= size:
-            if best_w[j] > tree_w[r]:
+            if best_w[j] > tree_w[r] or (best_w[j] == tree_w[r] and hi[j] < hi[tree_j[r]]):
                 tree_w[r], tree_j[r] = best_w[j], j
             r += r & -r
     on = np.zeros(m, dtype=bool)
