@@ -104,9 +104,10 @@ def read_columns(vessel: Vessel, *, truth: bool = True) -> list[str]:
 class LogCheck:
     """What the sample checks found over a log read block by block (see :func:`core_columns`).
 
-    A row whose time is missing or behind the time already reached, and a helm value outside
-    its range (throttle beyond 0-100 %, a gear other than -1, 0, 1), is made missing: the
-    methods skip that sample and keep the rest.
+    A row whose time is missing, not finite, behind the time already reached or out of line
+    with its neighbours, text where a number belongs, and a helm value outside its range
+    (throttle beyond 0-100 %, a gear other than -1, 0, 1) are made missing: the methods skip
+    that sample and keep the rest. :meth:`finish` warns once per kind.
     """
 
     rows: int = 0
@@ -114,7 +115,6 @@ class LogCheck:
     first_time_s: float = math.nan
     bad_time: int = 0
     backwards: int = 0
-    out_of_line: int = 0
     first_backwards: int = -1
     not_numeric: dict[str, tuple[int, Any, int]] = field(default_factory=dict)
     out_of_range: dict[str, tuple[int, float, int]] = field(default_factory=dict)
@@ -162,7 +162,6 @@ class LogCheck:
             back = finite & (t < reached - TIME_TOLERANCE_S)
         else:
             back = finite & (reasons != 0)
-            self.out_of_line += int((finite & (reasons == 2)).sum())
         if back.any() and self.first_backwards < 0:
             self.first_backwards = self.rows + int(np.flatnonzero(back)[0])
         self.backwards += int(back.sum())
