@@ -16,7 +16,7 @@ from windward.estimate import _method_config, core_columns, resolve_methods
 from conftest import circular_diff_deg, quiet_sensors
 
 SCENARIOS = ["thesis-facing", "thesis-away", "thesis-quarter-turn"]
-VESSEL = ww.load_vessel("thesis-30ft")
+VESSEL = ww.load_vessel("thesis-30ft").exactly_known()  # the simulator's own model
 MODEL_METHODS = ["baseline", "passive-observer", "disturbance-velocity", "arx", "kalman"]
 
 

@@ -168,6 +168,16 @@ def cell_metrics(r: EstimateResult, change_time_s: float | None) -> dict[str, fl
     """The result's metrics plus, for a weather change, the time after it until the error
     stays within 22.5 deg (and 10 deg)."""
     m = r.metrics()
+    err = np.abs(circular_error_deg(r.weather_from_deg, r.truth_from_deg))
+    conv = np.flatnonzero(np.asarray(r.status != "converging"))
+    if len(conv):
+        sel = np.arange(conv[0], len(err))
+        ok = sel[np.asarray(r.status[sel] == "ok") & np.isfinite(err[sel])]
+        # how far off the estimates are that say "ok", in their own sigmas
+        m["ok_share"] = len(ok) / len(sel)
+        m["ok_error_over_sigma"] = (float(np.median(err[ok] / np.maximum(r.sigma_deg[ok],
+                                                                            1e-9)))
+                                    if len(ok) else math.nan)
     if change_time_s is not None:
         t = r.time_s - r.time_s[0]
         after = t >= change_time_s
@@ -204,9 +214,13 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
     for i in range(0, len(scns), batch):
         logs += simulate_many(scns[i:i + batch], workers=workers)
         say("simulating", min(i + batch, len(scns)), len(scns))
-    exact = {v: load_vessel(v) for v in vessels}
+    nominal = {v: load_vessel(v) for v in vessels}
+    # the exact model is the simulator's own: known exactly, so sigma holds only what the
+    # data leave open; the perturbed and generality models have the default uncertainty of
+    # a boat whose map nobody measured; the identified ones their standard errors
+    exact = {v: nominal[v].exactly_known() for v in vessels}
     rng = np.random.default_rng([seed, 99])
-    perturbed = {v: perturbed_model(exact[v], rng) for v in vessels}
+    perturbed = {v: perturbed_model(nominal[v], rng) for v in vessels}
     from windward.estimate import arx_presets
 
     def models_for(cell: Cell) -> list[tuple[str, Vessel, Any]]:
@@ -217,7 +231,7 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
         if ident.get(v, (None,))[0] is not None:
             ms.append(("identified", ident[v][0], arx_id))
         if v == "cruiser-50ft":
-            ms.append(("generality", exact["thesis-30ft"], None))
+            ms.append(("generality", nominal["thesis-30ft"], None))
         return ms
 
     def score(i: int) -> list[dict[str, Any]]:
@@ -280,6 +294,29 @@ def summary_table(table: pd.DataFrame) -> pd.DataFrame:
     return s
 
 
+def honesty_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per model and method over the steady cells: how often the cell median is beyond
+    30 deg, the 90th percentile of cell medians, the ±1σ coverage, how many cells are
+    marked ok (most of their samples say "ok") and how many of those have their "ok"
+    estimates beyond 3 sigma (median error over sigma > 3)."""
+    steady = table[~table["change"]]
+    g = steady.groupby(["model", "method"], sort=False)
+    marked_ok = steady["ok_share"] >= 0.5  # a cell is marked ok when most samples say so
+    over = steady.assign(
+        beyond=steady["median_error_deg"] > 30.0, marked_ok=marked_ok,
+        dishonest=marked_ok & (steady["ok_error_over_sigma"] > 3))
+    h = over.groupby(["model", "method"], sort=False)
+    return pd.DataFrame({
+        "cells": g.size(),
+        "share > 30 deg": h["beyond"].mean(),
+        "p90 of cell medians [deg]": g["median_error_deg"].quantile(0.9),
+        "±1σ coverage": g["coverage_1sigma"].mean(),
+        "cells marked ok": h["marked_ok"].sum(),
+        "of them beyond 3σ": h["dishonest"].sum(),
+        "ok share": g["ok_share"].mean(),
+    })
+
+
 def _md(df: pd.DataFrame, index_name: str = "method") -> str:
     d = df.copy()
     cols = [index_name] + [str(c) for c in d.columns]
@@ -317,6 +354,17 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
         "## By model of the boat", "",
         _md(steady.groupby(["model", "method"])["median_error_deg"].median().unstack(0)
             .rename_axis(None)), "",
+        "## Honesty of the uncertainty, by model of the boat", "",
+        "Over the steady cells: the share whose median error is beyond 30°, the 90th "
+        "percentile of cell medians, the share of samples within ±1σ, the cells marked `ok` "
+        "(most of their samples say so) and how many of them have their `ok` estimates "
+        "beyond 3σ (median error over σ), and the share of samples marked `ok`. The exact "
+        "model is known exactly (zero uncertainty); the perturbed and generality models "
+        "carry the default uncertainty of a boat whose map was never measured; the "
+        "identified ones their standard errors (docs/vessels.md).", "",
+        _md(honesty_table(table).reset_index().assign(
+            row=lambda d: d["model"] + " / " + d["method"]).set_index("row").drop(
+            columns=["model", "method"]), "model / method"), "",
         "## By vessel (exact model)", "",
         _md(steady[steady["model"] == "exact"].groupby(["vessel", "method"])
             ["median_error_deg"].median().unstack(0).rename_axis(None)), "",

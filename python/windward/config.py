@@ -174,6 +174,36 @@ class QuadraticMap(_Strict):
 THRUSTER_ID = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
+class ThrusterUncertainty(_Strict):
+    """1-sigma uncertainty of a thruster's map and angle (docs/vessels.md, "Uncertainty").
+
+    ``gain_rel`` and ``reverse_factor_rel`` are shares of the gain and the reverse factor (of
+    ``k_ahead`` and ``k_astern`` for a quadratic map), the idle thrusts are in newtons, the
+    angle offset in degrees. A thruster without this table has the default rule: 10 %, 20 %,
+    30 % of each idle thrust, 2 deg.
+    """
+
+    gain_rel: NonNegFloat = 0.10
+    reverse_factor_rel: NonNegFloat = 0.20
+    idle_ahead_n: NonNegFloat | None = None
+    idle_astern_n: NonNegFloat | None = None
+    angle_deg: Annotated[float, Field(ge=0, le=90)] = 2.0
+
+    def to_core(self, map_: LinearMap | QuadraticMap) -> dict[str, float]:
+        idle_a = getattr(map_, "idle_ahead_n", 0.0)
+        idle_s = getattr(map_, "idle_astern_n", 0.0)
+        return {"gain_rel": self.gain_rel, "reverse_factor_rel": self.reverse_factor_rel,
+                "idle_ahead_n": 0.3 * idle_a if self.idle_ahead_n is None else self.idle_ahead_n,
+                "idle_astern_n": 0.3 * idle_s if self.idle_astern_n is None
+                else self.idle_astern_n,
+                "angle_rad": math.radians(self.angle_deg)}
+
+
+#: A thruster whose map is known exactly (a simulator's own model of its boat).
+EXACT = ThrusterUncertainty(gain_rel=0.0, reverse_factor_rel=0.0, idle_ahead_n=0.0,
+                            idle_astern_n=0.0, angle_deg=0.0)
+
+
 class Thruster(_Strict):
     """One thruster: where it sits (body frame), how it turns, how its command maps to thrust."""
 
@@ -183,6 +213,7 @@ class Thruster(_Strict):
     mount: Annotated[SteerableMount | AzimuthMount | FixedMount, Field(discriminator="kind")]
     map: Annotated[LinearMap | QuadraticMap, Field(discriminator="kind")]
     time_constant_s: PositiveFloat = 0.5
+    uncertainty: ThrusterUncertainty | None = None
 
     @model_validator(mode="after")
     def _id_ok(self) -> Thruster:
@@ -203,8 +234,10 @@ class Thruster(_Strict):
                      "azimuth_rate_radps": math.radians(self.mount.azimuth_rate_dps)}
         else:
             mount = {"kind": "fixed", "angle_rad": math.radians(self.mount.angle_deg)}
+        unc = (self.uncertainty or ThrusterUncertainty()).to_core(self.map)
         return {"id": self.id, "x_m": self.x_m, "y_m": self.y_m, "mount": mount,
-                "map": self.map.model_dump(), "time_constant_s": self.time_constant_s}
+                "map": self.map.model_dump(), "time_constant_s": self.time_constant_s,
+                "uncertainty": unc}
 
 
 class Vessel(_Strict):
@@ -237,6 +270,12 @@ class Vessel(_Strict):
         except ValueError as e:
             raise ValueError(str(e).removeprefix("vessel.")) from None
         return self
+
+    def exactly_known(self) -> Vessel:
+        """The same vessel with every thruster's uncertainty zero: a model that is the truth
+        (the simulator's own copy), so that sigma holds only what the data leave open."""
+        return self.model_copy(update={"thrusters": [
+            t.model_copy(update={"uncertainty": EXACT}) for t in self.thrusters]})
 
     def to_core(self) -> dict[str, Any]:
         """The vessel in the Rust core's form (SI, radians)."""

@@ -295,6 +295,29 @@ def _with(base: Vessel, values: dict[str, float], name: str | None = None) -> Ve
     return load_vessel(d)
 
 
+def _with_uncertainty(v: Vessel, vals: dict[str, float], se: dict[str, float]) -> Vessel:
+    """The identified vessel carrying its standard errors as its thrusters' uncertainty
+    (the angle offset, which trials do not identify, keeps the default rule)."""
+    d = v.model_dump(mode="python")
+
+    def rel(name: str, default: float) -> float:
+        e, x = se.get(name), vals.get(name)
+        if e is None or x is None or not (math.isfinite(e) and x):
+            return default
+        return abs(float(e) / float(x))
+
+    for t in d["thrusters"]:
+        unc = {"gain_rel": rel("thrust_gain", 0.10),
+               "reverse_factor_rel": rel("reverse_factor" if t["map"]["kind"] == "linear"
+                                         else "astern_gain", 0.20)}
+        for k in ("idle_ahead_n", "idle_astern_n"):
+            e = se.get(k)
+            if t["map"]["kind"] == "linear" and e is not None and math.isfinite(e):
+                unc[k] = abs(float(e))
+        t["uncertainty"] = unc
+    return load_vessel(d)
+
+
 # ----------------------------------------------------------------------------- identify
 
 
@@ -568,7 +591,8 @@ def _result(b: Vessel, method: str, params: list[_Param], x: np.ndarray, fit, sc
                 raise IdentificationError(
                     f"parameter {p.name}: too little excitation (value {v:.4g} +- {se[i]:.2g}); "
                     f"expected the manoeuvre {p.manoeuvre}")
-    vessel = _with(b, vals, name=name or f"{b.name}-identified")
+    vessel = _with_uncertainty(_with(b, vals, name=name or f"{b.name}-identified"),
+                               vals, dict(zip([p.name for p in params], se, strict=True)))
     sim = simulate(x)
     segs = []
     stds = np.nanstd(meas, axis=0)

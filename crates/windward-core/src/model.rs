@@ -203,6 +203,13 @@ impl Model {
                 &format!("vessel.thrusters[{i}].time_constant_s"),
                 t.time_constant_s,
             )?;
+            if !t.uncertainty().is_valid() {
+                return Err(CoreError::invalid(
+                    format!("vessel.thrusters[{i}].uncertainty"),
+                    format!("{:?}", t.uncertainty()),
+                    "finite, non-negative 1-sigma values",
+                ));
+            }
             for (name, v) in [("x_m", t.x_m), ("y_m", t.y_m)] {
                 if !(v.is_finite() && v.abs() <= reach) {
                     return Err(CoreError::invalid(

@@ -60,6 +60,64 @@ pub struct Thruster {
     pub map: ThrustMap,
     /// First-order lag from commanded to produced thrust.
     pub time_constant_s: f64,
+    /// 1-sigma uncertainty of the thrust map and the angle (None: the default rule of
+    /// [`ThrusterUncertainty::default_for`]).
+    #[serde(default)]
+    pub uncertainty: Option<ThrusterUncertainty>,
+}
+
+/// How well a thruster's map is known: the 1-sigma of each parameter that shapes its force.
+///
+/// For a linear map (eq. 3.15) the gain and the reverse factor as shares of their values and
+/// the idle thrusts in newtons; for a quadratic map `gain_rel` is the share of `k_ahead` and
+/// `reverse_factor_rel` that of `k_astern`; `angle_rad` is an offset of the steering or azimuth
+/// angle (or of a fixed mount's direction).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThrusterUncertainty {
+    pub gain_rel: f64,
+    pub reverse_factor_rel: f64,
+    pub idle_ahead_n: f64,
+    pub idle_astern_n: f64,
+    pub angle_rad: f64,
+}
+
+impl ThrusterUncertainty {
+    /// The default rule (docs/vessels.md): a drive's thrust at a given throttle is known to
+    /// 10 % (propeller, trim, load and fouling move it by that much between boats of one
+    /// type), its reverse thrust to 20 % (thesis App. A: astern thrust is the least known
+    /// part of the map), its idle thrusts to 30 % of their values, and its angle to 2 deg
+    /// (the zero of a steering sensor).
+    pub fn default_for(map: &ThrustMap) -> Self {
+        let (idle_a, idle_s) = match *map {
+            ThrustMap::Linear {
+                idle_ahead_n,
+                idle_astern_n,
+                ..
+            } => (idle_ahead_n, idle_astern_n),
+            ThrustMap::Quadratic { .. } => (0.0, 0.0),
+        };
+        ThrusterUncertainty {
+            gain_rel: 0.10,
+            reverse_factor_rel: 0.20,
+            idle_ahead_n: 0.3 * idle_a,
+            idle_astern_n: 0.3 * idle_s,
+            angle_rad: 2f64.to_radians(),
+        }
+    }
+
+    /// Every field finite and not negative.
+    pub fn is_valid(&self) -> bool {
+        [
+            self.gain_rel,
+            self.reverse_factor_rel,
+            self.idle_ahead_n,
+            self.idle_astern_n,
+            self.angle_rad,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && *v >= 0.0)
+    }
 }
 
 /// One helm command to one thruster, as a boat's control system logs it.
@@ -76,6 +134,52 @@ pub struct ThrusterCommand {
 }
 
 impl Thruster {
+    /// The thruster's 1-sigma uncertainty: as given, or the default rule.
+    pub fn uncertainty(&self) -> ThrusterUncertainty {
+        self.uncertainty
+            .unwrap_or_else(|| ThrusterUncertainty::default_for(&self.map))
+    }
+
+    /// Sensitivities of the thrust (N) to each uncertain parameter at one command, each
+    /// scaled by that parameter's 1-sigma: [gain, reverse factor, idle ahead, idle astern].
+    /// The fifth parameter, the angle, acts on the direction (see the estimators).
+    #[inline]
+    pub fn thrust_sensitivities_n(&self, cmd: &ThrusterCommand) -> [f64; 4] {
+        let u = self.uncertainty();
+        match self.map {
+            ThrustMap::Linear {
+                gain_n,
+                reverse_factor,
+                ..
+            } => {
+                let kappa = cmd.throttle.clamp(0.0, 1.0);
+                match cmd.gear {
+                    g if g > 0 => [gain_n * kappa * u.gain_rel, 0.0, u.idle_ahead_n, 0.0],
+                    g if g < 0 => {
+                        let astern = reverse_factor * gain_n * kappa;
+                        // T = -(idle + rf g kappa): a larger gain or reverse factor pushes
+                        // harder astern
+                        [
+                            -astern * u.gain_rel,
+                            -astern * u.reverse_factor_rel,
+                            0.0,
+                            -u.idle_astern_n,
+                        ]
+                    }
+                    _ => [0.0; 4],
+                }
+            }
+            ThrustMap::Quadratic { .. } => {
+                let t = self.thrust_from_command(cmd);
+                if t >= 0.0 {
+                    [t * u.gain_rel, 0.0, 0.0, 0.0]
+                } else {
+                    [0.0, t * u.reverse_factor_rel, 0.0, 0.0]
+                }
+            }
+        }
+    }
+
     /// Largest thrust ahead, newtons (positive).
     pub fn max_thrust_ahead_n(&self) -> f64 {
         match self.map {
@@ -262,6 +366,7 @@ mod tests {
                 idle_astern_n: 250.0,
             },
             time_constant_s: 0.5,
+            uncertainty: None,
         }
     }
 

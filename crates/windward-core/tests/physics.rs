@@ -25,6 +25,7 @@ fn drive(id: &str, y_m: f64) -> Thruster {
             idle_astern_n: 400.0,
         },
         time_constant_s: 0.5,
+        uncertainty: None,
     }
 }
 

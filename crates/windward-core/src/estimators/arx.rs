@@ -283,7 +283,7 @@ impl Method for Arx {
             Some((m, cov)) => finish(
                 m[0],
                 m[1],
-                cov,
+                super::plus(cov, self.actuators.model_cov(&next.actuators)),
                 s.heading_rad,
                 next.windows.complete() < 2,
                 self.min_force_n,

@@ -106,7 +106,10 @@ impl Method for Baseline {
             Some((m, cov)) => finish(
                 -m[0],
                 -m[1],
-                scaled(cov, SIGMA_SCALE),
+                super::plus(
+                    scaled(cov, SIGMA_SCALE),
+                    self.actuators.model_cov(&next.actuators),
+                ),
                 s.heading_rad,
                 next.window.complete() < 2,
                 self.min_force_n,

@@ -224,7 +224,10 @@ impl Method for DisturbanceVelocity {
             finish(
                 m[0],
                 m[1],
-                scaled(cov, SIGMA_SCALE),
+                super::plus(
+                    scaled(cov, SIGMA_SCALE),
+                    self.actuators.model_cov(&next.actuators),
+                ),
                 s.heading_rad,
                 converging,
                 self.min_force_n,

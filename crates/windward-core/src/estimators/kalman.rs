@@ -440,10 +440,14 @@ impl Method for Kalman {
             // keep P symmetric against round-off, once per sample
             next.p = (next.p + next.p.transpose()) * 0.5;
         }
-        let cov = [
-            [next.p[(6, 6)], next.p[(6, 7)]],
-            [next.p[(7, 6)], next.p[(7, 7)]],
-        ];
+        // the filter's own covariance of the bias, plus the thrust map's uncertainty
+        let cov = super::plus(
+            [
+                [next.p[(6, 6)], next.p[(6, 7)]],
+                [next.p[(7, 6)], next.p[(7, 7)]],
+            ],
+            self.actuators.model_cov(&next.actuators),
+        );
         let heading = if s.heading_rad.is_finite() {
             s.heading_rad
         } else {

@@ -236,12 +236,23 @@ struct ThrusterSpec {
     thruster: Thruster,
 }
 
-/// Lagged thrust of each thruster and the previous command (held over the interval).
+/// Uncertain parameters per thruster: gain, reverse factor, idle ahead, idle astern, angle.
+pub const PARAMS_PER_THRUSTER: usize = 5;
+/// Most uncertain parameters a vessel has.
+pub const MAX_PARAMS: usize = PARAMS_PER_THRUSTER * MAX_THRUSTERS;
+/// Time over which the model's sensitivities are averaged, s: the methods' windows.
+pub const MODEL_WINDOW_S: f64 = 60.0;
+
+/// Lagged thrust of each thruster and the previous command (held over the interval), and the
+/// running mean of the actuator force's sensitivities to the thrust map's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActuatorState {
     pub thrust_n: [f64; MAX_THRUSTERS],
     pub commanded_n: [f64; MAX_THRUSTERS],
     pub started: bool,
+    /// per parameter, the mean over [`MODEL_WINDOW_S`] of d(tau_NE)/dp times sigma_p, N
+    pub model_sensitivity_ne: [[f64; 2]; MAX_PARAMS],
+    pub model_elapsed_s: f64,
 }
 
 impl Default for ActuatorState {
@@ -250,6 +261,8 @@ impl Default for ActuatorState {
             thrust_n: [0.0; MAX_THRUSTERS],
             commanded_n: [0.0; MAX_THRUSTERS],
             started: false,
+            model_sensitivity_ne: [[0.0; 2]; MAX_PARAMS],
+            model_elapsed_s: 0.0,
         }
     }
 }
@@ -332,6 +345,7 @@ impl ActuatorModel {
             }
         }
         let mut tau = [0.0; 3];
+        self.average_sensitivities(&mut next, s, dt_s);
         for (i, c) in cmd.iter().enumerate().take(self.n) {
             let t = self.spec(i);
             let thrust = if !state.started {
@@ -353,6 +367,86 @@ impl ActuatorModel {
         next.started = true;
         Some((next, tau))
     }
+}
+
+impl ActuatorModel {
+    /// Adds this sample's sensitivities of the actuator force (NED, per parameter, scaled by
+    /// the parameter's 1-sigma) to their running mean over [`MODEL_WINDOW_S`]: a plain mean
+    /// until that much time has passed, an exponential one after. A sample without heading
+    /// leaves the mean as it is.
+    ///
+    /// A thrust map's error is systematic: it does not average out over a window, and an
+    /// estimate of the weather force made from the mean actuator force is off by the mean
+    /// sensitivity times the parameter's error (thesis eq. 4.1 averaged). Linearised:
+    /// `delta tau_NE = R(psi) sum_i d_i dT_i + T_i d_i' d_alpha_i` with d_i the thrust
+    /// direction in the body and d_i' its derivative by the angle.
+    fn average_sensitivities(&self, next: &mut ActuatorState, s: &Sample, dt_s: f64) {
+        if self.gain_free || !s.heading_rad.is_finite() {
+            return;
+        }
+        let w = if !next.started {
+            1.0
+        } else {
+            next.model_elapsed_s += dt_s.max(0.0);
+            if next.model_elapsed_s <= 0.0 {
+                return;
+            } else if next.model_elapsed_s < MODEL_WINDOW_S {
+                dt_s.max(0.0) / next.model_elapsed_s
+            } else {
+                1.0 - (-dt_s.max(0.0) / MODEL_WINDOW_S).exp()
+            }
+        };
+        let (sp, cp) = s.heading_rad.sin_cos();
+        for i in 0..self.n {
+            let t = self.spec(i);
+            let cmd = ThrusterCommand {
+                throttle: s.throttle[i],
+                gear: s.gear[i].round().clamp(-1.0, 1.0) as i8,
+                shaft_rpm: s.shaft_rpm[i],
+                angle_rad: s.angle_rad[i],
+            };
+            let d_t = t.thrust_sensitivities_n(&cmd);
+            let beta = t.thrust_direction_rad(s.angle_rad[i]);
+            let (sb, cb) = beta.sin_cos();
+            let angle_n = t.thrust_from_command(&cmd) * t.uncertainty().angle_rad;
+            let mut body = [[0.0; 2]; PARAMS_PER_THRUSTER];
+            for (k, dk) in d_t.iter().enumerate() {
+                body[k] = [cb * dk, sb * dk];
+            }
+            body[4] = [-sb * angle_n, cb * angle_n];
+            for (k, b) in body.iter().enumerate() {
+                let ne = [cp * b[0] - sp * b[1], sp * b[0] + cp * b[1]];
+                let m = &mut next.model_sensitivity_ne[i * PARAMS_PER_THRUSTER + k];
+                m[0] += w * (ne[0] - m[0]);
+                m[1] += w * (ne[1] - m[1]);
+            }
+        }
+    }
+
+    /// Covariance (NED, N^2) of the mean actuator force that the thrust map's uncertainty
+    /// gives: `sum_p g_p g_p^T` over the parameters' mean sensitivities g_p (independent
+    /// parameters). Every method adds it to the covariance of its own force estimate, so
+    /// near-cancelling drives (a small net force from large opposed thrusts) show a wide
+    /// sigma rather than a confident wrong direction.
+    pub fn model_cov(&self, state: &ActuatorState) -> [[f64; 2]; 2] {
+        let mut c = [[0.0; 2]; 2];
+        for g in &state.model_sensitivity_ne[..self.n * PARAMS_PER_THRUSTER] {
+            c[0][0] += g[0] * g[0];
+            c[0][1] += g[0] * g[1];
+            c[1][1] += g[1] * g[1];
+        }
+        c[1][0] = c[0][1];
+        c
+    }
+}
+
+/// The sum of two 2x2 covariances.
+#[inline]
+pub fn plus(a: [[f64; 2]; 2], b: [[f64; 2]; 2]) -> [[f64; 2]; 2] {
+    [
+        [a[0][0] + b[0][0], a[0][1] + b[0][1]],
+        [a[1][0] + b[1][0], a[1][1] + b[1][1]],
+    ]
 }
 
 /// Sliding-window means of a 2-D signal by blocks, with the batch-means uncertainty.

@@ -224,7 +224,10 @@ impl Method for PassiveObserver {
         let est = finish(
             next.b_hat[0],
             next.b_hat[1],
-            scaled(next.b_cov, SIGMA_SCALE),
+            super::plus(
+                scaled(next.b_cov, SIGMA_SCALE),
+                self.actuators.model_cov(&next.actuators),
+            ),
             s.heading_rad,
             converging,
             self.min_force_n,
