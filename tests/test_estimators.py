@@ -197,7 +197,9 @@ def test_rotating_the_whole_scenario_rotates_the_estimate(method):
     ok = np.isfinite(a.weather_from_deg)
     d = circular_diff_deg(b.weather_from_deg[ok], a.weather_from_deg[ok] + theta)
     assert np.abs(d).max() < 1e-5
-    np.testing.assert_allclose(b.sigma_deg[ok], a.sigma_deg[ok], rtol=1e-6, atol=1e-9)
+    # sigma points take square roots of the covariance's eigenvalues: round-off of 1e-16 in a
+    # near-singular covariance shows as 1e-8 deg where the force is still near zero
+    np.testing.assert_allclose(b.sigma_deg[ok], a.sigma_deg[ok], rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.parametrize("weather_from", [359.0, 1.0])

@@ -306,7 +306,7 @@ def honesty_table(table: pd.DataFrame) -> pd.DataFrame:
         beyond=steady["median_error_deg"] > 30.0, marked_ok=marked_ok,
         dishonest=marked_ok & (steady["ok_error_over_sigma"] > 3))
     h = over.groupby(["model", "method"], sort=False)
-    return pd.DataFrame({
+    out = pd.DataFrame({
         "cells": g.size(),
         "share > 30 deg": h["beyond"].mean(),
         "p90 of cell medians [deg]": g["median_error_deg"].quantile(0.9),
@@ -315,6 +315,7 @@ def honesty_table(table: pd.DataFrame) -> pd.DataFrame:
         "of them beyond 3σ": h["dishonest"].sum(),
         "ok share": g["ok_share"].mean(),
     })
+    return out.astype({"cells": int, "cells marked ok": int, "of them beyond 3σ": int})
 
 
 def _md(df: pd.DataFrame, index_name: str = "method") -> str:

@@ -183,7 +183,7 @@ class ThrusterUncertainty(_Strict):
     30 % of each idle thrust, 2 deg.
     """
 
-    gain_rel: NonNegFloat = 0.10
+    gain_rel: NonNegFloat = 0.15
     reverse_factor_rel: NonNegFloat = 0.20
     idle_ahead_n: NonNegFloat | None = None
     idle_astern_n: NonNegFloat | None = None

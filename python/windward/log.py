@@ -116,6 +116,17 @@ def _circular_mean_deg(angles_deg: pd.Series) -> float:
     return float(np.degrees(np.arctan2(np.sin(a).mean(), np.cos(a).mean())) % 360.0)
 
 
+def _umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()
+
+
 @contextmanager
 def output_file(path: str | Path, what: str = "output") -> Iterator[Path]:
     """Where to write ``path``: a temporary file beside it, moved into place when the block
@@ -138,6 +149,8 @@ def output_file(path: str | Path, what: str = "output") -> Iterator[Path]:
         os.close(fd)
         tmp = Path(name)
         yield tmp
+        # mkstemp makes the file private; give it the mode a plain open() would have
+        os.chmod(tmp, p.stat().st_mode & 0o7777 if p.exists() else 0o666 & ~_UMASK)
         os.replace(tmp, p)
         tmp = None
     except OSError as e:

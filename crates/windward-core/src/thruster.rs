@@ -98,7 +98,7 @@ impl ThrusterUncertainty {
             ThrustMap::Quadratic { .. } => (0.0, 0.0),
         };
         ThrusterUncertainty {
-            gain_rel: 0.10,
+            gain_rel: 0.15,
             reverse_factor_rel: 0.20,
             idle_ahead_n: 0.3 * idle_a,
             idle_astern_n: 0.3 * idle_s,

@@ -159,9 +159,9 @@ pub fn run<M: Method>(method: &M, samples: &[Sample]) -> Vec<Estimate> {
 
 /// Turns a force estimate (NED, where it pushes) and its 2x2 covariance into an [`Estimate`].
 ///
-/// `sigma = sqrt(t^T P t) / |F|` with t the unit vector across F (first order); the status
-/// is `Unobservable` when that exceeds [`UNOBSERVABLE_SIGMA_RAD`] or |F| is below
-/// `min_force_n`.
+/// The direction's sigma is [`direction_sigma_rad`] (first order `sqrt(t^T P t) / |F|`
+/// with t across F while the ellipse is small beside F); the status is `Unobservable` when
+/// that exceeds [`UNOBSERVABLE_SIGMA_RAD`] or |F| is below `min_force_n`.
 pub fn finish(
     force_north_n: f64,
     force_east_n: f64,
@@ -183,13 +183,11 @@ pub fn finish(
             ..Estimate::default()
         };
     }
-    let (tn, te) = (-force_east_n / mag, force_north_n / mag);
-    let var_perp = tn * tn * cov[0][0] + 2.0 * tn * te * cov[0][1] + te * te * cov[1][1];
-    let sigma = (var_perp.max(0.0).sqrt() / mag).min(core::f64::consts::PI);
+    let (sigma, widest) = direction_spread_rad(force_north_n, force_east_n, cov);
     let from = from_direction_rad(force_north_n, force_east_n);
     let status = if converging {
         Status::Converging
-    } else if sigma > UNOBSERVABLE_SIGMA_RAD || mag < min_force_n {
+    } else if widest > UNOBSERVABLE_SIGMA_RAD || mag < min_force_n {
         Status::Unobservable
     } else {
         Status::Ok
@@ -206,6 +204,70 @@ pub fn finish(
         status,
         skipped: false,
     }
+}
+
+/// 1-sigma uncertainty of the direction of a force F (NED) with covariance P.
+///
+/// Sigma points along P's principal axes: for each axis i with standard deviation s_i, the
+/// directions of F + s_i e_i and F - s_i e_i deviate from F's by d_i+ and d_i-; the sigma is
+/// `sqrt(sum_i (d_i+^2 + d_i-^2) / 2)` (the spread is skewed when the ellipse is not small,
+/// and the wider side counts for more than in a mean of the two). Where the ellipse is small beside |F| this is the
+/// first-order `sqrt(t^T P t) / |F|` (t across F); where it is not, it grows as the direction
+/// really spreads, up to pi when the 1-sigma ellipse reaches the origin. So an estimate whose
+/// force is a small difference of uncertain large ones is not given a sigma measured at the
+/// tip of a force that may be mostly error.
+pub fn direction_sigma_rad(f_north_n: f64, f_east_n: f64, cov: [[f64; 2]; 2]) -> f64 {
+    direction_spread_rad(f_north_n, f_east_n, cov).0
+}
+
+/// Below this ratio of the ellipse's largest standard deviation to |F| the direction's
+/// spread is taken to first order (the sigma points' third-order difference is < 0.01 %).
+pub const SMALL_ELLIPSE: f64 = 0.05;
+
+/// [`direction_sigma_rad`] and the widest side of the spread, `sqrt(sum_i max(d_i+,
+/// d_i-)^2)`: equal while the ellipse is small beside |F|, the second larger where one side
+/// of the direction's distribution has a long tail. The status uses the widest side (a
+/// direction whose wide side passes 30 deg is `Unobservable`), the reported sigma the first.
+pub fn direction_spread_rad(f_north_n: f64, f_east_n: f64, cov: [[f64; 2]; 2]) -> (f64, f64) {
+    use core::f64::consts::PI;
+    let (a, b, c) = (cov[0][0], 0.5 * (cov[0][1] + cov[1][0]), cov[1][1]);
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) || a.max(c) > 1e300 {
+        return (PI, PI);
+    }
+    let mean = 0.5 * (a + c);
+    let half = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    let eig = [mean + half, (mean - half).max(0.0)];
+    let mag = (f_north_n * f_north_n + f_east_n * f_east_n).sqrt();
+    if eig[0].sqrt() < SMALL_ELLIPSE * mag {
+        // first order, exact under rotation: sqrt(t^T P t) / |F| with t across F
+        let (tn, te) = (-f_east_n / mag, f_north_n / mag);
+        let lin = (tn * tn * a + 2.0 * tn * te * b + te * te * c)
+            .max(0.0)
+            .sqrt()
+            / mag;
+        return (lin, lin);
+    }
+    // unit eigenvectors: for the larger eigenvalue along (b, l - a) or (l - c, b)
+    let (v1n, v1e) = if b.abs() > 1e-300 * (a.abs() + c.abs()).max(1e-300) {
+        let (x, y) = (b, eig[0] - a);
+        let n = (x * x + y * y).sqrt();
+        (x / n, y / n)
+    } else if a >= c {
+        (1.0, 0.0)
+    } else {
+        (0.0, 1.0)
+    };
+    let axes = [(v1n, v1e), (-v1e, v1n)];
+    let dir = f_east_n.atan2(f_north_n);
+    let (mut var, mut wide) = (0.0, 0.0);
+    for (k, (en, ee)) in axes.iter().enumerate() {
+        let s = eig[k].sqrt();
+        let plus = ssa((f_east_n + s * ee).atan2(f_north_n + s * en) - dir).abs();
+        let minus = ssa((f_east_n - s * ee).atan2(f_north_n - s * en) - dir).abs();
+        var += 0.5 * (plus * plus + minus * minus);
+        wide += plus.max(minus).powi(2);
+    }
+    (var.sqrt().min(PI), wide.sqrt().min(PI))
 }
 
 /// Scales a 2x2 covariance by `k^2` (a method's calibrated sigma factor).

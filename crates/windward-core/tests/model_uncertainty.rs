@@ -1,0 +1,110 @@
+//! The thrust map's uncertainty as the estimators carry it (issue 10): the covariance of the
+//! actuator force from the parameters' 1-sigma, analytic for drives in a known state, turning
+//! with the heading; and the direction's spread from a force covariance.
+use core::f64::consts::PI;
+use windward_core::estimators::{direction_sigma_rad, ActuatorModel, ActuatorState, Sample};
+use windward_core::model::Vessel;
+
+fn vessel() -> Vessel {
+    serde_json::from_str(include_str!("data/vessel-thesis-30ft.json")).unwrap()
+}
+
+fn both_ahead(heading_rad: f64, time_s: f64) -> Sample {
+    let mut s = Sample {
+        time_s,
+        heading_rad,
+        ..Sample::default()
+    };
+    for i in 0..2 {
+        s.throttle[i] = 0.5;
+        s.gear[i] = 1.0;
+        s.angle_rad[i] = 0.0;
+    }
+    s
+}
+
+#[test]
+fn the_force_covariance_is_the_sum_of_each_parameters_share() {
+    // two drives ahead at half throttle, straight: the gain (15 % of 8600 N x 0.5) and the
+    // idle thrust (30 % of 500 N) act along the hull, the angle (2 deg of the thrust) across
+    let v = vessel();
+    let act = ActuatorModel::new(&v, false);
+    let (st, _) = act
+        .tau(&ActuatorState::default(), &both_ahead(0.0, 0.0), 0.0)
+        .unwrap();
+    let c = act.model_cov(&st);
+    let gain = 0.15 * 8600.0 * 0.5;
+    let idle = 0.3 * 500.0;
+    let angle = (500.0 + 8600.0 * 0.5) * 2f64.to_radians();
+    let xx = 2.0 * (gain * gain + idle * idle);
+    let yy = 2.0 * angle * angle;
+    assert!((c[0][0] - xx).abs() < 1e-6 * xx, "{} vs {xx}", c[0][0]);
+    assert!((c[1][1] - yy).abs() < 1e-6 * yy, "{} vs {yy}", c[1][1]);
+    assert!(c[0][1].abs() < 1e-6 * xx);
+    // the same drives with the bow east: the covariance turns with the hull
+    let (st, _) = act
+        .tau(&ActuatorState::default(), &both_ahead(0.5 * PI, 0.0), 0.0)
+        .unwrap();
+    let c = act.model_cov(&st);
+    assert!((c[1][1] - xx).abs() < 1e-6 * xx && (c[0][0] - yy).abs() < 1e-6 * xx);
+}
+
+#[test]
+fn a_model_known_exactly_adds_nothing() {
+    let mut v = vessel();
+    for t in v.thrusters.iter_mut() {
+        t.uncertainty = Some(windward_core::thruster::ThrusterUncertainty {
+            gain_rel: 0.0,
+            reverse_factor_rel: 0.0,
+            idle_ahead_n: 0.0,
+            idle_astern_n: 0.0,
+            angle_rad: 0.0,
+        });
+    }
+    let act = ActuatorModel::new(&v, false);
+    let (st, _) = act
+        .tau(&ActuatorState::default(), &both_ahead(0.3, 0.0), 0.0)
+        .unwrap();
+    assert_eq!(act.model_cov(&st), [[0.0; 2]; 2]);
+}
+
+#[test]
+fn the_sensitivities_are_averaged_over_the_window() {
+    // half the time ahead, then as long in neutral: the mean sensitivity halves
+    let v = vessel();
+    let act = ActuatorModel::new(&v, false);
+    let mut st = ActuatorState::default();
+    let mut t = 0.0;
+    for _ in 0..300 {
+        st = act.tau(&st, &both_ahead(0.0, t), 0.1).unwrap().0;
+        t += 0.1;
+    }
+    let full = act.model_cov(&st)[0][0];
+    let mut neutral = both_ahead(0.0, t);
+    neutral.gear = [0.0; windward_core::MAX_THRUSTERS];
+    for _ in 0..300 {
+        neutral.time_s = t;
+        st = act.tau(&st, &neutral, 0.1).unwrap().0;
+        t += 0.1;
+    }
+    let half = act.model_cov(&st)[0][0];
+    assert!((half / full - 0.25).abs() < 0.01, "{}", half / full); // (1/2)^2
+}
+
+#[test]
+fn the_direction_spread_is_first_order_for_a_small_ellipse_and_pi_around_the_origin() {
+    let f: [f64; 2] = [300.0, -200.0];
+    let p = [[40.0, 10.0], [10.0, 90.0]];
+    let mag: f64 = (f[0] * f[0] + f[1] * f[1]).sqrt();
+    let (tn, te) = (-f[1] / mag, f[0] / mag);
+    let lin = (tn * tn * p[0][0] + 2.0 * tn * te * p[0][1] + te * te * p[1][1]).sqrt() / mag;
+    let s = direction_sigma_rad(f[0], f[1], p);
+    assert!((s - lin).abs() < 1e-3 * lin, "{s} vs {lin}");
+    // an ellipse of 1-sigma wider than the force: the direction is anyone's guess
+    let wide = direction_sigma_rad(10.0, 0.0, [[400.0, 0.0], [0.0, 400.0]]);
+    assert!(wide > 0.5 * PI, "{wide}");
+    assert_eq!(
+        direction_sigma_rad(1.0, 0.0, [[f64::MAX, 0.0], [0.0, 1.0]]),
+        PI
+    );
+}
