@@ -129,6 +129,10 @@ def perturbed_model(vessel: Vessel, rng: np.random.Generator) -> Vessel:
         if mp["kind"] == "linear":
             mp["gain_n"] *= f(0.2)
             mp["reverse_factor"] = min(mp["reverse_factor"] * f(0.2), 1.5)
+        elif mp["kind"] == "table":
+            for side in ("ahead", "astern"):
+                k = f(0.2)
+                mp[side] = [[x, y * k] for x, y in mp[side]]
         else:
             mp["k_ahead_n_per_rpm2"] *= f(0.2)
             mp["k_astern_n_per_rpm2"] *= f(0.2)

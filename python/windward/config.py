@@ -171,6 +171,41 @@ class QuadraticMap(_Strict):
     max_rpm: PositiveFloat
 
 
+class TableMap(_Strict):
+    """Thrust tabulated per drive, ahead and astern apart (thesis App. A): ``input`` is
+    ``throttle_pct`` (with the gear: 0-100 %) or ``shaft_rpm`` (its sign ahead or astern,
+    the astern table by |rpm|); ``ahead`` and ``astern`` are ``[[x, thrust_n], ...]`` with x
+    increasing and thrust magnitudes not decreasing, 2 to 16 knots. Linear between knots,
+    held beyond the last (docs/vessels.md)."""
+
+    kind: Literal["table"]
+    input: Literal["throttle_pct", "shaft_rpm"]
+    ahead: Annotated[list[Annotated[list[float], Field(min_length=2, max_length=2)]],
+                     Field(min_length=2, max_length=16)]
+    astern: Annotated[list[Annotated[list[float], Field(min_length=2, max_length=2)]],
+                      Field(min_length=2, max_length=16)]
+
+    @model_validator(mode="after")
+    def _knots(self) -> TableMap:
+        for name, knots in (("ahead", self.ahead), ("astern", self.astern)):
+            for i, (x, f) in enumerate(knots):
+                if f < 0 or (self.input == "throttle_pct" and not 0 <= x <= 100):
+                    raise ValueError(f"{name}[{i}] = {[x, f]}: expected thrust >= 0 N"
+                                     + (" and throttle 0-100 %" if self.input == "throttle_pct"
+                                        else ""))
+                if i and not (x > knots[i - 1][0] and f >= knots[i - 1][1]):
+                    raise ValueError(f"{name}[{i}] = {[x, f]} after {knots[i - 1]}: expected "
+                                     "x increasing and thrust not decreasing")
+        return self
+
+    def to_core(self) -> dict[str, Any]:
+        scale = 0.01 if self.input == "throttle_pct" else 1.0
+        return {"kind": "table",
+                "input": "throttle" if self.input == "throttle_pct" else "shaft_rpm",
+                "ahead": [[x * scale, f] for x, f in self.ahead],
+                "astern": [[x * scale, f] for x, f in self.astern]}
+
+
 THRUSTER_ID = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
@@ -189,7 +224,7 @@ class ThrusterUncertainty(_Strict):
     idle_astern_n: NonNegFloat | None = None
     angle_deg: Annotated[float, Field(ge=0, le=90)] = 2.0
 
-    def to_core(self, map_: LinearMap | QuadraticMap) -> dict[str, float]:
+    def to_core(self, map_: LinearMap | QuadraticMap | TableMap) -> dict[str, float]:
         idle_a = getattr(map_, "idle_ahead_n", 0.0)
         idle_s = getattr(map_, "idle_astern_n", 0.0)
         return {"gain_rel": self.gain_rel, "reverse_factor_rel": self.reverse_factor_rel,
@@ -211,9 +246,15 @@ class Thruster(_Strict):
     x_m: float
     y_m: float
     mount: Annotated[SteerableMount | AzimuthMount | FixedMount, Field(discriminator="kind")]
-    map: Annotated[LinearMap | QuadraticMap, Field(discriminator="kind")]
+    map: Annotated[LinearMap | QuadraticMap | TableMap, Field(discriminator="kind")]
     time_constant_s: PositiveFloat = 0.5
     uncertainty: ThrusterUncertainty | None = None
+
+    @property
+    def uses_throttle(self) -> bool:
+        """Driven by throttle and gear (a linear map, a throttle table), else by shaft speed
+        (the core's ``ThrustMap::uses_throttle``)."""
+        return self.map.kind == "linear" or getattr(self.map, "input", "") == "throttle_pct"
 
     @model_validator(mode="after")
     def _id_ok(self) -> Thruster:
@@ -235,8 +276,10 @@ class Thruster(_Strict):
         else:
             mount = {"kind": "fixed", "angle_rad": math.radians(self.mount.angle_deg)}
         unc = (self.uncertainty or ThrusterUncertainty()).to_core(self.map)
+        core_map = self.map.to_core() if isinstance(self.map, TableMap) else \
+            self.map.model_dump()
         return {"id": self.id, "x_m": self.x_m, "y_m": self.y_m, "mount": mount,
-                "map": self.map.model_dump(), "time_constant_s": self.time_constant_s,
+                "map": core_map, "time_constant_s": self.time_constant_s,
                 "uncertainty": unc}
 
 

@@ -51,7 +51,7 @@ def thruster_signals(vessel: Vessel) -> dict[str, list[str]]:
     """The log columns each thruster of the vessel needs, by thruster id."""
     out: dict[str, list[str]] = {}
     for t in vessel.thrusters:
-        cols = ([f"{t.id}_throttle_pct", f"{t.id}_gear"] if t.map.kind == "linear"
+        cols = ([f"{t.id}_throttle_pct", f"{t.id}_gear"] if t.uses_throttle
                 else [f"{t.id}_shaft_rpm"])
         if t.mount.kind == "steerable":
             cols.append(f"{t.id}_steering_deg")
@@ -261,7 +261,7 @@ def core_columns(log: Log | pd.DataFrame, vessel: Vessel,
         "throttle": [], "gear": [], "shaft_rpm": [], "angle_rad": [],
     }
     for t in vessel.thrusters:
-        if t.map.kind == "linear":
+        if t.uses_throttle:
             thr = chk.number(frame, f"{t.id}_throttle_pct")
             thr = chk.in_range(f"{t.id}_throttle_pct", thr, (thr >= 0.0) & (thr <= 100.0))
             gear = chk.number(frame, f"{t.id}_gear")

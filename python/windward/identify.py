@@ -129,7 +129,7 @@ def _helm(vessel: Vessel, demand: np.ndarray) -> dict[str, dict[str, float]]:
     out = {}
     for t, c in zip(vessel.thrusters, cmds, strict=True):
         d: dict[str, float] = {}
-        if t.map.kind == "linear":
+        if t.uses_throttle:
             d["gear"] = int(c["gear"])
             d["throttle_pct"] = round(100.0 * c["throttle"], 2)
         else:
@@ -220,6 +220,10 @@ def _vessel_params(v: Vessel) -> list[_Param]:
     P = _Param
     out = [P("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)")]
     kinds = {t.map.kind for t in v.thrusters}
+    if "table" in kinds:
+        raise IdentificationError(
+            f"vessel {v.name!r}: thrust tables are not identified yet; expected linear or "
+            "quadratic maps (identify those, then tabulate)")
     if "linear" in kinds:
         out += [P("reverse_factor", 0.05, "astern or sideways-starboard (a drive in reverse)"),
                 P("idle_ahead_n", 0.0, "idle-ahead (in gear ahead at zero throttle)"),

@@ -146,7 +146,7 @@ def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
         s["gear"].append(nan if gear is None else gears.get(gear, nan))
         s["shaft_rpm"].append(nan if rev is None else 60.0 * float(rev))
         s["angle_rad"].append(nan if angle is None else float(angle))
-        if t.map.kind == "linear":
+        if t.uses_throttle:
             stale |= thr is None or gear is None
         else:
             stale |= rev is None

@@ -21,7 +21,7 @@ use crate::controller::{self, ControllerConfig, ControllerParams, ControllerStat
 use crate::error::CoreError;
 use crate::model::{rk4_step, to_earth, Model, State, StepInput, Vessel};
 use crate::sensors::{Channel, Noise, Sensors};
-use crate::thruster::{Mount, ThrustMap, ThrusterCommand};
+use crate::thruster::{Mount, ThrusterCommand};
 use crate::weather::{Weather, WeatherState};
 use crate::MAX_THRUSTERS;
 use rand::SeedableRng;
@@ -181,12 +181,11 @@ fn column_names(vessel: &Vessel) -> Vec<String> {
     .map(|s| s.to_string())
     .collect();
     for t in &vessel.thrusters {
-        match t.map {
-            ThrustMap::Linear { .. } => {
-                n.push(format!("{}_throttle_pct", t.id));
-                n.push(format!("{}_gear", t.id));
-            }
-            ThrustMap::Quadratic { .. } => n.push(format!("{}_shaft_rpm", t.id)),
+        if t.map.uses_throttle() {
+            n.push(format!("{}_throttle_pct", t.id));
+            n.push(format!("{}_gear", t.id));
+        } else {
+            n.push(format!("{}_shaft_rpm", t.id));
         }
         match t.mount {
             Mount::Steerable { .. } => n.push(format!("{}_steering_deg", t.id)),
@@ -542,12 +541,11 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             put(sample[3]);
             put(sample[5].to_degrees());
             for (i, th) in thrusters.iter().enumerate() {
-                match th.map {
-                    ThrustMap::Linear { .. } => {
-                        put(100.0 * cmd[i].throttle);
-                        put(cmd[i].gear as f64);
-                    }
-                    ThrustMap::Quadratic { .. } => put(cmd[i].shaft_rpm),
+                if th.map.uses_throttle() {
+                    put(100.0 * cmd[i].throttle);
+                    put(cmd[i].gear as f64);
+                } else {
+                    put(cmd[i].shaft_rpm);
                 }
                 match th.mount {
                     Mount::Fixed { .. } => {}

@@ -32,6 +32,10 @@ pub enum Mount {
 /// Map from the helm's command to thrust.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "fixed-size knots keep a map Copy and the per-sample code free of allocation"
+)]
 pub enum ThrustMap {
     /// Thesis eq. 3.15: ahead `T = idle_ahead + gain kappa`, astern
     /// `T = -(idle_astern + reverse_factor gain kappa)`, neutral 0; throttle kappa in [0, 1].
@@ -47,6 +51,152 @@ pub enum ThrustMap {
         k_astern_n_per_rpm2: f64,
         max_rpm: f64,
     },
+    /// Thrust tabulated against throttle (with the gear) or shaft speed, ahead and astern
+    /// apart (thesis App. A suggests a table for the reverse factor), interpolated linearly
+    /// between the knots and held beyond the last.
+    Table(ThrustTable),
+}
+
+/// What a table's first column is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TableInput {
+    /// Throttle 0..1, the gear giving the sign (ahead, neutral, astern).
+    Throttle,
+    /// Shaft speed in rpm, its sign giving ahead or astern; the astern table is by |rpm|.
+    ShaftRpm,
+}
+
+/// Most knots a thrust table holds per direction.
+pub const MAX_KNOTS: usize = 16;
+
+/// Knots of one direction: x (throttle 0..1 or |rpm|) increasing, thrust magnitude in N not
+/// decreasing (so the allocation can invert it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Knots {
+    pub x: [f64; MAX_KNOTS],
+    pub thrust_n: [f64; MAX_KNOTS],
+    pub len: usize,
+}
+
+impl Knots {
+    fn from_pairs(name: &str, pairs: &[[f64; 2]]) -> Result<Self, String> {
+        if pairs.len() < 2 || pairs.len() > MAX_KNOTS {
+            return Err(format!(
+                "{name}: {} knots; expected 2 to {MAX_KNOTS}",
+                pairs.len()
+            ));
+        }
+        let mut k = Knots {
+            x: [0.0; MAX_KNOTS],
+            thrust_n: [0.0; MAX_KNOTS],
+            len: pairs.len(),
+        };
+        for (i, p) in pairs.iter().enumerate() {
+            if !(p[0].is_finite() && p[1].is_finite() && p[1] >= 0.0) {
+                return Err(format!(
+                    "{name}[{i}]: {p:?}; expected finite x and thrust >= 0"
+                ));
+            }
+            if i > 0 && !(p[0] > pairs[i - 1][0] && p[1] >= pairs[i - 1][1]) {
+                return Err(format!(
+                    "{name}[{i}]: {p:?} after {:?}; expected x increasing and thrust not \
+                     decreasing",
+                    pairs[i - 1]
+                ));
+            }
+            k.x[i] = p[0];
+            k.thrust_n[i] = p[1];
+        }
+        Ok(k)
+    }
+
+    /// Thrust at x, linear between knots, held outside them.
+    #[inline]
+    pub fn thrust_at(&self, x: f64) -> f64 {
+        let n = self.len;
+        if x <= self.x[0] {
+            return self.thrust_n[0];
+        }
+        for i in 1..n {
+            if x <= self.x[i] {
+                let w = (x - self.x[i - 1]) / (self.x[i] - self.x[i - 1]);
+                return self.thrust_n[i - 1] + w * (self.thrust_n[i] - self.thrust_n[i - 1]);
+            }
+        }
+        self.thrust_n[n - 1]
+    }
+
+    /// The smallest x giving `thrust_n` (the inverse, clamped to the table).
+    #[inline]
+    pub fn x_for(&self, thrust_n: f64) -> f64 {
+        let n = self.len;
+        if thrust_n <= self.thrust_n[0] {
+            return self.x[0];
+        }
+        for i in 1..n {
+            if thrust_n <= self.thrust_n[i] {
+                let span = self.thrust_n[i] - self.thrust_n[i - 1];
+                let w = if span > 0.0 {
+                    (thrust_n - self.thrust_n[i - 1]) / span
+                } else {
+                    0.0
+                };
+                return self.x[i - 1] + w * (self.x[i] - self.x[i - 1]);
+            }
+        }
+        self.x[n - 1]
+    }
+
+    pub fn last_thrust_n(&self) -> f64 {
+        self.thrust_n[self.len - 1]
+    }
+}
+
+/// A thrust table: its input and its knots ahead and astern.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(try_from = "TableSpec")]
+pub struct ThrustTable {
+    pub input: TableInput,
+    pub ahead: Knots,
+    pub astern: Knots,
+}
+
+/// A thrust table as a file gives it: `[[x, thrust_n], ...]` per direction.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableSpec {
+    pub input: TableInput,
+    pub ahead: Vec<[f64; 2]>,
+    pub astern: Vec<[f64; 2]>,
+}
+
+impl TryFrom<TableSpec> for ThrustTable {
+    type Error = String;
+    fn try_from(t: TableSpec) -> Result<Self, String> {
+        let table = ThrustTable {
+            input: t.input,
+            ahead: Knots::from_pairs("map.ahead", &t.ahead)?,
+            astern: Knots::from_pairs("map.astern", &t.astern)?,
+        };
+        if table.input == TableInput::Throttle
+            && (table.ahead.x[0] < 0.0 || table.ahead.x[table.ahead.len - 1] > 1.0)
+        {
+            return Err("map.ahead: throttle outside 0..1".into());
+        }
+        Ok(table)
+    }
+}
+
+impl ThrustMap {
+    /// Whether the map is driven by throttle and gear (else by shaft speed).
+    pub fn uses_throttle(&self) -> bool {
+        match self {
+            ThrustMap::Linear { .. } => true,
+            ThrustMap::Quadratic { .. } => false,
+            ThrustMap::Table(t) => t.input == TableInput::Throttle,
+        }
+    }
 }
 
 /// A thruster of the vessel.
@@ -95,7 +245,7 @@ impl ThrusterUncertainty {
                 idle_astern_n,
                 ..
             } => (idle_ahead_n, idle_astern_n),
-            ThrustMap::Quadratic { .. } => (0.0, 0.0),
+            ThrustMap::Quadratic { .. } | ThrustMap::Table(_) => (0.0, 0.0),
         };
         ThrusterUncertainty {
             gain_rel: 0.15,
@@ -169,7 +319,7 @@ impl Thruster {
                     _ => [0.0; 4],
                 }
             }
-            ThrustMap::Quadratic { .. } => {
+            ThrustMap::Quadratic { .. } | ThrustMap::Table(_) => {
                 let t = self.thrust_from_command(cmd);
                 if t >= 0.0 {
                     [t * u.gain_rel, 0.0, 0.0, 0.0]
@@ -193,6 +343,7 @@ impl Thruster {
                 max_rpm,
                 ..
             } => k_ahead_n_per_rpm2 * max_rpm * max_rpm,
+            ThrustMap::Table(t) => t.ahead.last_thrust_n(),
         }
     }
 
@@ -210,6 +361,7 @@ impl Thruster {
                 max_rpm,
                 ..
             } => k_astern_n_per_rpm2 * max_rpm * max_rpm,
+            ThrustMap::Table(t) => t.astern.last_thrust_n(),
         }
     }
 
@@ -242,6 +394,24 @@ impl Thruster {
                     -k_astern_n_per_rpm2 * n * n
                 }
             }
+            ThrustMap::Table(t) => match t.input {
+                TableInput::Throttle => {
+                    let kappa = cmd.throttle.clamp(0.0, 1.0);
+                    match cmd.gear {
+                        g if g > 0 => t.ahead.thrust_at(kappa),
+                        g if g < 0 => -t.astern.thrust_at(kappa),
+                        _ => 0.0,
+                    }
+                }
+                TableInput::ShaftRpm => {
+                    let n = cmd.shaft_rpm;
+                    if n >= 0.0 {
+                        t.ahead.thrust_at(n)
+                    } else {
+                        -t.astern.thrust_at(-n)
+                    }
+                }
+            },
         }
     }
 
@@ -284,6 +454,26 @@ impl Thruster {
                 };
                 cmd.shaft_rpm = n.clamp(-max_rpm, max_rpm);
             }
+            ThrustMap::Table(t) => match t.input {
+                TableInput::Throttle => {
+                    // as the linear map: below half the idle thrust in gear, neutral
+                    let (idle_a, idle_s) = (t.ahead.thrust_at(0.0), t.astern.thrust_at(0.0));
+                    if thrust_n >= 0.5 * idle_a && thrust_n > 0.0 {
+                        cmd.gear = 1;
+                        cmd.throttle = t.ahead.x_for(thrust_n).clamp(0.0, 1.0);
+                    } else if -thrust_n >= 0.5 * idle_s && thrust_n < 0.0 {
+                        cmd.gear = -1;
+                        cmd.throttle = t.astern.x_for(-thrust_n).clamp(0.0, 1.0);
+                    }
+                }
+                TableInput::ShaftRpm => {
+                    cmd.shaft_rpm = if thrust_n >= 0.0 {
+                        t.ahead.x_for(thrust_n)
+                    } else {
+                        -t.astern.x_for(-thrust_n)
+                    };
+                }
+            },
         }
         cmd
     }
@@ -393,5 +583,29 @@ mod tests {
         // drive at port side: ahead thrust alone also turns to starboard; subtract it
         let straight = t.tau(1000.0, 0.0);
         assert!(tau[2] - straight[2] * alpha.cos() > 0.0);
+    }
+
+    #[test]
+    fn a_table_interpolates_holds_beyond_its_knots_and_inverts() {
+        let json = r#"{"kind": "table", "input": "throttle",
+            "ahead": [[0.0, 500.0], [0.2, 1000.0], [0.6, 5000.0], [1.0, 9000.0]],
+            "astern": [[0.0, 400.0], [1.0, 3000.0]]}"#;
+        let map: ThrustMap = serde_json::from_str(json).unwrap();
+        let ThrustMap::Table(t) = map else {
+            panic!("not a table")
+        };
+        assert!((t.ahead.thrust_at(0.4) - 3000.0).abs() < 1e-9);
+        assert_eq!(t.ahead.thrust_at(-1.0), 500.0);
+        assert_eq!(t.ahead.thrust_at(2.0), 9000.0);
+        for f in [500.0, 750.0, 3000.0, 8999.0] {
+            assert!((t.ahead.thrust_at(t.ahead.x_for(f)) - f).abs() < 1e-9);
+        }
+        assert!(map.uses_throttle());
+        let bad = r#"{"kind": "table", "input": "throttle",
+            "ahead": [[0.0, 500.0], [0.5, 400.0]], "astern": [[0.0, 1.0], [1.0, 2.0]]}"#;
+        let e = serde_json::from_str::<ThrustMap>(bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not decreasing"), "{e}");
     }
 }

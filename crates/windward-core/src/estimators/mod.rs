@@ -15,7 +15,7 @@
 //! that lacks what a method needs is skipped (its state is held) and marked.
 use crate::angle::{from_direction_rad, ssa};
 use crate::model::Vessel;
-use crate::thruster::{Mount, ThrustMap, Thruster, ThrusterCommand};
+use crate::thruster::{Mount, Thruster, ThrusterCommand};
 use crate::MAX_THRUSTERS;
 use serde::Deserialize;
 
@@ -354,36 +354,33 @@ impl ActuatorModel {
     /// Thrust the sample's command asks for, or None when a needed signal is missing.
     fn commanded(&self, i: usize, s: &Sample) -> Option<f64> {
         let t = self.spec(i);
-        match t.map {
-            ThrustMap::Linear { .. } => {
-                let (kappa, gear) = (s.throttle[i], s.gear[i]);
-                if !(kappa.is_finite() && gear.is_finite()) {
-                    return None;
-                }
-                if self.gain_free {
-                    return Some(gear.signum() * kappa * (gear != 0.0) as i32 as f64);
-                }
-                let cmd = ThrusterCommand {
-                    throttle: kappa,
-                    gear: gear.round().clamp(-1.0, 1.0) as i8,
-                    ..ThrusterCommand::default()
-                };
-                Some(t.thrust_from_command(&cmd))
+        if t.map.uses_throttle() {
+            let (kappa, gear) = (s.throttle[i], s.gear[i]);
+            if !(kappa.is_finite() && gear.is_finite()) {
+                return None;
             }
-            ThrustMap::Quadratic { .. } => {
-                let n = s.shaft_rpm[i];
-                if !n.is_finite() {
-                    return None;
-                }
-                if self.gain_free {
-                    return Some(n.signum() * n * n);
-                }
-                let cmd = ThrusterCommand {
-                    shaft_rpm: n,
-                    ..ThrusterCommand::default()
-                };
-                Some(t.thrust_from_command(&cmd))
+            if self.gain_free {
+                return Some(gear.signum() * kappa * (gear != 0.0) as i32 as f64);
             }
+            let cmd = ThrusterCommand {
+                throttle: kappa,
+                gear: gear.round().clamp(-1.0, 1.0) as i8,
+                ..ThrusterCommand::default()
+            };
+            Some(t.thrust_from_command(&cmd))
+        } else {
+            let n = s.shaft_rpm[i];
+            if !n.is_finite() {
+                return None;
+            }
+            if self.gain_free {
+                return Some(n.signum() * n * n);
+            }
+            let cmd = ThrusterCommand {
+                shaft_rpm: n,
+                ..ThrusterCommand::default()
+            };
+            Some(t.thrust_from_command(&cmd))
         }
     }
 
