@@ -378,9 +378,9 @@ impl Method for Kalman {
                 // states from this sample's measurements (the predicted ones where it has
                 // none), their covariance from the initial one, uncorrelated with the bias;
                 // the bias walks over the gap.
-                for i in 0..6 {
-                    if z[i].is_finite() {
-                        next.x[i] = z[i];
+                for (i, zi) in z.iter().enumerate() {
+                    if zi.is_finite() {
+                        next.x[i] = *zi;
                     }
                     for j in 0..9 {
                         next.p[(i, j)] = 0.0;
