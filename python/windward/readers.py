@@ -1078,7 +1078,7 @@ def detect(path: str | Path, *, sample_lines: int = 200) -> str:
     p = Path(path)
     if is_log_file(p, ".parquet"):
         return "log"
-    data = read_bytes(p, "log", LogError)[:256 * 1024]
+    data = read_bytes(p, "log", LogError, limit=256 * 1024)
     votes: Counter = Counter()
     seen = 0
     for _, line in source_lines(decode(data, strict=False)):

@@ -14,10 +14,15 @@ from pathlib import Path
 from windward.errors import WindwardError
 
 
-def read_bytes(path: str | Path, what: str, error: type[WindwardError]) -> bytes:
-    """The file's bytes; ``what`` names the file's role in the message (e.g. ``mapping``)."""
+def read_bytes(path: str | Path, what: str, error: type[WindwardError],
+               limit: int | None = None) -> bytes:
+    """The file's bytes (its first ``limit`` when given); ``what`` names the file's role in
+    the message (e.g. ``mapping``)."""
     p = Path(path)
     try:
+        if limit is not None:
+            with p.open("rb") as f:
+                return f.read(limit)
         return p.read_bytes()
     except FileNotFoundError:
         raise error(f"{what} {str(p)!r}: no such file") from None
