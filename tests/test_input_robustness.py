@@ -267,3 +267,11 @@ def test_replay_backs_off_like_live():
     from windward.live import replay
 
     assert inspect.signature(replay).parameters["backoff_s"].default == (0.5, 8.0)
+
+
+def test_a_streaming_sample_with_a_misspelt_key_is_refused_by_name():
+    est = ww.streaming("kalman", "thesis-30ft")
+    with pytest.raises(ValueError, match="unknown key \"heading\"") as e:
+        est.update({"heading": 0.5, "time_s": 0.0})
+    assert "heading_rad" in str(e.value) and "\n" not in str(e.value)
+    assert est.update({"heading_rad": 0.5, "time_s": 0.0})["skipped"]  # known keys: fine

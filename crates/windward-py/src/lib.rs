@@ -434,6 +434,21 @@ fn helm_commands<'py>(
         .collect()
 }
 
+/// The keys a streaming sample may have (a missing one is NaN: not measured).
+const SAMPLE_KEYS: [&str; 11] = [
+    "time_s",
+    "north_m",
+    "east_m",
+    "heading_rad",
+    "u_mps",
+    "v_mps",
+    "r_radps",
+    "throttle",
+    "gear",
+    "shaft_rpm",
+    "angle_rad",
+];
+
 /// A streaming estimator: `update(sample)` takes one sample (a dict of floats, per-thruster
 /// signals as lists) and returns one estimate (a dict).
 #[pyclass]
@@ -457,6 +472,15 @@ impl Estimator {
         py: Python<'py>,
         sample: &Bound<'py, PyDict>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        for key in sample.keys() {
+            let k: String = key.extract()?;
+            if !SAMPLE_KEYS.contains(&k.as_str()) {
+                return Err(PyValueError::new_err(format!(
+                    "sample: unknown key {k:?}; expected some of {}",
+                    SAMPLE_KEYS.join(", ")
+                )));
+            }
+        }
         let get = |k: &str| -> PyResult<f64> {
             Ok(match sample.get_item(k)? {
                 Some(v) => v.extract()?,
