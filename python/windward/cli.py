@@ -400,6 +400,35 @@ def identify(
 
 
 @app.command()
+def calibrate(
+    logs: Annotated[list[Path], typer.Argument(metavar="LOG...", help="station-keeping logs")],
+    vessel: Annotated[str, typer.Option("--vessel", help="vessel preset or .toml")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="calibrated vessel .toml")] = Path(
+        "calibrated.toml"),
+    report: Annotated[Path | None, typer.Option("--report", help="report folder")] = None,
+) -> None:
+    """Fit the thrust map to ordinary station keeping with heading changes (no trials)."""
+    from windward.calibrate import calibrate as run
+    from windward.readers import import_log
+
+    try:
+        if output.suffix.lower() != ".toml" or output.is_dir():
+            raise WindwardError(f"--output {str(output)!r}: expected a .toml file path")
+        read = [import_log(p)[0] for p in logs]
+        with out.status("calibrating"):
+            res = run(read, vessel, name=output.stem)
+        res.write_vessel(output)
+        if report is not None:
+            res.report(report)
+    except WindwardError as e:
+        _fail(e)
+    out.print(res.summary(), markup=False, highlight=False)
+    out.print(f"vessel: {output}")
+    if report is not None:
+        out.print(f"report: {report}")
+
+
+@app.command()
 def bench(
     output: Annotated[Path, typer.Option("-o", "--output", help="report folder")] = Path(
         "windward-bench"),

@@ -92,7 +92,15 @@ class TrialsProgram:
                              for tid, cmd in c.items()) or "all neutral"
             lines.append(f"| {i} | {t:.0f} s | {m.name} | {m.instruction} | {helm} | "
                          f"{m.duration_s:.0f} s | {', '.join(m.identifies) or '–'} |")
-        lines += ["", f"Total: {self.duration_s / 60:.1f} minutes."]
+        lines += ["", f"Total: {self.duration_s / 60:.1f} minutes.", "",
+                  "## Without the trials: a heading sweep for `windward calibrate`", "",
+                  "Hold station (joystick or DP hold) in whatever weather there is, and turn "
+                  "the heading setpoint: +45 deg, back, -45 deg, back, about 40 s at each, "
+                  "3 minutes in all. Log the same signals. `windward calibrate LOG --vessel "
+                  f"{self.vessel.name}.toml -o calibrated.toml` fits each drive's gain, reverse "
+                  "factor and idle thrusts from it (docs/identification.md). The normal "
+                  "heading changes of a day at anchor-hold do as well, once they span "
+                  "40 deg or more."]
         return "\n".join(lines) + "\n"
 
     def scenario_dict(self, *, name: str = "trials", seed: int = 0,

@@ -342,6 +342,66 @@ impl Actuators {
     }
 }
 
+/// The force balance of a boat at its logged motion, body frame, per sample: the weather's
+/// force (wind through the windage, current through the damping of the relative velocity)
+/// for one current and wind (NED, m/s), and the boat's own `C(nu) nu + d(nu)`. In steady
+/// station keeping `tau + weather = M nu_dot + own` (thesis eq. 4.1); `windward calibrate`
+/// fits the thrust map to it.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn force_balance<'py>(
+    py: Python<'py>,
+    vessel_json: &str,
+    heading_rad: PyReadonlyArray1<f64>,
+    u_mps: PyReadonlyArray1<f64>,
+    v_mps: PyReadonlyArray1<f64>,
+    r_radps: PyReadonlyArray1<f64>,
+    current_ne_mps: [f64; 2],
+    wind_ne_mps: [f64; 2],
+) -> PyResult<Bound<'py, PyDict>> {
+    let vessel: Vessel = parse("vessel", vessel_json)?;
+    let model = Model::new(vessel).map_err(core_err)?;
+    let (h, u, v, r) = (
+        heading_rad.as_slice()?,
+        u_mps.as_slice()?,
+        v_mps.as_slice()?,
+        r_radps.as_slice()?,
+    );
+    if [u.len(), v.len(), r.len()].iter().any(|&l| l != h.len()) {
+        return Err(PyValueError::new_err(
+            "force_balance: every column must have the same length",
+        ));
+    }
+    let w = windward_core::model::WeatherInput {
+        wind_north_mps: wind_ne_mps[0],
+        wind_east_mps: wind_ne_mps[1],
+        air_density_kgpm3: 1.224,
+        current_north_mps: current_ne_mps[0],
+        current_east_mps: current_ne_mps[1],
+        ..Default::default()
+    };
+    let n = h.len();
+    let mut out: [Vec<f64>; 4] = core::array::from_fn(|_| Vec::with_capacity(n));
+    for k in 0..n {
+        let nu = [u[k], v[k], if r[k].is_finite() { r[k] } else { 0.0 }];
+        let (s, c) = h[k].sin_cos();
+        let env = model.env_forces(c, s, &nu, &w);
+        let d = model.damping(nu[0], nu[1], nu[2]);
+        let cr = model.coriolis(&nu);
+        out[0].push(env.wind[0] + env.current[0]);
+        out[1].push(env.wind[1] + env.current[1]);
+        out[2].push(cr[0] + d[0]);
+        out[3].push(cr[1] + d[1]);
+    }
+    let d = PyDict::new(py);
+    let [wx, wy, ox, oy] = out;
+    d.set_item("weather_x_n", wx.into_pyarray(py))?;
+    d.set_item("weather_y_n", wy.into_pyarray(py))?;
+    d.set_item("own_x_n", ox.into_pyarray(py))?;
+    d.set_item("own_y_n", oy.into_pyarray(py))?;
+    Ok(d)
+}
+
 /// The actuator force [X, Y, N] (body) the estimators' thruster model gives for a log.
 #[pyfunction]
 fn actuator_tau<'py>(
@@ -545,6 +605,7 @@ impl Estimator {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate, m)?)?;
     m.add_function(wrap_pyfunction!(actuator_tau, m)?)?;
+    m.add_function(wrap_pyfunction!(force_balance, m)?)?;
     m.add_function(wrap_pyfunction!(trial_response, m)?)?;
     m.add_function(wrap_pyfunction!(helm_commands, m)?)?;
     m.add_class::<Estimator>()?;

@@ -1,0 +1,323 @@
+"""Self-calibration of the thrust map from ordinary station keeping, with no trial programme.
+
+Holding station, the actuator force balances the weather (thesis eq. 4.1 averaged):
+``tau(p) + F_weather(psi; current, wind) = M nu_dot + C(nu) nu + d(nu)``. At one heading a
+thrust-map error cannot be told from the weather. When the boat turns, the two part ways: the
+map's error turns with the hull, while the weather's force follows from a current and a wind
+that hold still in NED. The current acts through the damping of the relative velocity and the
+wind through the windage, so that force turns with the heading exactly as the model says.
+A sweep of the heading (about ±45° in 3 minutes, or the heading changes of a normal day)
+therefore separates them.
+
+The fit (scipy ``least_squares``) works on 10 s block means of that balance in NED. It fits
+per drive the gain, the reverse factor and the idle thrusts ahead and astern, and per log a
+current, a wind and a small constant NED force (the waves, what the model lacks). It is
+regularised toward the given vessel by that vessel's 1σ uncertainty (docs/vessels.md): a
+parameter the data do not reach stays at its prior with its prior sigma. The fitted vessel
+carries the fitted values and their standard errors (from the Jacobian, residuals scaled
+by their own spread).
+
+With too little heading diversity the fit refuses in one line, naming the sweep it needs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from windward import _core
+from windward.config import Vessel, load_vessel
+from windward.errors import WindwardError
+from windward.estimate import check_columns, core_columns
+from windward.log import Log
+
+#: Block length of the balance's means, s.
+BLOCK_S = 10.0
+#: The heading span (largest minus smallest block heading) a calibration needs, deg.
+MIN_SPAN_DEG = 40.0
+#: Weak priors of each log's weather: current m/s, wind m/s, other force (share of thrust).
+PRIOR_CURRENT_MPS = 1.0
+PRIOR_WIND_MPS = 15.0
+PRIOR_OTHER_SHARE = 0.05
+
+
+class CalibrationError(WindwardError):
+    """Logs that cannot calibrate the vessel (too little heading diversity, no linear map)."""
+
+
+@dataclass
+class CalibrationResult:
+    """The calibrated vessel, the fitted parameters with their standard errors, per log the
+    weather that went with them, and how well the balance closes before and after."""
+
+    vessel: Vessel
+    parameters: pd.DataFrame  # name, prior, value, std_error, prior_std
+    weather: list[dict[str, float]]
+    rms_before_n: float
+    rms_after_n: float
+    heading_span_deg: float
+    blocks: int
+    notes: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        lines = [f"calibration from {self.blocks} blocks of {BLOCK_S:g} s over "
+                 f"{self.heading_span_deg:.0f} deg of heading; force balance RMS "
+                 f"{self.rms_before_n:.0f} N before, {self.rms_after_n:.0f} N after", "",
+                 f"{'parameter':<26}{'prior':>12}{'fitted':>12}{'std err':>10}{'prior σ':>10}"]
+        for _, r in self.parameters.iterrows():
+            lines.append(f"{r['name']:<26}{r['prior']:>12.5g}{r['value']:>12.5g}"
+                         f"{r['std_error']:>10.3g}{r['prior_std']:>10.3g}")
+        for i, w in enumerate(self.weather):
+            lines.append(f"log {i}: current {w['current_mps']:.2f} m/s to "
+                         f"{w['current_to_deg']:.0f} deg, wind {w['wind_mps']:.1f} m/s from "
+                         f"{w['wind_from_deg']:.0f} deg")
+        return "\n".join(lines + self.notes) + "\n"
+
+    def write_vessel(self, path: str | Path) -> Path:
+        import tomli_w
+
+        from windward.log import output_file
+
+        path = Path(path)
+        data = self.vessel.model_dump(mode="json", exclude_none=True)
+        data["sources"] = dict(data.get("sources", {})) | {
+            "calibration": "windward calibrate from station keeping; standard errors as "
+                           "the thrusters' uncertainty"}
+        with output_file(path, "--output") as target:
+            target.write_text(tomli_w.dumps(data))
+        return path
+
+    def report(self, folder: str | Path) -> Path:
+        from windward.log import output_file
+
+        p = Path(folder) / "calibration.md"
+        with output_file(p, "--report") as target:
+            target.write_text("# Calibration\n\n```\n" + self.summary() + "```\n")
+        return p
+
+
+@dataclass
+class _Blocks:
+    """One log's block means: heading, helm columns per block are kept for tau."""
+
+    cols: dict[str, Any]
+    block: np.ndarray  # block index per sample (-1: not used)
+    n_blocks: int
+    heading_deg: np.ndarray  # circular mean per block
+    lhs_ne: np.ndarray  # (n_blocks, 2): mean of R(psi) (M nu_dot + own) that is known
+
+
+def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
+    frame = log.frame if isinstance(log, Log) else log
+    check_columns(frame.columns, vessel)
+    cols = core_columns(frame, vessel)
+    t = cols["time_s"]
+    ok = np.isfinite(cols["heading_rad"]) & np.isfinite(cols["u_mps"]) & np.isfinite(
+        cols["v_mps"])
+    block = np.where(ok, np.floor((t - t[0]) / BLOCK_S).astype(int), -1)
+    n = int(block.max()) + 1 if (block >= 0).any() else 0
+    psi = cols["heading_rad"]
+    heading = np.full(n, np.nan)
+    for b in range(n):
+        k = block == b
+        if k.sum() >= 0.5 * BLOCK_S * 2:  # at least half a block at 2 Hz or more
+            heading[b] = math.degrees(math.atan2(np.sin(psi[k]).mean(), np.cos(psi[k]).mean()))
+    r = np.where(np.isfinite(cols["r_radps"]), cols["r_radps"], 0.0)
+    # the boat's own motion: C nu + d(nu) from the model, sample by sample, and the block's
+    # mean of M nu_dot as M (nu_last - nu_first) / (t_last - t_first) over its own samples
+    m = np.array(vessel.mass.mass_matrix())
+    own = _core.force_balance(vessel.to_core_json(), np.where(ok, psi, 0.0),
+                              np.where(ok, cols["u_mps"], 0.0), np.where(ok, cols["v_mps"], 0.0),
+                              r, [0.0, 0.0], [0.0, 0.0])
+    lhs_ne = _mean_ne(np.vstack([own["own_x_n"], own["own_y_n"]]).T, psi, block, n)
+    for b in range(n):
+        k = np.flatnonzero(block == b)
+        if len(k) < 2 or not np.isfinite(heading[b]):
+            lhs_ne[b] = np.nan  # too short a block: left out of the fit
+            continue
+        dnu = np.array([cols["u_mps"][k[-1]] - cols["u_mps"][k[0]],
+                        cols["v_mps"][k[-1]] - cols["v_mps"][k[0]],
+                        r[k[-1]] - r[k[0]]]) / max(t[k[-1]] - t[k[0]], 1e-3)
+        acc = m @ dnu
+        h = math.radians(heading[b])
+        lhs_ne[b] += [math.cos(h) * acc[0] - math.sin(h) * acc[1],
+                      math.sin(h) * acc[0] + math.cos(h) * acc[1]]
+    return _Blocks(cols, block, n, heading, lhs_ne)
+
+
+def _mean_ne(body_xy: np.ndarray, psi: np.ndarray, block: np.ndarray, n: int) -> np.ndarray:
+    """Block means of body-frame [X, Y] turned to NED with each sample's heading."""
+    c, s = np.cos(psi), np.sin(psi)
+    ne = np.vstack([c * body_xy[:, 0] - s * body_xy[:, 1],
+                    s * body_xy[:, 0] + c * body_xy[:, 1]]).T
+    out = np.full((n, 2), np.nan)
+    for b in range(n):
+        k = (block == b) & np.all(np.isfinite(ne), axis=1)
+        if k.any():
+            out[b] = ne[k].mean(axis=0)
+    return out
+
+
+@dataclass(frozen=True)
+class _Param:
+    thruster: int
+    key: str  # gain_n, reverse_factor, idle_ahead_n, idle_astern_n
+    prior: float
+    prior_std: float
+
+    @property
+    def name(self) -> str:
+        return f"thrusters[{self.thruster}].{self.key}"
+
+
+def _params(v: Vessel) -> list[_Param]:
+    out = []
+    for i, t in enumerate(v.thrusters):
+        if t.map.kind != "linear":
+            continue
+        u = t.to_core()["uncertainty"]
+        m = t.map
+        out += [_Param(i, "gain_n", m.gain_n, max(u["gain_rel"] * m.gain_n, 1e-9)),
+                _Param(i, "reverse_factor", m.reverse_factor,
+                       max(u["reverse_factor_rel"] * m.reverse_factor, 1e-9)),
+                _Param(i, "idle_ahead_n", m.idle_ahead_n, max(u["idle_ahead_n"], 1e-9)),
+                _Param(i, "idle_astern_n", m.idle_astern_n, max(u["idle_astern_n"], 1e-9))]
+    return out
+
+
+def _vessel_with(v: Vessel, params: list[_Param], x: np.ndarray,
+                 se: np.ndarray | None = None) -> Vessel:
+    d = v.model_dump(mode="python")
+    for p, val in zip(params, x, strict=True):
+        d["thrusters"][p.thruster]["map"][p.key] = float(max(val, 1e-6 if p.key in (
+            "gain_n", "reverse_factor") else 0.0))
+    if se is not None:
+        for i, t in enumerate(d["thrusters"]):
+            by = {p.key: (val, e) for p, val, e in zip(params, x, se, strict=True)
+                  if p.thruster == i}
+            if not by:
+                continue
+            unc = dict(t.get("uncertainty") or {})
+            unc["gain_rel"] = abs(by["gain_n"][1] / by["gain_n"][0])
+            unc["reverse_factor_rel"] = abs(by["reverse_factor"][1] / by["reverse_factor"][0])
+            unc["idle_ahead_n"] = abs(by["idle_ahead_n"][1])
+            unc["idle_astern_n"] = abs(by["idle_astern_n"][1])
+            t["uncertainty"] = unc
+    return load_vessel(d)
+
+
+def _tau_ne(v: Vessel, blocks: _Blocks) -> np.ndarray:
+    tau = _core.actuator_tau(v.to_core_json(), blocks.cols)
+    body = np.vstack([tau["x_n"], tau["y_n"]]).T
+    return _mean_ne(body, blocks.cols["heading_rad"], blocks.block, blocks.n_blocks)
+
+
+def _weather_ne(v: Vessel, blocks: _Blocks, current: np.ndarray, wind: np.ndarray
+                ) -> np.ndarray:
+    c = blocks.cols
+    ok = np.isfinite(c["heading_rad"])
+    r = np.where(np.isfinite(c["r_radps"]), c["r_radps"], 0.0)
+    f = _core.force_balance(v.to_core_json(), np.where(ok, c["heading_rad"], 0.0),
+                            np.nan_to_num(c["u_mps"]), np.nan_to_num(c["v_mps"]), r,
+                            [float(current[0]), float(current[1])],
+                            [float(wind[0]), float(wind[1])])
+    body = np.vstack([f["weather_x_n"], f["weather_y_n"]]).T
+    return _mean_ne(body, c["heading_rad"], blocks.block, blocks.n_blocks)
+
+
+def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str | Path | Vessel,
+              *, name: str | None = None) -> CalibrationResult:
+    """Fits the vessel's thrust map to logs of it holding station in unknown weather.
+
+    Raises :class:`CalibrationError` when the logs span less than ``MIN_SPAN_DEG`` of
+    heading or the vessel has no linear thrust map to calibrate."""
+    from scipy.optimize import least_squares
+
+    v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
+    logs = logs if isinstance(logs, list) else [logs]
+    params = _params(v)
+    if not params:
+        raise CalibrationError(f"calibrate: vessel {v.name!r} has no linear thrust map; "
+                               "expected drives with gain, reverse factor and idle thrusts")
+    blocks = [_blocks(lg, v) for lg in logs]
+    headings = np.concatenate([b.heading_deg for b in blocks])
+    headings = headings[np.isfinite(headings)]
+    if len(headings) < 6:
+        raise CalibrationError(f"calibrate: {len(headings)} blocks of {BLOCK_S:g} s with "
+                               "heading and velocity; expected at least 3 minutes of station "
+                               "keeping")
+    ref = math.atan2(np.sin(np.radians(headings)).mean(), np.cos(np.radians(headings)).mean())
+    rel = (headings - math.degrees(ref) + 180.0) % 360.0 - 180.0
+    span = float(rel.max() - rel.min())
+    if span < MIN_SPAN_DEG:
+        raise CalibrationError(
+            f"calibrate: the logs span {span:.0f} deg of heading; expected a sweep of at "
+            f"least {MIN_SPAN_DEG:.0f} deg (e.g. ±45 deg in 3 minutes: see the sweep in "
+            "`windward trials`)")
+    total = sum(t.to_core()["map"].get("gain_n", 0.0) for t in v.thrusters) or 1.0
+    prior = np.array([p.prior for p in params])
+    prior_std = np.array([p.prior_std for p in params])
+    nw = 6 * len(blocks)
+    w_scale = np.tile([PRIOR_CURRENT_MPS] * 2 + [PRIOR_WIND_MPS] * 2
+                      + [PRIOR_OTHER_SHARE * total] * 2, len(blocks))
+
+    def unpack(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return prior + z[:len(params)] * prior_std, z[len(params):] * w_scale
+
+    def balance(z: np.ndarray) -> np.ndarray:
+        x, w = unpack(z)
+        vv = _vessel_with(v, params, x)
+        res = []
+        for j, b in enumerate(blocks):
+            cur, wind, other = w[6 * j:6 * j + 2], w[6 * j + 2:6 * j + 4], w[6 * j + 4:6 * j + 6]
+            r = _tau_ne(vv, b) + _weather_ne(vv, b, cur, wind) + other - b.lhs_ne
+            res.append(r[np.all(np.isfinite(r), axis=1)].ravel())
+        return np.concatenate(res)
+
+    sigma = [0.02 * total]  # the balance's noise, re-estimated from the first fit
+
+    def residuals(z: np.ndarray) -> np.ndarray:
+        return np.concatenate([balance(z) / sigma[0], z])  # z: priors, in their sigmas
+
+    # start each log's weather where the balance closes on average: the other force takes
+    # the mean imbalance, and a light current and wind push the same way (a wind or current
+    # of exactly zero has no gradient: the forces are quadratic in them)
+    z0 = np.zeros(len(params) + nw)
+    for j, b in enumerate(blocks):
+        gap = -np.nanmean(_tau_ne(v, b) - b.lhs_ne, axis=0)
+        push = gap / max(float(np.hypot(*gap)), 1e-9)
+        start = np.r_[0.1 * push, 3.0 * push, gap]  # wind and current go where they push
+        z0[len(params) + 6 * j:len(params) + 6 * j + 6] = start / w_scale[6 * j:6 * j + 6]
+    before = balance(np.r_[np.zeros(len(params)), np.zeros(nw)])
+    fit = least_squares(residuals, z0, x_scale=1.0, method="trf")
+    sigma[0] = max(float(np.sqrt(np.mean(balance(fit.x) ** 2))), 1e-6 * total)
+    fit = least_squares(residuals, fit.x, x_scale=1.0, method="trf")
+    after = balance(fit.x)
+    jac = fit.jac
+    try:
+        cov_z = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        cov_z = np.linalg.pinv(jac.T @ jac)
+    se_z = np.sqrt(np.clip(np.diag(cov_z), 0.0, None))
+    x, w = unpack(fit.x)
+    se = se_z[:len(params)] * prior_std
+    out = _vessel_with(v, params, x, se)
+    if name:
+        out = out.model_copy(update={"name": name})
+    weather = []
+    for j in range(len(blocks)):
+        cn, ce, wn, we = w[6 * j:6 * j + 4]
+        weather.append({"current_mps": float(math.hypot(cn, ce)),
+                        "current_to_deg": float(math.degrees(math.atan2(ce, cn)) % 360.0),
+                        "wind_mps": float(math.hypot(wn, we)),
+                        "wind_from_deg": float((math.degrees(math.atan2(we, wn)) + 180) % 360)})
+    table = pd.DataFrame({"name": [p.name for p in params], "prior": prior, "value": x,
+                          "std_error": se, "prior_std": prior_std})
+    return CalibrationResult(out, table, weather, float(np.sqrt(np.mean(before ** 2))),
+                             float(np.sqrt(np.mean(after ** 2))), span,
+                             int(sum(np.isfinite(b.heading_deg).sum() for b in blocks)))

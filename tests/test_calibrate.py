@@ -1,0 +1,104 @@
+"""Self-calibration of the thrust map from ordinary station keeping (issue 10, part 3): a
+heading sweep separates a map's error, which turns with the hull, from the weather, whose
+current and wind hold still in NED."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import windward as ww
+from windward.calibrate import CalibrationError, calibrate
+from windward.estimate import circular_error_deg
+
+BOAT = ww.load_vessel("thesis-30ft")
+
+
+def sweep(seed: int, h0: float = 30.0, span: float = 45.0, wfrom: float = 30.0) -> ww.Log:
+    """Holding station while the heading steps +45, back, -45, back (200 s)."""
+    return ww.simulate(ww.load_scenario({
+        "name": "sweep", "vessel": "thesis-30ft", "duration_s": 200.0, "seed": seed,
+        "initial": {"heading_deg": h0}, "controller": {},
+        "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": h0},
+                      {"time_s": 40.0, "heading_deg": h0 + span},
+                      {"time_s": 80.0, "heading_deg": h0},
+                      {"time_s": 120.0, "heading_deg": h0 - span},
+                      {"time_s": 160.0, "heading_deg": h0}],
+        "wind": {"speed_mps": 5.0, "from_deg": wfrom, "gust_std_mps": 0.6},
+        "current": {"speed_mps": 0.25, "to_deg": wfrom + 220.0}}))
+
+
+def planted() -> ww.Vessel:
+    """Gains 15 % high and 10 % low, reverse factors 0.72 and 0.5 instead of 0.6."""
+    d = BOAT.model_dump(mode="python")
+    for t, g, rf in zip(d["thrusters"], (1.15, 0.9), (0.72, 0.5), strict=True):
+        t["map"]["gain_n"] *= g
+        t["map"]["reverse_factor"] = rf
+    d["name"] = "planted"
+    return ww.load_vessel(d)
+
+
+@pytest.mark.parametrize("seed", [3, 7])
+def test_a_sweep_recovers_planted_thrust_errors_within_their_standard_errors(seed):
+    res = calibrate(sweep(seed).without_truth(), planted())
+    p = res.parameters.set_index("name")
+    truth = {"gain_n": 8600.0, "reverse_factor": 0.6}
+    for i in (0, 1):
+        for key, true in truth.items():
+            r = p.loc[f"thrusters[{i}].{key}"]
+            assert abs(r["value"] - true) < 2.5 * r["std_error"], (i, key, r.to_dict())
+            assert abs(r["value"] - true) < abs(r["prior"] - true) or abs(
+                r["prior"] - true) < r["std_error"], (i, key, r.to_dict())
+    assert res.rms_after_n < 0.2 * res.rms_before_n
+    assert res.vessel.thrusters[0].uncertainty.gain_rel < 0.15  # narrower than the prior
+
+
+def test_the_calibrated_boat_points_the_right_way_at_other_headings():
+    res = calibrate(sweep(3).without_truth(), planted())
+    for heading, wfrom in ((120.0, 70.0), (0.0, 200.0)):
+        test = ww.simulate(ww.load_scenario("thesis-facing").with_changes(
+            initial={"heading_deg": heading}, setpoints=[{"time_s": 0.0, "heading_deg": heading}],
+            wind={"speed_mps": 5.0, "from_deg": wfrom},
+            current={"speed_mps": 0.2, "to_deg": wfrom + 180}, duration_s=240.0))
+        truth = test["true_weather_from_deg"].to_numpy()
+        errs = {}
+        for name, v in (("planted", planted()), ("calibrated", res.vessel)):
+            r = ww.estimate(test.without_truth(), v, methods=["kalman"])["kalman"]
+            err = np.abs(circular_error_deg(r.weather_from_deg, truth))
+            errs[name] = float(np.median(err[len(err) // 2:]))
+            if name == "calibrated":  # and says honestly how well it knows that
+                assert np.mean(err[len(err) // 2:] <= r.sigma_deg[len(err) // 2:]) > 0.5
+        assert errs["calibrated"] < 0.4 * errs["planted"], errs
+
+
+def test_without_heading_diversity_it_refuses_naming_the_sweep():
+    with pytest.raises(CalibrationError, match=r"span \d+ deg of heading; expected a sweep") as e:
+        calibrate(sweep(3, span=5.0).without_truth(), planted())
+    assert "\n" not in str(e.value)
+
+
+def test_calibrate_command_writes_the_vessel_and_refuses_in_one_line(tmp_path):
+    log = tmp_path / "sweep.parquet"
+    sweep(3).without_truth().write(log)
+    out = tmp_path / "boat.toml"
+    import tomli_w
+
+    base = tmp_path / "planted.toml"
+    base.write_text(tomli_w.dumps(planted().model_dump(mode="json", exclude_none=True)))
+    r = subprocess.run([sys.executable, "-m", "windward.cli", "calibrate", str(log),
+                        "--vessel", str(base), "-o", str(out), "--report", str(tmp_path / "r")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    v = ww.load_vessel(out)
+    assert abs(v.thrusters[0].map.gain_n - 8600.0) < abs(9890.0 - 8600.0)
+    assert (tmp_path / "r" / "calibration.md").exists()
+    still = tmp_path / "still.parquet"
+    sweep(3, span=2.0).without_truth().write(still)
+    r = subprocess.run([sys.executable, "-m", "windward.cli", "calibrate", str(still),
+                        "--vessel", str(base), "-o", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and r.stderr.startswith("error: calibrate: the logs span")
+    assert len(r.stderr.strip().splitlines()) == 1
