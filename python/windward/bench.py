@@ -42,7 +42,7 @@ NOMINAL = {  # current m/s, wind m/s, wave drift N: each preset's nominal weathe
     "supply": (0.5, 10.0, 6.0e4),
 }
 WEATHER_KINDS = ("current", "aligned", "crossed", "gusty-waves", "light")
-MODEL_KINDS = ("exact", "identified", "perturbed", "generality")
+MODEL_KINDS = ("exact", "identified", "perturbed", "calibrated", "generality")
 THESIS = {"thesis (best, §7)": 45.0, "thesis trivial baseline (§5.1)": 40.0}
 
 
@@ -168,6 +168,42 @@ def identified_models(vessels: list[str], base_seed: int) -> dict[str, tuple[Any
     return out
 
 
+def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers: list[str],
+                      base_seed: int, workers: int | None = None
+                      ) -> dict[tuple[str, str], tuple[Vessel | None, str, float]]:
+    """Each vessel's perturbed model calibrated (``windward calibrate``) from one simulated
+    sweep of the heading (+45, back, -45, back; 200 s) in each kind of weather of the
+    matrix: (vessel or None, note, seconds) per (vessel, weather). Vessels whose maps are not
+    linear are left out (calibration fits linear maps)."""
+    import time
+
+    from windward.calibrate import calibrate
+    from windward.sim import simulate_many
+
+    out: dict[tuple[str, str], tuple[Vessel | None, str, float]] = {}
+    jobs = [(v, k) for v in vessels for k in weathers
+            if all(t.map.kind == "linear" for t in perturbed[v].thrusters)]
+    scns = []
+    for v, k in jobs:
+        d = scenario_of(Cell(v, k, 0.0, 97), base_seed)
+        h = d["initial"]["heading_deg"]
+        d.update(name=f"{v}-{k}-sweep", duration_s=200.0, setpoints=[
+            {"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": h},
+            {"time_s": 40.0, "heading_deg": h + 45.0}, {"time_s": 80.0, "heading_deg": h},
+            {"time_s": 120.0, "heading_deg": h - 45.0}, {"time_s": 160.0, "heading_deg": h}])
+        d.pop("weather_change", None)
+        scns.append(load_scenario(d))
+    logs = simulate_many(scns, workers=workers) if scns else []
+    for (v, k), log in zip(jobs, logs, strict=True):
+        t0 = time.perf_counter()
+        try:
+            res = calibrate(log.without_truth(), perturbed[v], name=f"{v}-calibrated")
+            out[(v, k)] = (res.vessel, "calibrated", time.perf_counter() - t0)
+        except Exception as e:  # noqa: BLE001 - reported in the report, not hidden
+            out[(v, k)] = (None, f"calibration failed: {e}", time.perf_counter() - t0)
+    return out
+
+
 def cell_metrics(r: EstimateResult, change_time_s: float | None) -> dict[str, float]:
     """The result's metrics plus, for a weather change, the time after it until the error
     stays within 22.5 deg (and 10 deg)."""
@@ -225,6 +261,10 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
     exact = {v: nominal[v].exactly_known() for v in vessels}
     rng = np.random.default_rng([seed, 99])
     perturbed = {v: perturbed_model(nominal[v], rng) for v in vessels}
+    say("calibrating the perturbed models from simulated sweeps", 0, 1)
+    calib = calibrated_models(vessels, perturbed, sorted({c.weather for c in cells}), seed,
+                              workers)
+    say("calibrating the perturbed models from simulated sweeps", 1, 1)
     from windward.estimate import arx_presets
 
     def models_for(cell: Cell) -> list[tuple[str, Vessel, Any]]:
@@ -234,6 +274,8 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
               ("perturbed", perturbed[v], arx_id)]
         if ident.get(v, (None,))[0] is not None:
             ms.append(("identified", ident[v][0], arx_id))
+        if calib.get((v, cell.weather), (None,))[0] is not None:
+            ms.append(("calibrated", calib[(v, cell.weather)][0], None))
         if v == "cruiser-50ft":
             ms.append(("generality", nominal["thesis-30ft"], None))
         return ms
@@ -266,7 +308,7 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
     table = pd.DataFrame(rows)
     table.to_csv(out / "cells.csv", index=False)
     say("writing the report", 0, 1)
-    write_report(table, out, ident, quick=quick, seed=seed, n_cells=len(cells))
+    write_report(table, out, ident, quick=quick, seed=seed, n_cells=len(cells), calib=calib)
     say("writing the report", 1, 1)
     return table
 
@@ -291,7 +333,7 @@ def summary_table(table: pd.DataFrame) -> pd.DataFrame:
     ch = table[table["change"] & (table["model"] == "exact")]
     if len(ch) and "reconverge_22_5_s" in ch:
         s["re-converge 22.5 deg [s]"] = ch.groupby("method")["reconverge_22_5_s"].median()
-    for kind in ("perturbed", "identified", "generality"):
+    for kind in ("perturbed", "calibrated", "identified", "generality"):
         sub = steady[steady["model"] == kind]
         if len(sub):
             s[f"median, {kind} [deg]"] = sub.groupby("method")["median_error_deg"].median()
@@ -326,9 +368,9 @@ def _md(df: pd.DataFrame, index_name: str = "method") -> str:
     d = df.copy()
     cols = [index_name] + [str(c) for c in d.columns]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for idx, row in d.iterrows():
+    for idx, row in zip(d.index, d.itertuples(index=False), strict=True):
         vals = []
-        for v in row.values:
+        for v in row:  # itertuples keeps each column's type (counts stay integers)
             if isinstance(v, float):
                 vals.append("never" if math.isinf(v) else ("–" if math.isnan(v) else
                                                           (f"{v:.2f}" if abs(v) < 1 else
@@ -340,7 +382,7 @@ def _md(df: pd.DataFrame, index_name: str = "method") -> str:
 
 
 def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, seed: int,
-                 n_cells: int) -> Path:
+                 n_cells: int, calib: dict | None = None) -> Path:
     from windward.plot import bench_figures
 
     figs = bench_figures(table, out)
@@ -380,6 +422,14 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
     ]
     for v, (model, note, _) in ident.items():
         lines.append(f"- {v}: {note}" + ("" if model is None else f" ({model.name})"))
+    if calib:
+        lines += ["", "## Calibration from a heading sweep", "",
+                  "Each vessel's perturbed model calibrated by `windward calibrate` from one "
+                  "simulated 200 s sweep of the heading (±45°) in each kind of weather, then "
+                  "scored on that weather's cells (model `calibrated`; vessels with linear "
+                  "thrust maps):", ""]
+        for (v, k), (_model, note, sec) in sorted(calib.items(), key=lambda kv: kv[0]):
+            lines.append(f"- {v}, {k}: {note}, {sec:.1f} s")
     lines += ["", "## Pictures", ""]
     for title, p in figs.items():
         lines += [f"### {title}", "", f"![{title}]({p.name})", ""]

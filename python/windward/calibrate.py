@@ -38,6 +38,8 @@ from windward.log import Log
 
 #: Block length of the balance's means, s.
 BLOCK_S = 10.0
+#: Time over which the balance's residuals stay correlated, s (gusts, slow drift).
+CORRELATION_S = 30.0
 #: The heading span (largest minus smallest block heading) a calibration needs, deg.
 MIN_SPAN_DEG = 40.0
 #: Weak priors of each log's weather: current m/s, wind m/s, other force (share of thrust).
@@ -295,7 +297,15 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
         z0[len(params) + 6 * j:len(params) + 6 * j + 6] = start / w_scale[6 * j:6 * j + 6]
     before = balance(np.r_[np.zeros(len(params)), np.zeros(nw)])
     fit = least_squares(residuals, z0, x_scale=1.0, method="trf")
-    sigma[0] = max(float(np.sqrt(np.mean(balance(fit.x) ** 2))), 1e-6 * total)
+    # the balance's noise from the first fit's residuals: per degree of freedom, with the
+    # blocks counted as independent only every 30 s (gusts, slow wave drift and the
+    # controller's own motion correlate neighbouring 10 s blocks), and not below 2 % of
+    # the actuator force a block carries (what the model cannot say of the hull)
+    r1 = balance(fit.x)
+    n_eff = max(len(r1) * BLOCK_S / CORRELATION_S - len(params) - nw, 1.0)
+    scale = float(np.sqrt(np.sum(r1 ** 2) / n_eff * BLOCK_S / CORRELATION_S))
+    floor = 0.02 * float(np.nanmean([np.nanmean(np.hypot(*_tau_ne(v, b).T)) for b in blocks]))
+    sigma[0] = max(scale, floor, 1e-6 * total)
     fit = least_squares(residuals, fit.x, x_scale=1.0, method="trf")
     after = balance(fit.x)
     jac = fit.jac
