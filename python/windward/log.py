@@ -22,6 +22,20 @@ from windward.errors import LogError
 _META_KEY = b"windward"
 
 
+def _check_log_path(path: Path) -> None:
+    """One line for a log path that is not a file."""
+    if not path.exists():
+        raise LogError(f"log {str(path)!r}: no such file")
+    if path.is_dir():
+        raise LogError(f"log {str(path)!r}: is a directory; expected a file")
+
+
+def _unreadable(path: Path, e: Exception) -> LogError:
+    """One line for a log file its reader refuses: the first line of the reader's word."""
+    first = (str(e).splitlines() or [type(e).__name__])[0][:200]
+    return LogError(f"log {str(path)!r}: cannot be read ({first})")
+
+
 def is_log_file(path: str | Path, suffix: str) -> bool:
     """Whether ``path`` ends in ``suffix`` (``.parquet`` or ``.csv``), in any letter case."""
     return Path(path).suffix.lower() == suffix
@@ -75,10 +89,7 @@ class Log:
     def read(cls, path: str | Path) -> Log:
         """Reads a log written by :meth:`write` (or any CSV/Parquet in the log schema)."""
         path = Path(path)
-        if not path.exists():
-            raise LogError(f"log {str(path)!r}: no such file")
-        if path.is_dir():
-            raise LogError(f"log {str(path)!r}: is a directory; expected a file")
+        _check_log_path(path)
         try:
             if is_log_file(path, ".parquet"):
                 import pyarrow.parquet as pq
@@ -90,8 +101,7 @@ class Log:
             if is_log_file(path, ".csv"):
                 return cls(pd.read_csv(path), {})
         except (OSError, ValueError, UnicodeError) as e:
-            first = (str(e).splitlines() or [type(e).__name__])[0][:200]
-            raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
+            raise _unreadable(path, e) from None
         raise LogError(f"log {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
 
     def summary(self) -> dict[str, float]:
@@ -168,10 +178,7 @@ def log_blocks(path: str | Path, columns: list[str], rows: int
     Returns the file's column names, its row count (None for CSV, which is not counted
     ahead) and the blocks. Errors are one :class:`LogError` line naming the file."""
     path = Path(path)
-    if not path.exists():
-        raise LogError(f"log {str(path)!r}: no such file")
-    if path.is_dir():
-        raise LogError(f"log {str(path)!r}: is a directory; expected a file")
+    _check_log_path(path)
     try:
         if is_log_file(path, ".parquet"):
             import pyarrow.parquet as pq
@@ -190,8 +197,7 @@ def log_blocks(path: str | Path, columns: list[str], rows: int
             reader = pd.read_csv(path, usecols=wanted, chunksize=rows)
             return names, None, _guarded(path, iter(reader))
     except (OSError, ValueError, UnicodeError) as e:
-        first = (str(e).splitlines() or [type(e).__name__])[0][:200]
-        raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
+        raise _unreadable(path, e) from None
     raise LogError(f"log {str(path)!r}: suffix {path.suffix!r}; expected .parquet or .csv")
 
 
@@ -199,8 +205,7 @@ def _guarded(path: Path, blocks: Iterator[pd.DataFrame]) -> Iterator[pd.DataFram
     try:
         yield from blocks
     except (OSError, ValueError, UnicodeError) as e:
-        first = (str(e).splitlines() or [type(e).__name__])[0][:200]
-        raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
+        raise _unreadable(path, e) from None
 
 
 def log_column(path: str | Path, name: str) -> np.ndarray:
@@ -220,6 +225,5 @@ def log_column(path: str | Path, name: str) -> np.ndarray:
                 return np.full(0, np.nan)
             col = pd.read_csv(path, usecols=[name])[name]
     except (OSError, ValueError, UnicodeError) as e:
-        first = (str(e).splitlines() or [type(e).__name__])[0][:200]
-        raise LogError(f"log {str(path)!r}: cannot be read ({first})") from None
+        raise _unreadable(path, e) from None
     return pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
