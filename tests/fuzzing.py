@@ -19,7 +19,8 @@ DATA = Path(__file__).parent / "data"
 FORMATS = ("nmea0183", "nmea0183-timed", "nmea2000", "signalk-deltas", "signalk-raw")
 
 
-def _nmea(kind: str, fields: list[str], talker: str = "GP") -> str:
+def nmea(kind: str, fields: list[str], talker: str = "GP") -> str:
+    """An NMEA 0183 sentence with its checksum."""
     body = f"{talker}{kind}," + ",".join(fields)
     cs = 0
     for ch in body:
@@ -27,7 +28,8 @@ def _nmea(kind: str, fields: list[str], talker: str = "GP") -> str:
     return f"${body}*{cs:02X}"
 
 
-def _hms(s: int) -> str:
+def hms(s: int) -> str:
+    """hhmmss of a second of the day (wrapping at midnight)."""
     s %= 86400
     return f"{s // 3600:02d}{s % 3600 // 60:02d}{s % 60:02d}"
 
@@ -41,15 +43,15 @@ def _merrimac() -> tuple[str, ...]:
 def _timed() -> tuple[str, ...]:
     out = []
     for k in range(60):  # a GPS and compass stream across UTC midnight, GGA first
-        t = _hms(86400 - 30 + k)
-        out.append(_nmea("GGA", [f"{t}.00", f"{5733 + k * 1e-4:.4f}", "N", "01150.000", "E",
+        t = hms(86400 - 30 + k)
+        out.append(nmea("GGA", [f"{t}.00", f"{5733 + k * 1e-4:.4f}", "N", "01150.000", "E",
                                  "1", "08", "0.9", "1.0", "M", "40.0", "M", "", ""]))
         if k >= 3:
-            out.append(_nmea("RMC", [f"{t}.00", "A", f"{5733 + k * 1e-4:.4f}", "N",
+            out.append(nmea("RMC", [f"{t}.00", "A", f"{5733 + k * 1e-4:.4f}", "N",
                                      "01150.000", "E", "0.5", "90.0",
                                      "130626" if k < 30 else "140626", "2.0", "E"]))
-        out.append(_nmea("HDT", [f"{80 + 0.1 * k:.1f}", "T"], talker="HE"))
-        out.append(_nmea("RSA", ["5.0", "A", "", ""], talker="II"))
+        out.append(nmea("HDT", [f"{80 + 0.1 * k:.1f}", "T"], talker="HE"))
+        out.append(nmea("RSA", ["5.0", "A", "", ""], talker="II"))
     return tuple(out)
 
 

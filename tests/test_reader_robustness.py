@@ -20,16 +20,10 @@ from windward.readers import (
     time_outliers,
 )
 
+from fuzzing import hms, nmea
+
 DATA = Path(__file__).parent / "data"
 N2K = DATA / "susteranna-actisense-serial-head.raw"
-
-
-def nmea(kind: str, fields: list[str], talker: str = "GP") -> str:
-    body = f"{talker}{kind}," + ",".join(fields)
-    cs = 0
-    for ch in body:
-        cs ^= ord(ch)
-    return f"${body}*{cs:02X}"
 
 
 def rmc(hhmmss: str, ddmmyy: str = "130626") -> str:
@@ -44,11 +38,6 @@ def gga(hhmmss: str, lat: str = "5733.000") -> str:
 
 def hdt(deg: float) -> str:
     return nmea("HDT", [f"{deg:.1f}", "T"], talker="HE")
-
-
-def hms(s: int) -> str:
-    s %= 86400
-    return f"{s // 3600:02d}{s % 3600 // 60:02d}{s % 60:02d}"
 
 
 def accounted(rep) -> bool:
