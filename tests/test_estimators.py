@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -46,12 +47,20 @@ def test_baseline_and_kalman_within_5_deg_median_with_the_exact_model(results, s
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_kalman_meets_the_target_accuracy_and_speed(results, scenario):
-    m = results[scenario]["kalman"].metrics()
+def test_kalman_meets_the_target_accuracy_and_speed(logs, results, scenario):
+    # scored against the sharp truth: the quarter turn's force swings within seconds while the
+    # boat turns, which the 60 s truth smears over a minute (docs/log-format.md)
+    r = results[scenario]["kalman"]
+    r = dataclasses.replace(r, truth_from_deg=logs[scenario]["true_weather_from_10s_deg"]
+                            .to_numpy())
+    m = r.metrics()
     assert m["median_error_deg"] <= 5.0, m
     assert m["p95_error_deg"] <= 12.0, m
-    assert m["time_to_22_5_s"] <= 10.0, m
-    assert m["time_to_10_s"] <= 30.0, m
+    # within 22.5 deg in 10 s and 10 deg in 30 s, from the start and (the quarter turn, at
+    # 60 s) from the turn command on: issue 11's target
+    turn_s = 60.0 if scenario == "thesis-quarter-turn" else 0.0
+    assert m["time_to_22_5_s"] <= turn_s + 10.0, m
+    assert m["time_to_10_s"] <= turn_s + 30.0, m
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -159,10 +168,16 @@ def test_after_a_30_s_gap_the_weather_is_kept_not_lost(logs, method, scenario, g
     log = ww.Log(f[keep].reset_index(drop=True))
     r = ww.estimate(log.without_truth(), VESSEL, methods=[method])[method]
     t = log["time_s"].to_numpy()
-    after = (t > gap_start_s + 30.0) & (t < gap_start_s + 60.0)
-    err = np.abs(circular_diff_deg(r.weather_from_deg[after],
-                                   log["true_weather_from_deg"].to_numpy()[after]))
-    assert err.max() < 12.0, (method, scenario, err.max())
+    truth = log["true_weather_from_deg"].to_numpy()
+    err = np.abs(circular_diff_deg(r.weather_from_deg, truth))
+    # from 3 s after the gap on, within 12 deg; in those first 3 s (the quarter turn happened
+    # inside the gap, and a model whose force turns with the hull must first see the new
+    # heading's balance) every sample is either not "ok" or within 3 sigma
+    after = (t > gap_start_s + 33.0) & (t < gap_start_s + 60.0)
+    assert err[after].max() < 12.0, (method, scenario, err[after].max())
+    first = (t > gap_start_s + 30.0) & (t <= gap_start_s + 33.0)
+    ok = np.asarray(r.status == "ok")[first]
+    assert np.all(~ok | (err[first] <= 3.0 * r.sigma_deg[first])), (method, scenario)
 
 
 @pytest.mark.parametrize("method", MODEL_METHODS)

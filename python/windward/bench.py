@@ -11,6 +11,11 @@ for a seed. The matrix:
 * weather: current only; wind and current from one direction; wind 90° from the current; gusty
   wind with waves; light weather near the limit where the direction stops being observable;
 * 12 headings relative to the weather (every 30°), and a 90° turn of the weather in mid-run;
+* turns of the boat: 45°, 90° and 180° at 150 s with the weather at four oblique angles (45°,
+  135°, 225°, 315° off the bow) on every vessel that can hold station obliquely (not the
+  otter, which has no sway force), scored against the sharp truth
+  ``true_weather_from_10s_deg`` (a 10 s average keeps the turn) by the settle time after the
+  turn command (until the error stays within 10°) and the p95 error in the 120 s after it;
 * the estimators' model: exact; identified from simulated trials (starting from a perturbed
   base); perturbed (±30 % masses and damping, ±20 % thrust gain per drive, ahead and astern
   independently); and the thesis' generality test, the 30 ft model on the 50 ft boat (§5.4).
@@ -53,10 +58,16 @@ class Cell:
     relative_deg: float
     seed: int
     change: bool = False
+    turn_deg: float = 0.0  # the boat turns by this much at TURN_TIME_S
 
     @property
     def duration_s(self) -> float:
         return 480.0 if self.change else 300.0
+
+
+TURN_TIME_S = 150.0
+TURNS_DEG = (45.0, 90.0, 180.0)
+TURN_RELATIVE_DEG = (45.0, 135.0, 225.0, 315.0)
 
 
 def matrix(quick: bool, seeds: int | None = None) -> list[Cell]:
@@ -74,6 +85,11 @@ def matrix(quick: bool, seeds: int | None = None) -> list[Cell]:
                 for r in (rel if v != "otter" else [0.0, 180.0]):
                     cells.append(Cell(v, k, r, s))
             cells.append(Cell(v, "aligned", 0.0, s, change=True))
+            if v == "otter":  # no sway force: it cannot hold obliquely to the weather
+                continue
+            for turn in ((90.0,) if quick else TURNS_DEG):
+                for r in ((45.0, 315.0) if quick else TURN_RELATIVE_DEG):
+                    cells.append(Cell(v, "aligned", r, s, turn_deg=turn))
     return cells
 
 
@@ -88,7 +104,8 @@ def scenario_of(cell: Cell, base_seed: int) -> dict[str, Any]:
         cur, wind, wave = 0.15 * cur, 0.15 * wind, 0.0
     d: dict[str, Any] = {
         "name": f"{cell.vessel}-{k}-{cell.relative_deg:.0f}-{cell.seed}"
-                + ("-change" if cell.change else ""),
+                + ("-change" if cell.change else "")
+                + (f"-turn{cell.turn_deg:.0f}" if cell.turn_deg else ""),
         "vessel": cell.vessel, "duration_s": cell.duration_s,
         "seed": int(rng.integers(0, 2**31)),
         "initial": {"heading_deg": heading}, "controller": {},
@@ -106,6 +123,8 @@ def scenario_of(cell: Cell, base_seed: int) -> dict[str, Any]:
     }
     if cell.change:
         d["weather_change"] = {"time_s": 0.5 * cell.duration_s, "turn_deg": 90.0}
+    if cell.turn_deg:
+        d["setpoints"].append({"time_s": TURN_TIME_S, "heading_deg": heading + cell.turn_deg})
     return d
 
 
@@ -204,10 +223,24 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
     return out
 
 
-def cell_metrics(r: EstimateResult, change_time_s: float | None) -> dict[str, float]:
+def cell_metrics(r: EstimateResult, change_time_s: float | None,
+                 turn_time_s: float | None = None,
+                 sharp_truth_deg: np.ndarray | None = None) -> dict[str, float]:
     """The result's metrics plus, for a weather change, the time after it until the error
-    stays within 22.5 deg (and 10 deg)."""
+    stays within 22.5 deg (and 10 deg); for a turn of the boat, against the sharp truth, the
+    time after the turn command until the error stays within 10 deg and the p95 error in the
+    120 s after it."""
     m = r.metrics()
+    if turn_time_s is not None and sharp_truth_deg is not None:
+        t = r.time_s - r.time_s[0]
+        err = np.abs(circular_error_deg(r.weather_from_deg, sharp_truth_deg))
+        err = np.where(np.isfinite(err), err, np.inf)
+        after = t >= turn_time_s
+        bad = np.flatnonzero(after & (err > 10.0))
+        m["turn_settle_10_s"] = (0.0 if len(bad) == 0 else math.inf if bad[-1] == len(err) - 1
+                                 else float(t[bad[-1] + 1] - turn_time_s))
+        win = after & (t < turn_time_s + 120.0)
+        m["turn_p95_error_deg"] = float(np.percentile(err[win], 95)) if win.any() else math.nan
     err = np.abs(circular_error_deg(r.weather_from_deg, r.truth_from_deg))
     conv = np.flatnonzero(np.asarray(r.status != "converging"))
     if len(conv):
@@ -272,6 +305,8 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
         arx_id = ident.get(v, (None, "", None))[2]
         ms = [("exact", exact[v], None if v in arx_presets() else arx_id),
               ("perturbed", perturbed[v], arx_id)]
+        if cell.turn_deg:  # turns: the exact and the perturbed model
+            return ms
         if ident.get(v, (None,))[0] is not None:
             ms.append(("identified", ident[v][0], arx_id))
         if calib.get((v, cell.weather), (None,))[0] is not None:
@@ -285,19 +320,21 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
         rows = []
         boat = log.without_truth()
         truth = log["true_weather_from_deg"].to_numpy()
+        sharp = log["true_weather_from_10s_deg"].to_numpy()
         force = float(log["true_weather_force_n"].mean())
         for kind, model, arx in models_for(cell):
             methods = "all" if (arx is not None or model.name in arx_presets()) else [
                 "baseline", "baseline-gain-free", "passive-observer", "disturbance-velocity",
-                "kalman"]
+                "kalman", "kalman-ned"]
             res = estimate(boat, model, methods=methods, arx=arx)
             for name, r in res.items():
                 r.truth_from_deg = truth
-                m = cell_metrics(r, 0.5 * cell.duration_s if cell.change else None)
+                m = cell_metrics(r, 0.5 * cell.duration_s if cell.change else None,
+                                 TURN_TIME_S if cell.turn_deg else None, sharp)
                 rows.append({"vessel": cell.vessel, "weather": cell.weather,
                              "relative_deg": cell.relative_deg, "seed": cell.seed,
-                             "change": cell.change, "model": kind, "method": name,
-                             "force_n": force, **m})
+                             "change": cell.change, "turn_deg": cell.turn_deg,
+                             "model": kind, "method": name, "force_n": force, **m})
         return rows
 
     rows: list[dict[str, Any]] = []
@@ -325,14 +362,41 @@ def _agg(df: pd.DataFrame) -> pd.DataFrame:
     })
 
 
+def steady_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """The cells with neither a change of the weather nor a turn of the boat."""
+    turn = table["turn_deg"] if "turn_deg" in table else 0.0
+    return table[~table["change"] & (turn == 0.0)]
+
+
+def turn_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Per model, method and size of the turn: the median settle time after the turn (until
+    within 10 deg of the sharp truth), its worst cell, and the median p95 error in the 120 s
+    after the turn."""
+    t = table[table["turn_deg"] > 0]
+    g = t.groupby(["model", "method", "turn_deg"], sort=False)
+    return pd.DataFrame({"cells": g.size(),
+                         "settle, median [s]": g["turn_settle_10_s"].median(),
+                         "settle, worst [s]": g["turn_settle_10_s"].max(),
+                         "share settled ≤ 30 s": g["turn_settle_10_s"].apply(
+                             lambda x: float(np.mean(x <= 30.0))),
+                         "p95 after, median [deg]": g["turn_p95_error_deg"].median(),
+                         "share p95 ≤ 15°": g["turn_p95_error_deg"].apply(
+                             lambda x: float(np.mean(x <= 15.0)))}).astype({"cells": int})
+
+
 def summary_table(table: pd.DataFrame) -> pd.DataFrame:
     """One screen: each method on the exact model (steady cells), re-convergence after the
     weather's 90° turn, and the median error with the perturbed and identified models."""
-    steady = table[~table["change"]]
+    steady = steady_cells(table)
     s = _agg(steady[steady["model"] == "exact"])
     ch = table[table["change"] & (table["model"] == "exact")]
     if len(ch) and "reconverge_22_5_s" in ch:
         s["re-converge 22.5 deg [s]"] = ch.groupby("method")["reconverge_22_5_s"].median()
+        s["re-converge 10 deg [s]"] = ch.groupby("method")["reconverge_10_s"].median()
+    turns = table[(table["turn_deg"] == 90.0) & (table["model"] == "exact")]
+    if len(turns):
+        s["settle after 90° turn [s]"] = turns.groupby("method")["turn_settle_10_s"].median()
+        s["p95 after 90° turn [deg]"] = turns.groupby("method")["turn_p95_error_deg"].median()
     for kind in ("perturbed", "calibrated", "identified", "generality"):
         sub = steady[steady["model"] == kind]
         if len(sub):
@@ -345,7 +409,7 @@ def honesty_table(table: pd.DataFrame) -> pd.DataFrame:
     30 deg, the 90th percentile of cell medians, the ±1σ coverage, how many cells are
     marked ok (most of their samples say "ok") and how many of those have their "ok"
     estimates beyond 3 sigma (median error over sigma > 3)."""
-    steady = table[~table["change"]]
+    steady = steady_cells(table)
     g = steady.groupby(["model", "method"], sort=False)
     marked_ok = steady["ok_share"] >= 0.5  # a cell is marked ok when most samples say so
     over = steady.assign(
@@ -389,7 +453,7 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
     s = summary_table(table)
     thesis = pd.DataFrame({"median error [deg]": list(THESIS.values())},
                           index=list(THESIS.keys()))
-    steady = table[~table["change"]]
+    steady = steady_cells(table)
     lines = [
         "# windward benchmark", "",
         f"`windward bench{' --quick' if quick else ''} --seed {seed}`: {n_cells} simulated runs "
@@ -412,6 +476,17 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
         _md(honesty_table(table).reset_index().assign(
             row=lambda d: d["model"] + " / " + d["method"]).set_index("row").drop(
             columns=["model", "method"]), "model / method"), "",
+        "## Turns of the boat", "",
+        "The boat turns by 45°, 90° or 180° at 150 s with the weather 45°, 135°, 225° or 315° "
+        "off the bow. Scored against the sharp truth (`true_weather_from_10s_deg`): the time "
+        "after the turn command until the error stays within 10° and the p95 error in the "
+        "120 s after it. `kalman` carries current, wind and a residual force through the "
+        "vessel's model, so its force turns with the hull; `kalman-ned` is the NED-bias "
+        "filter it replaced. Targets: within 10° in ≤ 30 s, p95 ≤ 15°.", "",
+        _md(turn_table(table).reset_index().assign(
+            row=lambda d: d["model"] + " / " + d["method"] + " / "
+            + d["turn_deg"].map(lambda x: f"{x:.0f}°")).set_index("row").drop(
+            columns=["model", "method", "turn_deg"]), "model / method / turn"), "",
         "## By vessel (exact model)", "",
         _md(steady[steady["model"] == "exact"].groupby(["vessel", "method"])
             ["median_error_deg"].median().unstack(0).rename_axis(None)), "",

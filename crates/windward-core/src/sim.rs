@@ -230,6 +230,7 @@ fn column_names(vessel: &Vessel) -> Vec<String> {
         "true_wave_from_deg",
         "true_weather_from_deg",
         "true_weather_force_n",
+        "true_weather_from_10s_deg",
     ] {
         n.push(s.to_string());
     }
@@ -599,6 +600,7 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             put(compass_deg(w.wave_from_rad));
             put(f64::NAN); // true_weather_from_deg, after the run
             put(f64::NAN); // true_weather_force_n, after the run
+            put(f64::NAN); // true_weather_from_10s_deg, after the run
             for (col, v) in columns.iter_mut().zip(row.iter()) {
                 col.push(*v);
             }
@@ -618,15 +620,26 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
     }
 
     let mut log = SimLog { names, columns };
-    fill_weather_truth(&mut log, scn.truth_window_s * scn.sensors.log_rate_hz);
+    fill_weather_truth(
+        &mut log,
+        scn.truth_window_s * scn.sensors.log_rate_hz,
+        SHARP_TRUTH_WINDOW_S * scn.sensors.log_rate_hz,
+    );
     Ok(log)
 }
 
-/// Centred moving average of the NED environmental force, then its "from" direction.
-fn fill_weather_truth(log: &mut SimLog, window_rows: f64) {
+/// Window of the sharp truth `true_weather_from_10s_deg`, s: short enough to keep a turn of
+/// the boat (the lumped force turns with the hull within seconds), long enough to average
+/// the waves' oscillation and the controller's own motion.
+pub const SHARP_TRUTH_WINDOW_S: f64 = 10.0;
+
+/// Centred moving averages of the NED environmental force over `window_rows` (the truth)
+/// and `sharp_rows` (the sharp truth), then their "from" directions.
+fn fill_weather_truth(log: &mut SimLog, window_rows: f64, sharp_rows: f64) {
     let idx = |name: &str| log.names.iter().position(|n| n == name).expect("column");
     let (i_n, i_e) = (idx("true_env_north_n"), idx("true_env_east_n"));
     let (i_dir, i_mag) = (idx("true_weather_from_deg"), idx("true_weather_force_n"));
+    let i_sharp = idx("true_weather_from_10s_deg");
     let n = log.len();
     let prefix = |col: &[f64]| {
         let mut p = Vec::with_capacity(n + 1);
@@ -640,15 +653,19 @@ fn fill_weather_truth(log: &mut SimLog, window_rows: f64) {
     };
     let pn = prefix(&log.columns[i_n]);
     let pe = prefix(&log.columns[i_e]);
-    let half = (window_rows / 2.0).round() as usize;
-    for k in 0..n {
+    let mean = |k: usize, rows: f64| {
+        let half = (rows / 2.0).round() as usize;
         let lo = k.saturating_sub(half);
         let hi = (k + half + 1).min(n);
         let m = (hi - lo) as f64;
-        let fn_ = (pn[hi] - pn[lo]) / m;
-        let fe = (pe[hi] - pe[lo]) / m;
+        ((pn[hi] - pn[lo]) / m, (pe[hi] - pe[lo]) / m)
+    };
+    for k in 0..n {
+        let (fn_, fe) = mean(k, window_rows);
         log.columns[i_dir][k] = compass_deg(from_direction_rad(fn_, fe));
         log.columns[i_mag][k] = (fn_ * fn_ + fe * fe).sqrt();
+        let (sn, se) = mean(k, sharp_rows);
+        log.columns[i_sharp][k] = compass_deg(from_direction_rad(sn, se));
     }
 }
 

@@ -116,6 +116,22 @@ pub struct KalmanSettings {
     /// bias-walk factor while the velocity innovations show a persistent mean (a change of
     /// the weather); 1 = no adaptation
     pub adapt_factor: f64,
+    /// the filter's weather states: `environment` (current, wind and a residual, whose force
+    /// turns with the hull: [`super::kalman_environment`]) or `ned-bias` (one NED force)
+    pub weather_model: WeatherModel,
+    /// priors and walks of the environment model
+    pub environment: super::kalman_environment::EnvironmentSettings,
+}
+
+/// What the Kalman filter's weather states are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeatherModel {
+    /// current, wind and a residual force (default)
+    #[default]
+    Environment,
+    /// one slowly varying force in NED (the industrial DP observer's bias)
+    NedBias,
 }
 
 impl Default for KalmanSettings {
@@ -134,6 +150,8 @@ impl Default for KalmanSettings {
                 0.3f64.to_radians(),
             ],
             adapt_factor: 30.0,
+            weather_model: WeatherModel::default(),
+            environment: Default::default(),
         }
     }
 }

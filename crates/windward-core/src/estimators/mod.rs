@@ -23,6 +23,7 @@ pub mod arx;
 pub mod baseline;
 pub mod disturbance_velocity;
 pub mod kalman;
+pub mod kalman_environment;
 pub mod passive_observer;
 pub mod rls;
 
@@ -684,6 +685,7 @@ pub enum AnyMethod {
     DisturbanceVelocity(disturbance_velocity::DisturbanceVelocity),
     Arx(arx::Arx),
     Kalman(kalman::Kalman),
+    EnvironmentKalman(kalman_environment::EnvironmentKalman),
 }
 
 /// The state of [`AnyMethod`].
@@ -694,6 +696,7 @@ pub enum AnyState {
     DisturbanceVelocity(disturbance_velocity::DisturbanceVelocityState),
     Arx(arx::ArxState),
     Kalman(kalman::KalmanState),
+    EnvironmentKalman(kalman_environment::EnvironmentKalmanState),
 }
 
 impl Method for AnyMethod {
@@ -706,6 +709,7 @@ impl Method for AnyMethod {
             AnyMethod::DisturbanceVelocity(m) => AnyState::DisturbanceVelocity(m.init()),
             AnyMethod::Arx(m) => AnyState::Arx(m.init()),
             AnyMethod::Kalman(m) => AnyState::Kalman(m.init()),
+            AnyMethod::EnvironmentKalman(m) => AnyState::EnvironmentKalman(m.init()),
         }
     }
 
@@ -731,6 +735,10 @@ impl Method for AnyMethod {
                 let (n, e) = m.step(st, s);
                 (AnyState::Kalman(n), e)
             }
+            (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st)) => {
+                let (n, e) = m.step(st, s);
+                (AnyState::EnvironmentKalman(n), e)
+            }
             _ => unreachable!("a state always belongs to its own method"),
         }
     }
@@ -745,6 +753,9 @@ impl Method for AnyMethod {
             }
             (AnyMethod::Arx(m), AnyState::Arx(st)) => m.update(st, s),
             (AnyMethod::Kalman(m), AnyState::Kalman(st)) => m.update(st, s),
+            (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st)) => {
+                m.update(st, s)
+            }
             _ => unreachable!("a state always belongs to its own method"),
         }
     }
@@ -755,7 +766,8 @@ impl Method for AnyMethod {
 #[serde(deny_unknown_fields)]
 pub struct MethodConfig {
     /// `baseline`, `baseline-gain-free`, `passive-observer`, `disturbance-velocity`, `arx`,
-    /// `kalman`
+    /// `kalman` (its weather model from `kalman.weather_model`, default the environment
+    /// model), `kalman-ned` (the NED-bias filter, whatever the settings say)
     pub name: String,
     /// RLS forgetting factor per second (thesis §4.5); none = no smoothing
     #[serde(default)]
@@ -769,13 +781,14 @@ pub struct MethodConfig {
 }
 
 /// The method names [`Pipeline::new`] knows.
-pub const METHOD_NAMES: [&str; 6] = [
+pub const METHOD_NAMES: [&str; 7] = [
     "baseline",
     "baseline-gain-free",
     "passive-observer",
     "disturbance-velocity",
     "arx",
     "kalman",
+    "kalman-ned",
 ];
 
 /// A method and its optional smoother.
@@ -807,10 +820,20 @@ impl Pipeline {
                 })?;
                 AnyMethod::Arx(arx::Arx::new(vessel, model)?)
             }
-            "kalman" => AnyMethod::Kalman(kalman::Kalman::with_settings(
-                vessel,
-                &cfg.kalman.unwrap_or_default(),
-            )?),
+            "kalman" | "kalman-ned" => {
+                let mut st = cfg.kalman.unwrap_or_default();
+                if cfg.name == "kalman-ned" {
+                    st.weather_model = kalman::WeatherModel::NedBias;
+                }
+                match st.weather_model {
+                    kalman::WeatherModel::Environment => AnyMethod::EnvironmentKalman(
+                        kalman_environment::EnvironmentKalman::with_settings(vessel, &st)?,
+                    ),
+                    kalman::WeatherModel::NedBias => {
+                        AnyMethod::Kalman(kalman::Kalman::with_settings(vessel, &st)?)
+                    }
+                }
+            }
             other => {
                 return Err(crate::CoreError::invalid(
                     "method",

@@ -1,0 +1,576 @@
+//! `kalman` with an environment model whose states hold still when the boat turns.
+//!
+//! The NED bias of [`super::kalman`] assumes the lumped weather force is constant in NED. It
+//! is not: hull damping and windage are stronger abeam than end-on, so the same current and
+//! wind push in another direction once the hull lies differently (thesis eq. 3.4, 3.11-3.14).
+//! Here the filter's weather states are what does hold still, and the force follows from them
+//! through the vessel's own model, as in the simulator:
+//!
+//! State `x = [N, E, psi, u, v, r, V_c,N, V_c,E, a_N, a_E, b_N, b_E, b_psi]` (13):
+//! ```text
+//! eta_dot = R(psi) nu
+//! M nu_dot = tau + tau_wind(a, psi, nu) + [R(psi)^T b_NE ; b_psi] - C_RB(nu) nu - d(nu - nu_c)
+//! nu_c = R(psi)^T V_c                                    (the current through the damping)
+//! (V_c, a, b)_dot = w                                    (random walks)
+//! ```
+//! * `V_c` is the current's velocity over ground (where it flows to), m/s, NED.
+//! * `a` is the wind's dynamic pressure as a vector along the direction the air moves,
+//!   `a = 1/2 rho |V_w| V_w`, Pa, NED. Through eq. 3.11-3.14 the wind force of a boat at rest
+//!   is then linear in it, `X = c_x A_F a_x`, `Y = c_y A_L a_y` (body components), where a
+//!   wind velocity state gives a force quadratic in the state with no gradient at zero. The
+//!   filter computes the relative wind with the boat's own velocity, exactly as the model.
+//! * `b_NE` is a small residual force in NED (the wave drift, whose force in the vessel model
+//!   does not depend on the heading, and what the model lacks); `b_psi` a yaw moment.
+//!
+//! The lumped force reported is the one on the boat at rest at its heading,
+//! `R(psi) [tau_wind(nu = 0) - d(-nu_c)] + b_NE` (station keeping's mean velocity is zero;
+//! the simulator's truth is the same force at the true velocity, averaged), with its
+//! covariance `G P G^T`, G its gradient in (V_c, a, b_NE).
+//!
+//! **Observability.** At one heading the filter sees only the lumped force: any split of it
+//! between current, wind and residual that sums to the same force fits the data equally well.
+//! The split is then the priors' (in force terms the wider prior takes the larger share),
+//! the lumped force is observable with an honest sigma, and the split's sigma stays wide.
+//! When the heading changes the three turn differently (the residual not at all, the
+//! current's force by the damping's ratio abeam to ahead, the wind's by the windage's), so
+//! the split sharpens with every turn (docs/estimators.md).
+//!
+//! **Linearisation.** The forces are nonlinear in the weather states (the current's
+//! quadratic damping has no slope at zero current). The covariance is propagated with a
+//! Jacobian whose current and wind columns are central differences over plus and minus one
+//! standard deviation of the state along each body axis (statistical linearisation, as a
+//! sigma-point filter would see the force; in the body frame, so that it turns with the
+//! scene), the motion columns by small central differences.
+//!
+//! The noise rule, measurement updates, innovation-based adaptation and gap handling are
+//! those of [`super::kalman`]; the default priors and walks ([`EnvironmentSettings`]) were
+//! chosen by `scripts/tune_kalman_environment.py` on its own seeds.
+use super::kalman::KalmanSettings;
+use super::{finish, plus, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample};
+use super::{scaled, Scale, GAP_S};
+use crate::angle::ssa;
+use crate::model::{to_body, to_earth, Model, Vessel};
+use nalgebra::{SMatrix, SVector};
+
+/// Number of states.
+pub const NX: usize = 13;
+type V13 = SVector<f64, NX>;
+type M13 = SMatrix<f64, NX, NX>;
+
+const PSI: usize = 2;
+const U: usize = 3;
+const CN: usize = 6;
+const AN: usize = 8;
+const BN: usize = 10;
+const BPSI: usize = 12;
+
+/// Air density the filter assumes, kg/m^3 (ISA sea level).
+pub const AIR_DENSITY_KGPM3: f64 = 1.225;
+
+/// Priors and walks of the weather states (the rest of the noise rule: [`KalmanSettings`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvironmentSettings {
+    /// 1-sigma prior of each current component, m/s
+    pub current_prior_mps: f64,
+    /// 1-sigma prior of the wind, as a wind speed whose dynamic pressure is the sigma, m/s
+    pub wind_prior_mps: f64,
+    /// 1-sigma prior of each residual force component, share of the summed largest thrust
+    pub residual_prior_share: f64,
+    /// how far each current component may wander, m/s per sqrt(walk time)
+    pub current_walk_mps: f64,
+    /// how far each wind-pressure component may wander, Pa per sqrt(walk time)
+    pub wind_walk_pa: f64,
+    /// the residual force's walk, share of [`KalmanSettings`]' bias walk
+    pub residual_walk_share: f64,
+    /// the time the walks are given over, s
+    pub walk_time_s: f64,
+    /// factor on the filter's own sigma of the lumped force (the statistical linearisation
+    /// over +-1 sigma of an unobserved split overstates it), calibrated to 68 % coverage
+    pub sigma_scale: f64,
+}
+
+impl Default for EnvironmentSettings {
+    fn default() -> Self {
+        EnvironmentSettings {
+            current_prior_mps: 0.5,
+            wind_prior_mps: 10.0,
+            residual_prior_share: 0.02,
+            current_walk_mps: 0.01,
+            wind_walk_pa: 0.25,
+            residual_walk_share: 1.0,
+            walk_time_s: 60.0,
+            sigma_scale: 0.54,
+        }
+    }
+}
+
+/// Parameters of the filter.
+#[derive(Debug, Clone)]
+pub struct EnvironmentKalman {
+    pub model: Model,
+    pub actuators: ActuatorModel,
+    /// continuous process noise densities on [u, v, r, V_cN, V_cE, a_N, a_E, b_N, b_E, b_psi]
+    pub q: [f64; 10],
+    /// measurement noise std of [N, E, psi, u, v, r]
+    pub r_std: [f64; 6],
+    pub p0_std: [f64; NX],
+    /// smallest step of the weather columns' central differences [current m/s, wind Pa]
+    pub min_spread: [f64; 2],
+    pub max_step_s: f64,
+    pub settle_s: f64,
+    pub min_force_n: f64,
+    pub adapt_time_s: f64,
+    pub adapt_factor: f64,
+    /// [`EnvironmentSettings::sigma_scale`]
+    pub sigma_scale: f64,
+}
+
+/// Filter state: mean, covariance, thruster lag, last actuator force, clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvironmentKalmanState {
+    pub x: V13,
+    pub p: M13,
+    pub actuators: ActuatorState,
+    pub tau: [f64; 3],
+    pub prev_time_s: f64,
+    pub start_time_s: f64,
+    pub started: bool,
+    /// exponential means of the normalised u and v innovations
+    pub innovation_mean: [f64; 2],
+}
+
+impl EnvironmentKalman {
+    pub fn new(vessel: &Vessel) -> Result<Self, crate::CoreError> {
+        Self::with_settings(vessel, &KalmanSettings::default())
+    }
+
+    pub fn with_settings(vessel: &Vessel, st: &KalmanSettings) -> Result<Self, crate::CoreError> {
+        let env = st.environment;
+        let model = Model::new(vessel.clone())?;
+        let m = &vessel.mass_matrix;
+        let arm = 0.25 * vessel.length_m;
+        let (a, tc) = (st.accel_noise_mps2, st.accel_correlation_s);
+        let (ab, tb) = (st.bias_walk_mps2, st.bias_walk_time_s);
+        let total: f64 = vessel
+            .thrusters
+            .iter()
+            .map(|t| t.max_thrust_ahead_n())
+            .sum();
+        let f0 = 0.1 * total;
+        let walk_n = ab * 0.5 * (m[0][0] + m[1][1]);
+        let tw = env.walk_time_s;
+        let residual_walk = (env.residual_walk_share * walk_n).powi(2) / tb;
+        let wind_prior_pa = 0.5 * AIR_DENSITY_KGPM3 * env.wind_prior_mps.powi(2);
+        let b0 = env.residual_prior_share * total;
+        Ok(EnvironmentKalman {
+            actuators: ActuatorModel::new(vessel, false),
+            q: [
+                a * a * tc,
+                a * a * tc,
+                (a / arm) * (a / arm) * tc,
+                env.current_walk_mps.powi(2) / tw,
+                env.current_walk_mps.powi(2) / tw,
+                env.wind_walk_pa.powi(2) / tw,
+                env.wind_walk_pa.powi(2) / tw,
+                residual_walk,
+                residual_walk,
+                (ab * m[2][2] / arm).powi(2) / tb,
+            ],
+            r_std: st.sensor_std,
+            p0_std: [
+                1.0,
+                1.0,
+                2f64.to_radians(),
+                0.2,
+                0.2,
+                1f64.to_radians(),
+                env.current_prior_mps,
+                env.current_prior_mps,
+                wind_prior_pa,
+                wind_prior_pa,
+                b0,
+                b0,
+                f0 * arm,
+            ],
+            min_spread: [0.01, 0.05],
+            max_step_s: 0.1,
+            settle_s: 5.0,
+            min_force_n: Scale::of(vessel).min_force_n,
+            adapt_time_s: 10.0,
+            adapt_factor: st.adapt_factor.max(1.0),
+            sigma_scale: env.sigma_scale,
+            model,
+        })
+    }
+
+    /// Wind force in the body frame from the wind-pressure state (NED, Pa), the relative wind
+    /// taken with the boat's own velocity (eq. 3.11-3.14).
+    #[inline]
+    fn wind_body(&self, c: f64, s: f64, nu: &[f64; 3], a_n: f64, a_e: f64) -> [f64; 3] {
+        let q = (a_n * a_n + a_e * a_e).sqrt();
+        if q == 0.0 {
+            return self.model.wind_force(nu[0], nu[1], AIR_DENSITY_KGPM3);
+        }
+        // |V_w| = sqrt(2 q / rho) along a / |a|
+        let k = (2.0 / (AIR_DENSITY_KGPM3 * q)).sqrt();
+        let (u_w, v_w) = to_body(c, s, k * a_n, k * a_e);
+        self.model
+            .wind_force(nu[0] - u_w, nu[1] - v_w, AIR_DENSITY_KGPM3)
+    }
+
+    /// The first six rows of f(x, tau): eta_dot and nu_dot (the weather states walk).
+    #[inline]
+    fn f(&self, x: &V13, tau: &[f64; 3]) -> [f64; 6] {
+        let (s, c) = x[PSI].sin_cos();
+        let nu = [x[U], x[U + 1], x[U + 2]];
+        let (u_c, v_c) = to_body(c, s, x[CN], x[CN + 1]);
+        let wind = self.wind_body(c, s, &nu, x[AN], x[AN + 1]);
+        let (bx, by) = to_body(c, s, x[BN], x[BN + 1]);
+        let total = [
+            tau[0] + wind[0] + bx,
+            tau[1] + wind[1] + by,
+            tau[2] + wind[2] + x[BPSI],
+        ];
+        let nu_dot = self.model.nu_dot(&nu, &total, u_c, v_c);
+        [
+            c * nu[0] - s * nu[1],
+            s * nu[0] + c * nu[1],
+            nu[2],
+            nu_dot[0],
+            nu_dot[1],
+            nu_dot[2],
+        ]
+    }
+
+    /// The lumped weather force in NED on the boat at rest at its heading: wind and current
+    /// through the model, plus b_NE. At rest, because what station keeping resists is the
+    /// weather's force about the hold, and the filter's velocity is noisy where the hold's
+    /// mean velocity is zero (the boat's own small motion changes the quadratic damping's
+    /// share by a few per cent, and it is in the dynamics, not in the reported force).
+    #[inline]
+    pub fn lumped_ne(&self, x: &V13) -> [f64; 2] {
+        let (s, c) = x[PSI].sin_cos();
+        let (u_c, v_c) = to_body(c, s, x[CN], x[CN + 1]);
+        let wind = self.wind_body(c, s, &[0.0; 3], x[AN], x[AN + 1]);
+        let d_nur = self.model.damping(-u_c, -v_c, 0.0);
+        let (fx, fy) = (wind[0] - d_nur[0], wind[1] - d_nur[1]);
+        let (n, e) = to_earth(c, s, fx, fy);
+        [n + x[BN], e + x[BN + 1]]
+    }
+
+    /// Steps of the central differences in the current's or the wind's pair of states
+    /// (`j0` = [`CN`] or [`AN`]) along the body axes: one standard deviation of the state
+    /// along each axis (not below `min_spread`). Taken in the body frame, where the damping
+    /// and the windage are separable, so that the linearisation turns with the scene.
+    #[inline]
+    fn body_steps(&self, p: &M13, j0: usize, c: f64, s: f64) -> [f64; 2] {
+        let floor = if j0 == CN {
+            self.min_spread[0]
+        } else {
+            self.min_spread[1]
+        };
+        let (a, b, d) = (p[(j0, j0)], p[(j0, j0 + 1)], p[(j0 + 1, j0 + 1)]);
+        // e_x = (c, s), e_y = (-s, c) in NED: e^T P e
+        let xx = c * c * a + 2.0 * c * s * b + s * s * d;
+        let yy = s * s * a - 2.0 * c * s * b + c * c * d;
+        [xx.max(0.0).sqrt().max(floor), yy.max(0.0).sqrt().max(floor)]
+    }
+
+    /// Central differences of `g` in the pair of states starting at `j0`, along the body
+    /// axes with [`Self::body_steps`], returned as the derivatives in the pair's N and E
+    /// components: `d/dN = c D_x - s D_y`, `d/dE = s D_x + c D_y`.
+    #[inline]
+    fn pair_derivative<const R: usize>(
+        &self,
+        x: &V13,
+        p: &M13,
+        j0: usize,
+        g: impl Fn(&V13) -> [f64; R],
+    ) -> [[f64; R]; 2] {
+        let (s, c) = x[PSI].sin_cos();
+        let h = self.body_steps(p, j0, c, s);
+        let axes = [(c, s), (-s, c)];
+        let mut d = [[0.0; R]; 2];
+        for (k, (en, ee)) in axes.iter().enumerate() {
+            let (mut xp, mut xn) = (*x, *x);
+            xp[j0] += h[k] * en;
+            xp[j0 + 1] += h[k] * ee;
+            xn[j0] -= h[k] * en;
+            xn[j0 + 1] -= h[k] * ee;
+            let (gp, gn) = (g(&xp), g(&xn));
+            for i in 0..R {
+                d[k][i] = (gp[i] - gn[i]) / (2.0 * h[k]);
+            }
+        }
+        let mut out = [[0.0; R]; 2];
+        for i in 0..R {
+            out[0][i] = c * d[0][i] - s * d[1][i];
+            out[1][i] = s * d[0][i] + c * d[1][i];
+        }
+        out
+    }
+
+    /// Rows 0-5 of df/dx: small central differences in psi and nu; the current's and the
+    /// wind's columns over +-1 sigma along the body axes ([`Self::pair_derivative`]); the
+    /// residual's columns exact (M^-1 [R^T ; 0] and M^-1 e_3).
+    pub fn jacobian(&self, x: &V13, p: &M13, tau: &[f64; 3]) -> SMatrix<f64, 6, NX> {
+        let mut jac = SMatrix::<f64, 6, NX>::zeros();
+        for j in PSI..CN {
+            let h = 1e-6 * (1.0 + x[j].abs());
+            let (mut xp, mut xn) = (*x, *x);
+            xp[j] += h;
+            xn[j] -= h;
+            let (fp, fn_) = (self.f(&xp, tau), self.f(&xn, tau));
+            for i in 0..6 {
+                jac[(i, j)] = (fp[i] - fn_[i]) / (2.0 * h);
+            }
+        }
+        for j0 in [CN, AN] {
+            let d = self.pair_derivative(x, p, j0, |y| self.f(y, tau));
+            for i in 0..6 {
+                jac[(i, j0)] = d[0][i];
+                jac[(i, j0 + 1)] = d[1][i];
+            }
+        }
+        let (s, c) = x[PSI].sin_cos();
+        let mi = &self.model.m_inv;
+        for i in 0..3 {
+            jac[(3 + i, BN)] = mi[(i, 0)] * c - mi[(i, 1)] * s;
+            jac[(3 + i, BN + 1)] = mi[(i, 0)] * s + mi[(i, 1)] * c;
+            jac[(3 + i, BPSI)] = mi[(i, 2)];
+        }
+        jac
+    }
+
+    /// Gradient of [`Self::lumped_ne`] in the weather states, by the same differences.
+    fn lumped_gradient(&self, x: &V13, p: &M13) -> SMatrix<f64, 2, 6> {
+        let mut g = SMatrix::<f64, 2, 6>::zeros();
+        for j0 in [CN, AN] {
+            let d = self.pair_derivative(x, p, j0, |y| self.lumped_ne(y));
+            for i in 0..2 {
+                g[(i, j0 - CN)] = d[0][i];
+                g[(i, j0 - CN + 1)] = d[1][i];
+            }
+        }
+        g[(0, 4)] = 1.0;
+        g[(1, 5)] = 1.0;
+        g
+    }
+
+    fn predict(&self, x: &V13, p: &M13, tau: &[f64; 3], dt: f64, walk_gain: f64) -> (V13, M13) {
+        // midpoint rule for the mean (the weather states are constant over the step)
+        let k1 = self.f(x, tau);
+        let mut xm = *x;
+        for i in 0..6 {
+            xm[i] += 0.5 * dt * k1[i];
+        }
+        let k2 = self.f(&xm, tau);
+        let mut x_next = *x;
+        for i in 0..6 {
+            x_next[i] += dt * k2[i];
+        }
+        // F P F^T with F = I + dt J, J zero below its sixth row
+        let j6 = self.jacobian(x, p, tau);
+        let jp: SMatrix<f64, 6, NX> = j6 * p;
+        let jpj: SMatrix<f64, 6, 6> = jp * j6.transpose();
+        let mut p_next = *p;
+        for r in 0..6 {
+            for c in 0..NX {
+                let v = dt * jp[(r, c)];
+                p_next[(r, c)] += v;
+                p_next[(c, r)] += v;
+            }
+            for c in 0..6 {
+                p_next[(r, c)] += dt * dt * jpj[(r, c)];
+            }
+        }
+        for i in 0..10 {
+            let g = if i >= 3 { walk_gain } else { 1.0 };
+            p_next[(3 + i, 3 + i)] += g * self.q[i] * dt;
+        }
+        (x_next, p_next)
+    }
+
+    /// One scalar measurement update; returns the innovation variance S.
+    fn update_scalar(x: &mut V13, p: &mut M13, j: usize, innovation: f64, r_var: f64) -> f64 {
+        let s = p[(j, j)] + r_var;
+        let k: V13 = p.column(j) / s;
+        *x += k * innovation;
+        let pj = p.row(j).into_owned();
+        *p -= k * pj;
+        s
+    }
+
+    /// The weather states of a filter state: current (NED, m/s), wind velocity (NED, where
+    /// the air moves, m/s), residual force (NED, N).
+    pub fn weather_of(x: &V13) -> ([f64; 2], [f64; 2], [f64; 2]) {
+        let q = (x[AN] * x[AN] + x[AN + 1] * x[AN + 1]).sqrt();
+        let k = if q > 0.0 {
+            (2.0 / (AIR_DENSITY_KGPM3 * q)).sqrt()
+        } else {
+            0.0
+        };
+        (
+            [x[CN], x[CN + 1]],
+            [k * x[AN], k * x[AN + 1]],
+            [x[BN], x[BN + 1]],
+        )
+    }
+}
+
+impl Method for EnvironmentKalman {
+    type State = EnvironmentKalmanState;
+
+    fn init(&self) -> EnvironmentKalmanState {
+        EnvironmentKalmanState {
+            x: V13::zeros(),
+            p: M13::zeros(),
+            actuators: ActuatorState::default(),
+            tau: [0.0; 3],
+            prev_time_s: f64::NAN,
+            start_time_s: f64::NAN,
+            started: false,
+            innovation_mean: [0.0; 2],
+        }
+    }
+
+    fn step(&self, state: &EnvironmentKalmanState, s: &Sample) -> (EnvironmentKalmanState, Estimate) {
+        let mut next = *state;
+        let mut skipped = false;
+        if !next.started {
+            let needed = [s.north_m, s.east_m, s.heading_rad, s.u_mps, s.v_mps];
+            if needed.iter().any(|v| !v.is_finite()) {
+                let est = Estimate {
+                    skipped: true,
+                    ..Estimate::default()
+                };
+                return (*state, est);
+            }
+            let r = if s.r_radps.is_finite() {
+                s.r_radps
+            } else {
+                0.0
+            };
+            next.x = V13::zeros();
+            for (i, v) in [s.north_m, s.east_m, s.heading_rad, s.u_mps, s.v_mps, r]
+                .iter()
+                .enumerate()
+            {
+                next.x[i] = *v;
+            }
+            next.p = M13::from_diagonal(&V13::from_iterator(self.p0_std.iter().map(|v| v * v)));
+            next.started = true;
+            next.start_time_s = s.time_s;
+            next.prev_time_s = s.time_s;
+            if let Some((act, tau)) = self.actuators.tau(&next.actuators, s, 0.0) {
+                next.actuators = act;
+                next.tau = tau;
+            }
+        } else {
+            let dt = time_step(state.prev_time_s, s.time_s);
+            // a persistent mean in the velocity innovations (beyond 5 sigma of an exponential
+            // mean of white noise) says the weather has changed: let its states move faster
+            let a = (self.max_step_s / self.adapt_time_s).min(1.0);
+            let threshold = 5.0 * (a / (2.0 - a)).sqrt();
+            let changed = next.innovation_mean.iter().any(|m| m.abs() > threshold);
+            let walk_gain = if changed { self.adapt_factor } else { 1.0 };
+            let z = [
+                s.north_m,
+                s.east_m,
+                s.heading_rad,
+                s.u_mps,
+                s.v_mps,
+                s.r_radps,
+            ];
+            if dt > GAP_S {
+                // a gap: restart the motion states, let the weather walk over it
+                for (i, zi) in z.iter().enumerate() {
+                    if zi.is_finite() {
+                        next.x[i] = *zi;
+                    }
+                    for j in 0..NX {
+                        next.p[(i, j)] = 0.0;
+                        next.p[(j, i)] = 0.0;
+                    }
+                    next.p[(i, i)] = self.p0_std[i] * self.p0_std[i];
+                }
+                for w in CN..NX {
+                    next.p[(w, w)] += self.q[w - 3] * dt;
+                }
+                next.innovation_mean = [0.0; 2];
+            } else if dt > 0.0 {
+                let n = super::substeps(dt, self.max_step_s);
+                let h = dt / n as f64;
+                for _ in 0..n {
+                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h, walk_gain);
+                    next.x = x;
+                    next.p = p;
+                }
+            }
+            if dt > 0.0 {
+                next.prev_time_s = s.time_s;
+            }
+            match self.actuators.tau(&next.actuators, s, dt) {
+                Some((act, tau)) => {
+                    next.actuators = act;
+                    next.tau = tau;
+                }
+                None => skipped = true,
+            }
+            let mut measured = 0;
+            for (j, zj) in z.iter().enumerate() {
+                if zj.is_finite() {
+                    let innov = if j == PSI {
+                        ssa(zj - next.x[PSI])
+                    } else {
+                        zj - next.x[j]
+                    };
+                    let s_var = Self::update_scalar(
+                        &mut next.x,
+                        &mut next.p,
+                        j,
+                        innov,
+                        self.r_std[j] * self.r_std[j],
+                    );
+                    if j == U || j == U + 1 {
+                        let a = (dt / self.adapt_time_s).min(1.0);
+                        let m = &mut next.innovation_mean[j - U];
+                        *m += a * (innov / s_var.sqrt() - *m);
+                    }
+                    measured += 1;
+                }
+            }
+            skipped |= measured < 5;
+            next.p = (next.p + next.p.transpose()) * 0.5;
+        }
+        let force = self.lumped_ne(&next.x);
+        let g = self.lumped_gradient(&next.x, &next.p);
+        let pw = next.p.fixed_view::<6, 6>(CN, CN).into_owned();
+        let cf = g * pw * g.transpose();
+        let cov = plus(
+            scaled(
+                [[cf[(0, 0)], cf[(0, 1)]], [cf[(1, 0)], cf[(1, 1)]]],
+                self.sigma_scale,
+            ),
+            self.actuators.model_cov(&next.actuators),
+        );
+        let heading = if s.heading_rad.is_finite() {
+            s.heading_rad
+        } else {
+            next.x[PSI]
+        };
+        let converging = s.time_s - next.start_time_s < self.settle_s;
+        let mut est = finish(
+            force[0],
+            force[1],
+            cov,
+            heading,
+            converging,
+            self.min_force_n,
+            true,
+        );
+        est.skipped = skipped;
+        (next, est)
+    }
+}

@@ -1,0 +1,109 @@
+//! The environment-model Kalman filter (issue 11): its weather states hold still when the
+//! boat turns, and batch equals streaming.
+use windward_core::estimators::kalman_environment::EnvironmentKalman;
+use windward_core::estimators::{self, Method, Sample, Streaming};
+use windward_core::sim::{self, Scenario, SimLog};
+
+const SCENARIO: &str = include_str!("data/thesis-quarter-turn.json");
+
+fn samples(log: &SimLog) -> Vec<Sample> {
+    let col = |n: &str| log.column(n).expect(n);
+    let (t, n, e, h) = (col("time_s"), col("north_m"), col("east_m"), col("heading_deg"));
+    let (u, v, r) = (col("u_mps"), col("v_mps"), col("r_dps"));
+    (0..log.len())
+        .map(|k| {
+            let mut s = Sample {
+                time_s: t[k],
+                north_m: n[k],
+                east_m: e[k],
+                heading_rad: h[k].to_radians(),
+                u_mps: u[k],
+                v_mps: v[k],
+                r_radps: r[k].to_radians(),
+                ..Sample::default()
+            };
+            for (i, id) in ["port", "stbd"].iter().enumerate() {
+                s.throttle[i] = col(&format!("{id}_throttle_pct"))[k] / 100.0;
+                s.gear[i] = col(&format!("{id}_gear"))[k];
+                s.angle_rad[i] = col(&format!("{id}_steering_deg"))[k].to_radians();
+            }
+            s
+        })
+        .collect()
+}
+
+/// The thesis boat in a steady current only, turning by 45 deg every 40 s through 360 deg.
+fn spinning(seed: u64) -> Scenario {
+    let mut scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    scn.seed = seed;
+    scn.duration_s = 420.0;
+    let w = &mut scn.weather;
+    w.wind.speed_mps = 0.0;
+    w.wind.gust_std_mps = 0.0;
+    w.waves.mean_force_n = 0.0;
+    w.waves.oscillation_std_n = 0.0;
+    w.waves.slow_std_n_per_sqrt_s = 0.0;
+    w.current.speed_mps = 0.3;
+    w.current.to_rad = 200f64.to_radians();
+    w.current.speed_std_mps = 0.0;
+    w.current.direction_std_rad = 0.0;
+    if let sim::Control::StationKeeping { setpoints, .. } = &mut scn.control {
+        let h0 = setpoints[0].heading_rad;
+        setpoints.truncate(1);
+        for k in 1..=8 {
+            setpoints.push(sim::Setpoint {
+                time_s: 60.0 + 40.0 * (k - 1) as f64,
+                north_m: 0.0,
+                east_m: 0.0,
+                heading_rad: h0 + (45.0 * k as f64).to_radians(),
+            });
+        }
+    }
+    scn
+}
+
+#[test]
+fn a_boat_spinning_through_360_deg_in_a_steady_current_keeps_one_current_in_ned() {
+    for seed in [21, 22, 23] {
+        let scn = spinning(seed);
+        let log = sim::run(&scn).unwrap();
+        let k = EnvironmentKalman::new(&scn.vessel).unwrap();
+        let mut st = k.init();
+        let (cn, ce) = (
+            0.3 * 200f64.to_radians().cos(),
+            0.3 * 200f64.to_radians().sin(),
+        );
+        let mut errs = Vec::new();
+        for s in samples(&log).iter() {
+            k.update(&mut st, s);
+            if s.time_s >= 60.0 {
+                let (c, _, _) = EnvironmentKalman::weather_of(&st.x);
+                errs.push(((c[0] - cn).powi(2) + (c[1] - ce).powi(2)).sqrt());
+            }
+        }
+        errs.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let p95 = errs[(0.95 * errs.len() as f64) as usize];
+        let median = errs[errs.len() / 2];
+        // the heading goes once round: the current (0.3 m/s) stays put in NED within a few cm/s
+        assert!(median < 0.03, "seed {seed}: median current error {median:.3} m/s");
+        assert!(p95 < 0.06, "seed {seed}: p95 current error {p95:.3} m/s");
+    }
+}
+
+#[test]
+fn batch_equals_streaming_for_the_environment_model() {
+    let scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let log = sim::run(&scn).unwrap();
+    let ss = samples(&log);
+    let k = EnvironmentKalman::new(&scn.vessel).unwrap();
+    let batch = estimators::run(&k, &ss);
+    let mut live = Streaming::new(k.clone());
+    for (s, b) in ss.iter().zip(&batch) {
+        let e = live.update(s);
+        assert!(
+            (e.weather_from_rad.is_nan() && b.weather_from_rad.is_nan())
+                || e.weather_from_rad == b.weather_from_rad
+        );
+        assert!(e.sigma_rad.to_bits() == b.sigma_rad.to_bits() || e.sigma_rad == b.sigma_rad);
+    }
+}
