@@ -50,6 +50,11 @@ def test_never_settling_is_infinite_and_reconvergence_counts_from_the_change():
     m = cell_metrics(_result(est, truth, np.ones(10)), change_time_s=4.0)
     assert m["reconverge_22_5_s"] == pytest.approx(3.0)  # last > 22.5 at t = 6 -> 7 - 4
     assert m["reconverge_10_s"] == pytest.approx(4.0)
+    # a turn of the boat at 4 s, scored against the sharp truth given apart
+    m = cell_metrics(_result(est, truth, np.ones(10)), None, turn_time_s=4.0,
+                     sharp_truth_deg=np.asarray(truth, dtype=float))
+    assert m["turn_settle_10_s"] == pytest.approx(4.0)
+    assert m["turn_p95_error_deg"] > 10.0
     never = _result([0, 0, 50], [0, 0, 0], [1, 1, 1]).metrics()
     assert math.isinf(never["time_to_22_5_s"])
 
@@ -59,8 +64,16 @@ def test_matrix_has_the_issue_dimensions():
     assert {c.vessel for c in cells} == {"thesis-30ft", "cruiser-50ft", "otter", "supply"}
     assert {c.weather for c in cells} == {"current", "aligned", "crossed", "gusty-waves",
                                           "light"}
-    assert len({c.relative_deg for c in cells if c.vessel == "supply"}) == 12
+    assert len({c.relative_deg for c in cells if c.vessel == "supply" and not c.turn_deg}) == 12
     assert any(c.change for c in cells)
+    # issue 11: turns of the boat of 45, 90 and 180 deg at four oblique angles, not the otter
+    turns = [c for c in cells if c.turn_deg]
+    assert {c.turn_deg for c in turns} == {45.0, 90.0, 180.0}
+    assert {c.relative_deg for c in turns} == {45.0, 135.0, 225.0, 315.0}
+    assert {c.vessel for c in turns} == {"thesis-30ft", "cruiser-50ft", "supply"}
+    sp = scenario_of(turns[0], 1)["setpoints"]
+    assert sp[-1]["time_s"] == 150.0 and sp[-1]["heading_deg"] == pytest.approx(
+        sp[0]["heading_deg"] + turns[0].turn_deg)
     assert len({c.seed for c in cells}) >= 2
     # deterministic for a seed, different for another
     c = Cell("supply", "crossed", 60.0, 0)
