@@ -279,26 +279,23 @@ impl EnvironmentKalman {
 
     /// Central differences of `g` in the pair of states starting at `j0`, along the body
     /// axes with [`Self::body_steps`], returned as the derivatives in the pair's N and E
-    /// components: `d/dN = c D_x - s D_y`, `d/dE = s D_x + c D_y`.
+    /// components: `d/dN = c D_x - s D_y`, `d/dE = s D_x + c D_y`. `g` gets the pair's
+    /// perturbed body-frame components.
     #[inline]
     fn pair_derivative<const R: usize>(
         &self,
         x: &V13,
         p: &M13,
         j0: usize,
-        g: impl Fn(&V13) -> [f64; R],
+        (c, s): (f64, f64),
+        g: impl Fn(f64, f64) -> [f64; R],
     ) -> [[f64; R]; 2] {
-        let (s, c) = x[PSI].sin_cos();
         let h = self.body_steps(p, j0, c, s);
-        let axes = [(c, s), (-s, c)];
+        let (bx, by) = to_body(c, s, x[j0], x[j0 + 1]);
         let mut d = [[0.0; R]; 2];
-        for (k, (en, ee)) in axes.iter().enumerate() {
-            let (mut xp, mut xn) = (*x, *x);
-            xp[j0] += h[k] * en;
-            xp[j0 + 1] += h[k] * ee;
-            xn[j0] -= h[k] * en;
-            xn[j0 + 1] -= h[k] * ee;
-            let (gp, gn) = (g(&xp), g(&xn));
+        for k in 0..2 {
+            let (dx, dy) = if k == 0 { (h[0], 0.0) } else { (0.0, h[1]) };
+            let (gp, gn) = (g(bx + dx, by + dy), g(bx - dx, by - dy));
             for i in 0..R {
                 d[k][i] = (gp[i] - gn[i]) / (2.0 * h[k]);
             }
@@ -311,29 +308,86 @@ impl EnvironmentKalman {
         out
     }
 
-    /// Rows 0-5 of df/dx: small central differences in psi and nu; the current's and the
-    /// wind's columns over +-1 sigma along the body axes ([`Self::pair_derivative`]); the
-    /// residual's columns exact (M^-1 [R^T ; 0] and M^-1 e_3).
+    /// Wind force in the body frame from the wind pressure's body components.
+    #[inline]
+    fn wind_from_body_pressure(&self, nu: &[f64; 3], a_x: f64, a_y: f64) -> [f64; 3] {
+        let q = (a_x * a_x + a_y * a_y).sqrt();
+        let k = if q > 0.0 {
+            (2.0 / (AIR_DENSITY_KGPM3 * q)).sqrt()
+        } else {
+            0.0
+        };
+        self.model
+            .wind_force(nu[0] - k * a_x, nu[1] - k * a_y, AIR_DENSITY_KGPM3)
+    }
+
+    /// Rows 0-5 of df/dx. Each column evaluates only the part of the model its state enters:
+    /// psi by small central differences of f; u, v, r by small central differences of the
+    /// body forces (Coriolis, damping of the relative velocity, wind) and the kinematics
+    /// exactly; the current's and the wind's columns over +-1 sigma along the body axes
+    /// ([`Self::pair_derivative`]) of the damping and the windage alone; the residual's
+    /// columns exact (M^-1 [R^T ; 0] and M^-1 e_3).
     pub fn jacobian(&self, x: &V13, p: &M13, tau: &[f64; 3]) -> SMatrix<f64, 6, NX> {
         let mut jac = SMatrix::<f64, 6, NX>::zeros();
-        for j in PSI..CN {
-            let h = 1e-6 * (1.0 + x[j].abs());
-            let (mut xp, mut xn) = (*x, *x);
-            xp[j] += h;
-            xn[j] -= h;
-            let (fp, fn_) = (self.f(&xp, tau), self.f(&xn, tau));
-            for i in 0..6 {
-                jac[(i, j)] = (fp[i] - fn_[i]) / (2.0 * h);
-            }
-        }
-        for j0 in [CN, AN] {
-            let d = self.pair_derivative(x, p, j0, |y| self.f(y, tau));
-            for i in 0..6 {
-                jac[(i, j0)] = d[0][i];
-                jac[(i, j0 + 1)] = d[1][i];
-            }
+        // psi
+        let h = 1e-6 * (1.0 + x[PSI].abs());
+        let (mut xp, mut xn) = (*x, *x);
+        xp[PSI] += h;
+        xn[PSI] -= h;
+        let (fp, fn_) = (self.f(&xp, tau), self.f(&xn, tau));
+        for i in 0..6 {
+            jac[(i, PSI)] = (fp[i] - fn_[i]) / (2.0 * h);
         }
         let (s, c) = x[PSI].sin_cos();
+        let nu = [x[U], x[U + 1], x[U + 2]];
+        let (u_c, v_c) = to_body(c, s, x[CN], x[CN + 1]);
+        let (a_x, a_y) = to_body(c, s, x[AN], x[AN + 1]);
+        // kinematics: eta_dot = R(psi) nu
+        jac[(0, U)] = c;
+        jac[(0, U + 1)] = -s;
+        jac[(1, U)] = s;
+        jac[(1, U + 1)] = c;
+        jac[(2, U + 2)] = 1.0;
+        // body forces' derivatives, then M^-1
+        let mut g = SMatrix::<f64, 3, 7>::zeros();
+        let body = |nu: &[f64; 3]| {
+            let cor = self.model.coriolis(nu);
+            let d = self.model.damping(nu[0] - u_c, nu[1] - v_c, nu[2]);
+            let w = self.wind_from_body_pressure(nu, a_x, a_y);
+            [w[0] - cor[0] - d[0], w[1] - cor[1] - d[1], w[2] - cor[2] - d[2]]
+        };
+        for j in 0..3 {
+            let h = 1e-6 * (1.0 + nu[j].abs());
+            let (mut np, mut nn) = (nu, nu);
+            np[j] += h;
+            nn[j] -= h;
+            let (bp, bn) = (body(&np), body(&nn));
+            for i in 0..3 {
+                g[(i, j)] = (bp[i] - bn[i]) / (2.0 * h);
+            }
+        }
+        let cur = self.pair_derivative(x, p, CN, (c, s), |ucx, ucy| {
+            let d = self.model.damping(nu[0] - ucx, nu[1] - ucy, nu[2]);
+            [-d[0], -d[1], -d[2]]
+        });
+        let wind = self.pair_derivative(x, p, AN, (c, s), |ax, ay| {
+            self.wind_from_body_pressure(&nu, ax, ay)
+        });
+        for i in 0..3 {
+            g[(i, 3)] = cur[0][i];
+            g[(i, 4)] = cur[1][i];
+            g[(i, 5)] = wind[0][i];
+            g[(i, 6)] = wind[1][i];
+        }
+        let rows = self.model.m_inv * g;
+        for i in 0..3 {
+            for j in 0..3 {
+                jac[(3 + i, U + j)] = rows[(i, j)];
+            }
+            for j in 0..4 {
+                jac[(3 + i, CN + j)] = rows[(i, 3 + j)];
+            }
+        }
         let mi = &self.model.m_inv;
         for i in 0..3 {
             jac[(3 + i, BN)] = mi[(i, 0)] * c - mi[(i, 1)] * s;
@@ -345,13 +399,25 @@ impl EnvironmentKalman {
 
     /// Gradient of [`Self::lumped_ne`] in the weather states, by the same differences.
     fn lumped_gradient(&self, x: &V13, p: &M13) -> SMatrix<f64, 2, 6> {
+        let (s, c) = x[PSI].sin_cos();
         let mut g = SMatrix::<f64, 2, 6>::zeros();
-        for j0 in [CN, AN] {
-            let d = self.pair_derivative(x, p, j0, |y| self.lumped_ne(y));
-            for i in 0..2 {
-                g[(i, j0 - CN)] = d[0][i];
-                g[(i, j0 - CN + 1)] = d[1][i];
-            }
+        // body force at rest of each source, turned to NED
+        let to_ne = |f: [f64; 3]| {
+            let (n, e) = to_earth(c, s, f[0], f[1]);
+            [n, e]
+        };
+        let cur = self.pair_derivative(x, p, CN, (c, s), |ucx, ucy| {
+            let d = self.model.damping(-ucx, -ucy, 0.0);
+            to_ne([-d[0], -d[1], 0.0])
+        });
+        let wind = self.pair_derivative(x, p, AN, (c, s), |ax, ay| {
+            to_ne(self.wind_from_body_pressure(&[0.0; 3], ax, ay))
+        });
+        for i in 0..2 {
+            g[(i, 0)] = cur[0][i];
+            g[(i, 1)] = cur[1][i];
+            g[(i, 2)] = wind[0][i];
+            g[(i, 3)] = wind[1][i];
         }
         g[(0, 4)] = 1.0;
         g[(1, 5)] = 1.0;
@@ -572,5 +638,42 @@ impl Method for EnvironmentKalman {
         );
         est.skipped = skipped;
         (next, est)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jacobian_matches_central_differences_of_f_when_the_spread_is_small() {
+        let vessel: Vessel =
+            serde_json::from_str(include_str!("../../tests/data/vessel-thesis-30ft.json")).unwrap();
+        let mut vessel = vessel;
+        vessel.x_g_m = 0.4;
+        let mut k = EnvironmentKalman::new(&vessel).unwrap();
+        k.min_spread = [1e-6, 1e-6];
+        let x = V13::from_column_slice(&[
+            3.0, -2.0, 0.7, 0.2, -0.1, 0.02, 0.3, -0.2, 8.0, -5.0, 120.0, -80.0, 400.0,
+        ]);
+        let p = M13::zeros(); // spreads at their (tiny) floor: the local derivative
+        let tau = [300.0, -150.0, 900.0];
+        let jac = k.jacobian(&x, &p, &tau);
+        for j in 0..NX {
+            let h = 1e-6 * (1.0 + x[j].abs());
+            let (mut xp, mut xn) = (x, x);
+            xp[j] += h;
+            xn[j] -= h;
+            let (fp, fn_) = (k.f(&xp, &tau), k.f(&xn, &tau));
+            for i in 0..6 {
+                let col = (fp[i] - fn_[i]) / (2.0 * h);
+                assert!(
+                    (jac[(i, j)] - col).abs() < 1e-5 * (1.0 + col.abs()),
+                    "J[{i},{j}] {} vs {}",
+                    jac[(i, j)],
+                    col
+                );
+            }
+        }
     }
 }

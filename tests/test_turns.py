@@ -1,0 +1,55 @@
+"""Turns of the boat (issue 11): the environment-model Kalman filter's weather holds still
+in NED while its force turns with the hull, so a turn does not throw the estimate off.
+
+A statistical bound over many cells (vessels, oblique weather, seeds 0-2 of base seed 5: not
+the benchmark's base seed 0 nor the tuning script's 1000+), scored against the sharp truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import windward as ww
+from windward.bench import TURN_TIME_S, Cell, cell_metrics, scenario_of
+from windward.config import load_scenario
+from windward.sim import simulate_many
+
+CELLS = [Cell(v, "aligned", rel, seed, turn_deg=90.0)
+         for v in ("thesis-30ft", "cruiser-50ft", "supply")
+         for rel in (45.0, 135.0, 225.0, 315.0) for seed in (0, 1)]
+
+
+@pytest.fixture(scope="module")
+def scored():
+    logs = simulate_many([load_scenario(scenario_of(c, 5)) for c in CELLS])
+    out: dict[str, list[dict]] = {"kalman": [], "kalman-ned": []}
+    for c, log in zip(CELLS, logs, strict=True):
+        vessel = ww.load_vessel(c.vessel).exactly_known()
+        res = ww.estimate(log.without_truth(), vessel, methods=list(out))
+        for m, r in res.items():
+            r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+            out[m].append(cell_metrics(r, None, TURN_TIME_S,
+                                       log["true_weather_from_10s_deg"].to_numpy()))
+    return out
+
+
+def test_after_a_90_deg_turn_of_the_boat_kalman_is_within_10_deg_in_30_s(scored):
+    settle = np.array([m["turn_settle_10_s"] for m in scored["kalman"]])
+    p95 = np.array([m["turn_p95_error_deg"] for m in scored["kalman"]])
+    assert np.mean(settle <= 30.0) >= 0.9, settle
+    assert np.median(settle) <= 10.0, settle
+    assert np.median(p95) <= 10.0 and np.mean(p95 <= 15.0) >= 0.9, p95
+
+
+def test_the_ned_bias_filter_does_not_hold_through_the_same_turns(scored):
+    # the case the environment model exists for: a force constant in NED is wrong after a turn
+    settle = np.array([m["turn_settle_10_s"] for m in scored["kalman-ned"]])
+    p95 = np.array([m["turn_p95_error_deg"] for m in scored["kalman-ned"]])
+    assert np.median(settle) > 30.0 and np.median(p95) > 20.0, (settle, p95)
+
+
+def test_the_median_over_the_run_stays_within_5_deg(scored):
+    for m in ("kalman", "kalman-ned"):
+        med = np.median([x["median_error_deg"] for x in scored[m]])
+        assert med <= 5.0, (m, med)
