@@ -76,7 +76,9 @@ fn a_boat_spinning_through_360_deg_in_a_steady_current_keeps_one_current_in_ned(
         let mut errs = Vec::new();
         for s in samples(&log).iter() {
             k.update(&mut st, s);
-            if s.time_s >= 60.0 {
+            // at one heading the split of the force between current, wind and residual is
+            // the priors' (unobservable); from the second turn (90 deg of heading) on it is not
+            if s.time_s >= 140.0 {
                 let (c, _, _) = EnvironmentKalman::weather_of(&st.x);
                 errs.push(((c[0] - cn).powi(2) + (c[1] - ce).powi(2)).sqrt());
             }
@@ -84,7 +86,7 @@ fn a_boat_spinning_through_360_deg_in_a_steady_current_keeps_one_current_in_ned(
         errs.sort_by(|a, b| a.partial_cmp(b).unwrap());
         let p95 = errs[(0.95 * errs.len() as f64) as usize];
         let median = errs[errs.len() / 2];
-        // the heading goes once round: the current (0.3 m/s) stays put in NED within a few cm/s
+        // the heading goes on round: the current (0.3 m/s) stays put in NED within a few cm/s
         assert!(median < 0.03, "seed {seed}: median current error {median:.3} m/s");
         assert!(p95 < 0.06, "seed {seed}: p95 current error {p95:.3} m/s");
     }
