@@ -13,8 +13,9 @@ setting, for the worst vessel, the median over its cells of
 and the ±1σ coverage before the turn over all cells (against the 60 s truth; exact model:
 the simulator's vessel, known exactly),
 
-and the setting chosen: the smallest p95 after the turn among those whose coverage lies
-within 0.50-0.86 (the tests' band) and whose steady median is within 0.3 deg of the best;
+and the setting chosen: the smallest p95 after the turn (then the shortest settle time, then
+the coverage nearest 68 %) among those whose coverage lies within 0.50-0.86 (the tests'
+band) and whose steady median is within 0.3 deg of the best;
 then ``sigma_scale``, the factor on the filter's own sigma that brings the coverage on these
 cells to 68 % (the 68th percentile of error over sigma). The defaults in
 ``EnvironmentSettings`` are that choice.
@@ -56,7 +57,8 @@ def scenario(vessel: str, rel: float, turn: float, seed: int) -> dict:
 
 def metrics(log, vessel, settings: dict) -> dict:
     v = load_vessel(vessel).exactly_known()
-    cfg = {"name": "kalman", "kalman": {"environment": settings}}
+    # the filter's own sigma, unscaled: the factor is what this script measures
+    cfg = {"name": "kalman", "kalman": {"environment": {"sigma_scale": 1.0, **settings}}}
     est = _core.Estimator(json.dumps(cfg), v.to_core_json())
     r = est.run(core_columns(log.without_truth(), v))
     t = log["time_s"].to_numpy()
@@ -88,7 +90,8 @@ def main() -> None:
              for rel in (0.0, 30.0, 60.0, 120.0, 180.0)
              for s in range(1 if a.quick else 2)]
     logs = simulate_many([load_scenario(scenario(*c)) for c in cells])
-    grid = {"residual_prior_share": [0.01, 0.02, 0.04],
+    grid = {"force_isotropic_prior": [False, True],
+            "residual_prior_share": [0.01, 0.02, 0.04],
             "residual_walk_share": [0.3, 1.0],
             "current_walk_mps": [0.005, 0.01],
             "wind_walk_pa": [0.25, 1.0]}
@@ -108,7 +111,9 @@ def main() -> None:
     best_steady = min(r[1]["steady"] for r in rows)
     ok = [r for r in rows if 0.50 <= r[1]["coverage"] <= 0.86
           and r[1]["steady"] <= best_steady + 0.3]
-    pick = min(ok or rows, key=lambda r: (r[1]["p95_after"], r[1]["settle_s"]))
+    pick = min(ok or rows, key=lambda r: (round(r[1]["p95_after"], 1),
+                                          round(r[1]["settle_s"]),
+                                          abs(r[1]["coverage"] - 0.68)))
     print("chosen:", json.dumps(pick[0]), json.dumps(pick[1]))
 
 

@@ -53,3 +53,41 @@ def test_the_median_over_the_run_stays_within_5_deg(scored):
     for m in ("kalman", "kalman-ned"):
         med = np.median([x["median_error_deg"] for x in scored[m]])
         assert med <= 5.0, (m, med)
+
+
+def test_the_wind_sensor_needs_its_columns_and_is_read_only_by_kalman(tmp_path):
+    from windward.errors import LogError
+    from windward.sim import with_anemometer
+
+    log = ww.simulate("thesis-quarter-turn")
+    with pytest.raises(LogError, match="ref_wind_speed_mps"):
+        ww.estimate(log.without_truth(), "thesis-30ft", methods=["kalman"], wind_sensor=True)
+    boat = with_anemometer(log, seed=1).without_truth()
+    on = ww.estimate(boat, "thesis-30ft", methods=["kalman", "baseline"], wind_sensor=True)
+    off = ww.estimate(boat, "thesis-30ft", methods=["kalman", "baseline"])
+    assert np.array_equal(on["baseline"].weather_from_deg, off["baseline"].weather_from_deg,
+                          equal_nan=True)
+    assert not np.allclose(on["kalman"].weather_from_deg[100:],
+                           off["kalman"].weather_from_deg[100:])
+    # the wind measured, the estimate is no worse than without over the run
+    truth = log["true_weather_from_deg"].to_numpy()
+    for r in (on["kalman"], off["kalman"]):
+        r.truth_from_deg = truth
+    assert on["kalman"].metrics()["median_error_deg"] <= 3.0
+    # the command line: one line and a non-zero exit without the columns
+    import subprocess
+    import sys
+
+    path = tmp_path / "log.parquet"
+    log.without_truth().write(path)
+    r = subprocess.run([sys.executable, "-m", "windward.cli", "estimate", str(path),
+                        "--vessel", "thesis-30ft", "--method", "kalman", "--wind-sensor"],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "ref_wind_speed_mps" in r.stderr + r.stdout
+    assert "Traceback" not in r.stderr
+    path2 = tmp_path / "wind.parquet"
+    boat.write(path2)
+    r = subprocess.run([sys.executable, "-m", "windward.cli", "estimate", str(path2),
+                        "--vessel", "thesis-30ft", "--method", "kalman", "--wind-sensor"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

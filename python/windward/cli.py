@@ -170,6 +170,9 @@ def estimate(
         "--mapping", help="CSV mapping file, for a CSV from another source")] = None,
     fmt: Annotated[str, typer.Option(
         "--format", help="auto, log, nmea0183, nmea2000 or signalk")] = "auto",
+    wind_sensor: Annotated[bool, typer.Option(
+        "--wind-sensor", help="kalman reads the anemometer's true wind (ref_wind_speed_mps, "
+        "ref_wind_from_deg) and estimates only current and waves")] = False,
 ) -> None:
     """Estimate where the weather comes from, per method (logs: ours, NMEA, Signal K, CSV)."""
     from windward.estimate import estimate as run
@@ -186,10 +189,12 @@ def estimate(
         with out.status(f"estimating {log_path.name}"):
             if mapping is None and kind == "log":  # our own schema: read block by block
                 results = estimate_file(log_path, vessel, methods=method,
-                                        rls_lambda_per_s=rls, arx=arx)
+                                        rls_lambda_per_s=rls, arx=arx,
+                                        wind_sensor=wind_sensor)
             else:
                 log, _ = import_log(log_path, mapping=mapping, fmt=fmt)
-                results = run(log, vessel, methods=method, rls_lambda_per_s=rls, arx=arx)
+                results = run(log, vessel, methods=method, rls_lambda_per_s=rls, arx=arx,
+                              wind_sensor=wind_sensor)
         if output is not None:
             _write_estimates(results, output)
         if plot is not None:

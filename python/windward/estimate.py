@@ -73,6 +73,18 @@ def _log_thruster_ids(columns: Iterable[str]) -> list[str]:
     return sorted(ids)
 
 
+#: The anemometer's columns read with ``wind_sensor`` (the readers' true wind).
+WIND_SENSOR_COLUMNS = ("ref_wind_speed_mps", "ref_wind_from_deg")
+
+
+def check_wind_sensor(columns: Iterable[str]) -> None:
+    """Raises :class:`LogError` when a log lacks the anemometer's true wind."""
+    missing = [c for c in WIND_SENSOR_COLUMNS if c not in list(columns)]
+    if missing:
+        raise LogError(f"log: --wind-sensor needs columns {missing}; expected the true wind "
+                       "of an anemometer (ref_wind_speed_mps, ref_wind_from_deg)")
+
+
 def check_columns(columns: Iterable[str], vessel: Vessel) -> None:
     """Raises :class:`LogError` naming what a log lacks for the vessel, or has too much of."""
     columns = list(columns)
@@ -94,9 +106,11 @@ def check_columns(columns: Iterable[str], vessel: Vessel) -> None:
                        f"(its thrusters: {sorted(needed)}); expected the vessel the log is from")
 
 
-def read_columns(vessel: Vessel, *, truth: bool = True) -> list[str]:
+def read_columns(vessel: Vessel, *, truth: bool = True, wind_sensor: bool = False
+                 ) -> list[str]:
     """The log columns estimation reads for the vessel (and the truth, for scoring)."""
     cols = [*_REQUIRED, "r_dps"] + sum(thruster_signals(vessel).values(), [])
+    cols += list(WIND_SENSOR_COLUMNS) if wind_sensor else []
     return cols + (["true_weather_from_deg"] if truth else [])
 
 
@@ -228,7 +242,8 @@ def _warn(message: str) -> None:
 
 def core_columns(log: Log | pd.DataFrame, vessel: Vessel,
                  check: LogCheck | None = None,
-                 reasons: np.ndarray | None = None) -> dict[str, Any]:
+                 reasons: np.ndarray | None = None,
+                 wind_sensor: bool = False) -> dict[str, Any]:
     """The boat's signals in the core's form (SI, radians); raises LogError naming what is missing.
 
     Only these columns are read: position, heading, surge and sway velocity, yaw rate when
@@ -260,6 +275,12 @@ def core_columns(log: Log | pd.DataFrame, vessel: Vessel,
                     else nan.copy()),
         "throttle": [], "gear": [], "shaft_rpm": [], "angle_rad": [],
     }
+    if wind_sensor:  # the anemometer's true wind as the air's velocity (where it blows to)
+        speed = chk.number(frame, "ref_wind_speed_mps")
+        speed = np.where(speed >= 0.0, speed, np.nan)
+        to = np.radians(chk.number(frame, "ref_wind_from_deg")) + np.pi
+        cols["wind_north_mps"] = speed * np.cos(to)
+        cols["wind_east_mps"] = speed * np.sin(to)
     for t in vessel.thrusters:
         if t.uses_throttle:
             thr = chk.number(frame, f"{t.id}_throttle_pct")
@@ -441,7 +462,8 @@ BLOCK_ROWS = 65_536
 
 def estimate(log: Log | pd.DataFrame, vessel: str | Path | Vessel,
              methods: str | Sequence[str] = "all", rls_lambda_per_s: float | None = None,
-             arx: str | Path | dict | None = None) -> dict[str, EstimateResult]:
+             arx: str | Path | dict | None = None,
+             wind_sensor: bool = False) -> dict[str, EstimateResult]:
     """Runs each method over the log; returns {method: EstimateResult}.
 
     ``vessel`` is a preset name, a vessel TOML or a :class:`Vessel`. ``rls_lambda_per_s``
@@ -450,29 +472,39 @@ def estimate(log: Log | pd.DataFrame, vessel: str | Path | Vessel,
     in blocks of :data:`BLOCK_ROWS` rows, each method's state carried from block to block
     (equal to one pass, tested). Samples the checks of :class:`LogCheck` find unusable are
     skipped with a :class:`~windward.errors.LogWarning`; a log with nothing to estimate from
-    raises :class:`~windward.errors.LogError`.
+    raises :class:`~windward.errors.LogError`. With ``wind_sensor`` the ``kalman`` method
+    reads the anemometer's true wind (``ref_wind_speed_mps``, ``ref_wind_from_deg``) and
+    estimates only the current and the residual (docs/estimators.md); the other methods do
+    not use it.
     """
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     frame = log.frame if isinstance(log, Log) else log
     check_columns(frame.columns, v)
+    if wind_sensor:
+        check_wind_sensor(frame.columns)
     blocks = (frame.iloc[a:a + BLOCK_ROWS] for a in range(0, max(len(frame), 1), BLOCK_ROWS))
     return estimate_blocks(blocks, v, methods=methods, rls_lambda_per_s=rls_lambda_per_s,
-                           arx=arx, rows=len(frame), reasons=time_reasons(frame["time_s"]))
+                           arx=arx, rows=len(frame), reasons=time_reasons(frame["time_s"]),
+                           wind_sensor=wind_sensor)
 
 
 def estimate_file(path: str | Path, vessel: str | Path | Vessel,
                   methods: str | Sequence[str] = "all", rls_lambda_per_s: float | None = None,
-                  arx: str | Path | dict | None = None) -> dict[str, EstimateResult]:
+                  arx: str | Path | dict | None = None,
+                  wind_sensor: bool = False) -> dict[str, EstimateResult]:
     """:func:`estimate` on a log file (Parquet or CSV in the log schema), read block by
     block and only the columns estimation needs: memory is bounded by the output."""
     from windward.log import log_blocks, log_column
 
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
-    columns, rows, blocks = log_blocks(path, read_columns(v), BLOCK_ROWS)
+    columns, rows, blocks = log_blocks(path, read_columns(v, wind_sensor=wind_sensor),
+                                       BLOCK_ROWS)
     check_columns(columns, v)
+    if wind_sensor:
+        check_wind_sensor(columns)
     reasons = time_reasons(log_column(path, "time_s"))  # one column: 8 bytes a row
     return estimate_blocks(blocks, v, methods=methods, rls_lambda_per_s=rls_lambda_per_s,
-                           arx=arx, rows=rows, reasons=reasons)
+                           arx=arx, rows=rows, reasons=reasons, wind_sensor=wind_sensor)
 
 
 class _Output:
@@ -508,7 +540,8 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                     rls_lambda_per_s: float | None = None,
                     arx: str | Path | dict | None = None,
                     rows: int | None = None,
-                    reasons: np.ndarray | None = None) -> dict[str, EstimateResult]:
+                    reasons: np.ndarray | None = None,
+                    wind_sensor: bool = False) -> dict[str, EstimateResult]:
     """:func:`estimate` over a log given as consecutive blocks of rows (``rows`` in all,
     when known, so that the outputs are allocated once; ``reasons``: :func:`time_reasons`
     of the whole time column)."""
@@ -520,6 +553,8 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     runners = {}
     for name in names:
         cfg = _method_config(name, vessel, rls_lambda_per_s, arx)
+        if wind_sensor and name == "kalman":
+            cfg["kalman"] = {"environment": {"wind_sensor": True}}
         try:
             runners[name] = _core.Estimator(json.dumps(cfg), vjson)
         except ValueError as e:
@@ -535,7 +570,7 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
             continue
         why = None if reasons is None else reasons[at:at + len(block)]
         at += len(block)
-        cols = core_columns(block, vessel, chk, why)
+        cols = core_columns(block, vessel, chk, why, wind_sensor=wind_sensor)
         time_in.put(pd.to_numeric(block["time_s"], errors="coerce").to_numpy(dtype=float))
         if "true_weather_from_deg" in block.columns:
             truth = truth or _Output(rows, float)

@@ -53,3 +53,20 @@ def simulate_many(scenarios: Iterable[ScenarioLike], workers: int | None = None)
     except ValueError as e:
         raise ConfigError(str(e)) from None
     return [_log(s, c) for s, c in zip(scns, results, strict=True)]
+
+
+def with_anemometer(log: Log, *, seed: int = 0, speed_std_mps: float = 0.3,
+                    direction_std_deg: float = 5.0) -> Log:
+    """The log with a simulated anemometer's true wind added (``ref_wind_speed_mps``,
+    ``ref_wind_from_deg``): the simulator's wind at the boat (gusts included) with white
+    noise of ``speed_std_mps`` and ``direction_std_deg``, as the readers give a real one."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    f = log.frame.copy()
+    n = len(f)
+    f["ref_wind_speed_mps"] = np.maximum(
+        f["true_wind_speed_mps"].to_numpy() + rng.normal(0.0, speed_std_mps, n), 0.0)
+    f["ref_wind_from_deg"] = (f["true_wind_from_deg"].to_numpy()
+                              + rng.normal(0.0, direction_std_deg, n)) % 360.0
+    return Log(f, dict(log.metadata))

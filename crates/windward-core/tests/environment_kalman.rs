@@ -109,3 +109,51 @@ fn batch_equals_streaming_for_the_environment_model() {
         assert!(e.sigma_rad.to_bits() == b.sigma_rad.to_bits() || e.sigma_rad == b.sigma_rad);
     }
 }
+
+#[test]
+fn with_the_wind_sensor_the_wind_state_follows_the_anemometer_and_without_it_need_not() {
+    use windward_core::estimators::kalman::KalmanSettings;
+    let mut scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    scn.weather.wind.speed_mps = 8.0;
+    scn.weather.wind.from_rad = 100f64.to_radians(); // 70 deg off the bow, 110 off the current
+    scn.duration_s = 120.0;
+    if let sim::Control::StationKeeping { setpoints, .. } = &mut scn.control {
+        setpoints.truncate(1); // one heading: without the sensor the split is the priors'
+    }
+    let log = sim::run(&scn).unwrap();
+    let (ws, wf) = (
+        log.column("true_wind_speed_mps").unwrap(),
+        log.column("true_wind_from_deg").unwrap(),
+    );
+    let mut ss = samples(&log);
+    for (k, s) in ss.iter_mut().enumerate() {
+        let to = wf[k].to_radians() + core::f64::consts::PI;
+        s.wind_north_mps = ws[k] * to.cos();
+        s.wind_east_mps = ws[k] * to.sin();
+    }
+    let mut on = KalmanSettings::default();
+    on.environment.wind_sensor = true;
+    let mut errs = [Vec::new(), Vec::new()];
+    for (m, st) in [KalmanSettings::default(), on].iter().enumerate() {
+        let k = EnvironmentKalman::with_settings(&scn.vessel, st).unwrap();
+        let mut state = k.init();
+        for (i, s) in ss.iter().enumerate() {
+            k.update(&mut state, s);
+            if s.time_s > 30.0 {
+                let (_, w, _) = EnvironmentKalman::weather_of(&state.x);
+                let to = wf[i].to_radians() + core::f64::consts::PI;
+                let (tn, te) = (ws[i] * to.cos(), ws[i] * to.sin());
+                errs[m].push(((w[0] - tn).powi(2) + (w[1] - te).powi(2)).sqrt());
+            }
+        }
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        v[v.len() / 2]
+    };
+    let (off, with) = (med(&mut errs[0]), med(&mut errs[1]));
+    // an 8 m/s wind: measured, the state is within a fraction of a m/s of it (gusts and the
+    // sensor's assumed error); unmeasured, the split with the current is the priors'
+    assert!(with < 1.0, "with the sensor: median wind error {with:.2} m/s");
+    assert!(off > 2.0 * with, "without {off:.2} m/s, with {with:.2} m/s");
+}

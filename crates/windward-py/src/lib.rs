@@ -113,6 +113,20 @@ struct Columns {
     gear: Vec<Vec<f64>>,
     shaft_rpm: Vec<Vec<f64>>,
     angle_rad: Vec<Vec<f64>>,
+    /// an anemometer's true wind (air velocity, NED); NaN when the columns are not given
+    wind_north_mps: Vec<f64>,
+    wind_east_mps: Vec<f64>,
+}
+
+/// An optional column: NaN (not measured) when absent.
+fn optional_column(d: &Bound<'_, PyDict>, name: &str, n: usize) -> PyResult<Vec<f64>> {
+    match d.get_item(name)? {
+        None => Ok(vec![f64::NAN; n]),
+        Some(item) => {
+            let arr: PyReadonlyArray1<f64> = item.extract()?;
+            Ok(arr.as_slice()?.to_vec())
+        }
+    }
 }
 
 fn column(d: &Bound<'_, PyDict>, name: &str) -> PyResult<Vec<f64>> {
@@ -133,8 +147,12 @@ fn per_thruster(d: &Bound<'_, PyDict>, name: &str) -> PyResult<Vec<Vec<f64>>> {
 
 impl Columns {
     fn from_dict(d: &Bound<'_, PyDict>, n_thrusters: usize) -> PyResult<Self> {
+        let time_s = column(d, "time_s")?;
+        let n = time_s.len();
         let c = Columns {
-            time_s: column(d, "time_s")?,
+            wind_north_mps: optional_column(d, "wind_north_mps", n)?,
+            wind_east_mps: optional_column(d, "wind_east_mps", n)?,
+            time_s,
             north_m: column(d, "north_m")?,
             east_m: column(d, "east_m")?,
             heading_rad: column(d, "heading_rad")?,
@@ -146,8 +164,9 @@ impl Columns {
             shaft_rpm: per_thruster(d, "shaft_rpm")?,
             angle_rad: per_thruster(d, "angle_rad")?,
         };
-        let n = c.time_s.len();
         let lens = [
+            c.wind_north_mps.len(),
+            c.wind_east_mps.len(),
             c.north_m.len(),
             c.east_m.len(),
             c.heading_rad.len(),
@@ -184,6 +203,8 @@ impl Columns {
             u_mps: self.u_mps[k],
             v_mps: self.v_mps[k],
             r_radps: self.r_radps[k],
+            wind_north_mps: self.wind_north_mps[k],
+            wind_east_mps: self.wind_east_mps[k],
             ..Sample::default()
         };
         for i in 0..self.throttle.len() {
@@ -495,7 +516,7 @@ fn helm_commands<'py>(
 }
 
 /// The keys a streaming sample may have (a missing one is NaN: not measured).
-const SAMPLE_KEYS: [&str; 11] = [
+const SAMPLE_KEYS: [&str; 13] = [
     "time_s",
     "north_m",
     "east_m",
@@ -507,6 +528,8 @@ const SAMPLE_KEYS: [&str; 11] = [
     "gear",
     "shaft_rpm",
     "angle_rad",
+    "wind_north_mps",
+    "wind_east_mps",
 ];
 
 /// A streaming estimator: `update(sample)` takes one sample (a dict of floats, per-thruster
@@ -561,6 +584,8 @@ impl Estimator {
             u_mps: get("u_mps")?,
             v_mps: get("v_mps")?,
             r_radps: get("r_radps")?,
+            wind_north_mps: get("wind_north_mps")?,
+            wind_east_mps: get("wind_east_mps")?,
             ..Sample::default()
         };
         let (th, ge, rpm, ang) = (

@@ -85,6 +85,17 @@ pub struct EnvironmentSettings {
     pub residual_walk_share: f64,
     /// the time the walks are given over, s
     pub walk_time_s: f64,
+    /// prior of the current and the wind equal in force in every direction at the first
+    /// heading (per source, sigma along each body axis inversely as the axis' force per unit
+    /// of the state, their geometric mean the prior above) rather than equal in velocity
+    pub force_isotropic_prior: bool,
+    /// use the sample's measured wind (an anemometer's true wind): the wind-pressure states
+    /// are then measured through it, and only the current and the residual are estimated
+    pub wind_sensor: bool,
+    /// the anemometer's 1-sigma error, m/s, and its share of the speed (mast height, the
+    /// hull's own flow, gusts the windage does not see at once)
+    pub wind_sensor_std_mps: f64,
+    pub wind_sensor_std_share: f64,
     /// factor on the filter's own sigma of the lumped force (the statistical linearisation
     /// over +-1 sigma of an unobserved split overstates it), calibrated to 68 % coverage
     pub sigma_scale: f64,
@@ -101,6 +112,10 @@ impl Default for EnvironmentSettings {
             residual_walk_share: 1.0,
             walk_time_s: 60.0,
             sigma_scale: 0.54,
+            force_isotropic_prior: false,
+            wind_sensor: false,
+            wind_sensor_std_mps: 0.5,
+            wind_sensor_std_share: 0.15,
         }
     }
 }
@@ -124,6 +139,10 @@ pub struct EnvironmentKalman {
     pub adapt_factor: f64,
     /// [`EnvironmentSettings::sigma_scale`]
     pub sigma_scale: f64,
+    /// per source (current, wind) the prior's factor along body x and y
+    pub prior_axes: [[f64; 2]; 2],
+    /// [`EnvironmentSettings::wind_sensor`] and its error
+    pub wind_sensor: Option<(f64, f64)>,
 }
 
 /// Filter state: mean, covariance, thruster lag, last actuator force, clock.
@@ -200,6 +219,30 @@ impl EnvironmentKalman {
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
             sigma_scale: env.sigma_scale,
+            wind_sensor: env
+                .wind_sensor
+                .then_some((env.wind_sensor_std_mps, env.wind_sensor_std_share)),
+            prior_axes: if env.force_isotropic_prior {
+                // force per unit of state along each body axis: the damping's secant over the
+                // prior, the windage's coefficient times area
+                let c0 = env.current_prior_mps;
+                let gx = (model.damping(c0, 0.0, 0.0)[0] - model.damping(-c0, 0.0, 0.0)[0])
+                    / (2.0 * c0);
+                let gy = (model.damping(0.0, c0, 0.0)[1] - model.damping(0.0, -c0, 0.0)[1])
+                    / (2.0 * c0);
+                let w = &vessel.windage;
+                let (wx, wy) = (w.c_x * w.frontal_area_m2, w.c_y * w.lateral_area_m2);
+                let axes = |x: f64, y: f64| {
+                    if x > 0.0 && y > 0.0 {
+                        [(y / x).sqrt(), (x / y).sqrt()]
+                    } else {
+                        [1.0, 1.0]
+                    }
+                };
+                [axes(gx, gy), axes(wx, wy)]
+            } else {
+                [[1.0, 1.0], [1.0, 1.0]]
+            },
             model,
         })
     }
@@ -468,6 +511,24 @@ impl EnvironmentKalman {
         s
     }
 
+    /// The anemometer's wind as a measurement of the wind-pressure states:
+    /// `a = 1/2 rho |V| V`, with the error `rho |V| sigma_V` (sigma_V = std + share |V|).
+    fn measure_wind(&self, st: &mut EnvironmentKalmanState, s: &Sample, std_mps: f64, share: f64) {
+        let (wn, we) = (s.wind_north_mps, s.wind_east_mps);
+        if !(wn.is_finite() && we.is_finite()) {
+            return;
+        }
+        let speed = (wn * wn + we * we).sqrt();
+        let half_rho = 0.5 * AIR_DENSITY_KGPM3;
+        let sigma_v = std_mps + share * speed;
+        // the pressure's error from the speed's, and not below that of a calm read as sigma_v
+        let sigma_a = (2.0 * half_rho * speed * sigma_v).max(half_rho * sigma_v * sigma_v);
+        for (j, z) in [(AN, half_rho * speed * wn), (AN + 1, half_rho * speed * we)] {
+            let innov = z - st.x[j];
+            Self::update_scalar(&mut st.x, &mut st.p, j, innov, sigma_a * sigma_a);
+        }
+    }
+
     /// The weather states of a filter state: current (NED, m/s), wind velocity (NED, where
     /// the air moves, m/s), residual force (NED, N).
     pub fn weather_of(x: &V13) -> ([f64; 2], [f64; 2], [f64; 2]) {
@@ -526,6 +587,20 @@ impl Method for EnvironmentKalman {
                 next.x[i] = *v;
             }
             next.p = M13::from_diagonal(&V13::from_iterator(self.p0_std.iter().map(|v| v * v)));
+            // the current's and the wind's priors along the body axes at this heading
+            let (sn, cs) = s.heading_rad.sin_cos();
+            for (k, j0) in [CN, AN].into_iter().enumerate() {
+                let [fx, fy] = self.prior_axes[k];
+                let (vx, vy) = (
+                    (self.p0_std[j0] * fx).powi(2),
+                    (self.p0_std[j0 + 1] * fy).powi(2),
+                );
+                // R diag(vx, vy) R^T
+                next.p[(j0, j0)] = cs * cs * vx + sn * sn * vy;
+                next.p[(j0 + 1, j0 + 1)] = sn * sn * vx + cs * cs * vy;
+                next.p[(j0, j0 + 1)] = cs * sn * (vx - vy);
+                next.p[(j0 + 1, j0)] = cs * sn * (vx - vy);
+            }
             next.started = true;
             next.start_time_s = s.time_s;
             next.prev_time_s = s.time_s;
@@ -608,6 +683,9 @@ impl Method for EnvironmentKalman {
                 }
             }
             skipped |= measured < 5;
+            if let Some((std_mps, share)) = self.wind_sensor {
+                self.measure_wind(&mut next, s, std_mps, share);
+            }
             next.p = (next.p + next.p.transpose()) * 0.5;
         }
         let force = self.lumped_ne(&next.x);

@@ -43,6 +43,10 @@ pub struct Sample {
     pub gear: [f64; MAX_THRUSTERS],
     pub shaft_rpm: [f64; MAX_THRUSTERS],
     pub angle_rad: [f64; MAX_THRUSTERS],
+    /// an anemometer's true wind as the velocity of the air (where it blows to), NED, m/s;
+    /// read only by `kalman` with its wind sensor switched on (NaN = not measured)
+    pub wind_north_mps: f64,
+    pub wind_east_mps: f64,
 }
 
 impl Default for Sample {
@@ -59,6 +63,8 @@ impl Default for Sample {
             gear: [0.0; MAX_THRUSTERS],
             shaft_rpm: [0.0; MAX_THRUSTERS],
             angle_rad: [0.0; MAX_THRUSTERS],
+            wind_north_mps: f64::NAN,
+            wind_east_mps: f64::NAN,
         }
     }
 }
