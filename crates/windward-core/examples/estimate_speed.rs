@@ -14,37 +14,7 @@ fn main() {
         .and_then(|a| a.parse().ok())
         .unwrap_or(3600.0);
     let log = sim::run(&scn).expect("runs");
-    let col = |n: &str| log.column(n).expect(n);
-    let (t, n, e, h, u, v, r) = (
-        col("time_s"),
-        col("north_m"),
-        col("east_m"),
-        col("heading_deg"),
-        col("u_mps"),
-        col("v_mps"),
-        col("r_dps"),
-    );
-    let ids = ["port", "stbd"];
-    let samples: Vec<Sample> = (0..log.len())
-        .map(|k| {
-            let mut s = Sample {
-                time_s: t[k],
-                north_m: n[k],
-                east_m: e[k],
-                heading_rad: h[k].to_radians(),
-                u_mps: u[k],
-                v_mps: v[k],
-                r_radps: r[k].to_radians(),
-                ..Sample::default()
-            };
-            for (i, id) in ids.iter().enumerate() {
-                s.throttle[i] = col(&format!("{id}_throttle_pct"))[k] / 100.0;
-                s.gear[i] = col(&format!("{id}_gear"))[k];
-                s.angle_rad[i] = col(&format!("{id}_steering_deg"))[k].to_radians();
-            }
-            s
-        })
-        .collect();
+    let samples: Vec<Sample> = log.samples(&scn.vessel).expect("columns");
     let arx = ArxModel {
         dt_s: 0.1,
         a: vec![[[-0.98, 0.0], [0.0, -0.96]]],

@@ -118,6 +118,57 @@ impl SimLog {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// The log as the estimators take it, sample by sample: what a boat has (measured
+    /// position, heading, velocity, yaw rate and each thruster's helm signals, in the
+    /// vessel's order), never the truth. None when a column the vessel needs is missing.
+    pub fn samples(&self, vessel: &Vessel) -> Option<Vec<crate::estimators::Sample>> {
+        let col = |n: &str| self.column(n);
+        let (t, n, e, h) = (
+            col("time_s")?,
+            col("north_m")?,
+            col("east_m")?,
+            col("heading_deg")?,
+        );
+        let (u, v, r) = (col("u_mps")?, col("v_mps")?, col("r_dps")?);
+        let mut helm = Vec::with_capacity(vessel.thrusters.len());
+        for th in &vessel.thrusters {
+            let signal = |name: &str| col(&format!("{}_{name}", th.id));
+            let (throttle, gear, rpm) = if th.map.uses_throttle() {
+                (Some(signal("throttle_pct")?), Some(signal("gear")?), None)
+            } else {
+                (None, None, Some(signal("shaft_rpm")?))
+            };
+            let angle = match th.mount {
+                Mount::Steerable { .. } => Some(signal("steering_deg")?),
+                Mount::Azimuth { .. } => Some(signal("azimuth_deg")?),
+                Mount::Fixed { .. } => None,
+            };
+            helm.push((throttle, gear, rpm, angle));
+        }
+        let out = (0..self.len())
+            .map(|k| {
+                let mut s = crate::estimators::Sample {
+                    time_s: t[k],
+                    north_m: n[k],
+                    east_m: e[k],
+                    heading_rad: h[k].to_radians(),
+                    u_mps: u[k],
+                    v_mps: v[k],
+                    r_radps: r[k].to_radians(),
+                    ..Default::default()
+                };
+                for (i, (thr, gear, rpm, angle)) in helm.iter().enumerate() {
+                    s.throttle[i] = thr.map_or(0.0, |c| c[k] / 100.0);
+                    s.gear[i] = gear.map_or(0.0, |c| c[k]);
+                    s.shaft_rpm[i] = rpm.map_or(0.0, |c| c[k]);
+                    s.angle_rad[i] = angle.map_or(0.0, |c| c[k].to_radians());
+                }
+                s
+            })
+            .collect();
+        Some(out)
+    }
 }
 
 const SOURCES: [&str; 4] = ["wind", "wave", "current", "env"];

@@ -7,29 +7,8 @@ use windward_core::sim::{self, Scenario, SimLog};
 const SCENARIO: &str = include_str!("data/thesis-quarter-turn.json");
 
 fn samples(log: &SimLog) -> Vec<Sample> {
-    let col = |n: &str| log.column(n).expect(n);
-    let (t, n, e, h) = (col("time_s"), col("north_m"), col("east_m"), col("heading_deg"));
-    let (u, v, r) = (col("u_mps"), col("v_mps"), col("r_dps"));
-    (0..log.len())
-        .map(|k| {
-            let mut s = Sample {
-                time_s: t[k],
-                north_m: n[k],
-                east_m: e[k],
-                heading_rad: h[k].to_radians(),
-                u_mps: u[k],
-                v_mps: v[k],
-                r_radps: r[k].to_radians(),
-                ..Sample::default()
-            };
-            for (i, id) in ["port", "stbd"].iter().enumerate() {
-                s.throttle[i] = col(&format!("{id}_throttle_pct"))[k] / 100.0;
-                s.gear[i] = col(&format!("{id}_gear"))[k];
-                s.angle_rad[i] = col(&format!("{id}_steering_deg"))[k].to_radians();
-            }
-            s
-        })
-        .collect()
+    let scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    log.samples(&scn.vessel).expect("the simulator's columns")
 }
 
 /// The thesis boat in a steady current only, turning by 45 deg every 40 s through 360 deg.
@@ -87,7 +66,10 @@ fn a_boat_spinning_through_360_deg_in_a_steady_current_keeps_one_current_in_ned(
         let p95 = errs[(0.95 * errs.len() as f64) as usize];
         let median = errs[errs.len() / 2];
         // the heading goes on round: the current (0.3 m/s) stays put in NED within a few cm/s
-        assert!(median < 0.03, "seed {seed}: median current error {median:.3} m/s");
+        assert!(
+            median < 0.03,
+            "seed {seed}: median current error {median:.3} m/s"
+        );
         assert!(p95 < 0.06, "seed {seed}: p95 current error {p95:.3} m/s");
     }
 }
@@ -154,6 +136,9 @@ fn with_the_wind_sensor_the_wind_state_follows_the_anemometer_and_without_it_nee
     let (off, with) = (med(&mut errs[0]), med(&mut errs[1]));
     // an 8 m/s wind: measured, the state is within a fraction of a m/s of it (gusts and the
     // sensor's assumed error); unmeasured, the split with the current is the priors'
-    assert!(with < 1.0, "with the sensor: median wind error {with:.2} m/s");
+    assert!(
+        with < 1.0,
+        "with the sensor: median wind error {with:.2} m/s"
+    );
     assert!(off > 2.0 * with, "without {off:.2} m/s, with {with:.2} m/s");
 }

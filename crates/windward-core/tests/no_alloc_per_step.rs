@@ -1,22 +1,38 @@
 //! The simulator allocates only before its loop: the number of heap allocations of a run
-//! does not grow with the number of steps (the log's columns are reserved up front).
+//! does not grow with the number of steps (the log's columns are reserved up front). The
+//! estimators allocate nothing per sample.
+//!
+//! Allocations are counted per thread (the test harness's own threads allocate at times of
+//! their choosing, which made a global count flaky on a loaded machine).
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
+use windward_core::estimators::{MethodConfig, Pipeline, Streaming, METHOD_NAMES};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // try_with: a thread being torn down has no counter left, and must not panic here
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -29,9 +45,9 @@ const SCENARIO: &str = include_str!("data/thesis-quarter-turn.json");
 fn allocations_of_run(duration_s: f64) -> usize {
     let mut scn: windward_core::sim::Scenario = serde_json::from_str(SCENARIO).unwrap();
     scn.duration_s = duration_s;
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     let log = windward_core::sim::run(&scn).unwrap();
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations();
     assert!(!log.is_empty());
     after - before
 }
@@ -44,4 +60,35 @@ fn allocations_do_not_grow_with_the_number_of_steps() {
         short, long,
         "a run of 10x the steps made {long} allocations against {short}"
     );
+}
+
+#[test]
+fn no_estimator_allocates_per_sample() {
+    let scn: windward_core::sim::Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let log = windward_core::sim::run(&scn).unwrap();
+    let samples = log.samples(&scn.vessel).unwrap();
+    let arx: windward_core::estimators::arx::ArxModel = serde_json::from_str(
+        r#"{"dt_s": 0.1, "a": [[[-0.98, 0.0], [0.0, -0.96]]], "b": [[[2e-5, 0.0], [0.0, 4e-5]]], "nk": 1}"#,
+    )
+    .unwrap();
+    for name in METHOD_NAMES {
+        let cfg = MethodConfig {
+            name: name.to_string(),
+            rls_lambda_per_s: Some(0.95),
+            arx: Some(arx.clone()),
+            kalman: None,
+        };
+        let mut est = Streaming::new(Pipeline::new(&cfg, &scn.vessel).unwrap());
+        let before = allocations();
+        for s in &samples {
+            est.update(s);
+        }
+        let made = allocations() - before;
+        assert_eq!(
+            made,
+            0,
+            "{name}: {made} allocations over {} samples",
+            samples.len()
+        );
+    }
 }

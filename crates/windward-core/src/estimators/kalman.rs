@@ -25,8 +25,8 @@
 //! small, and made 30 times larger only while the 10 s exponential mean of the normalised
 //! velocity innovations lies beyond 5 of its standard deviations: a persistent misfit, which
 //! is what a change of the weather gives (innovation-based adaptation).
-use super::{finish, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale};
-use crate::angle::ssa;
+use super::Scale;
+use super::{ekf, finish, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample};
 use crate::model::{Model, Vessel};
 use nalgebra::{SMatrix, SVector};
 
@@ -309,16 +309,6 @@ impl Kalman {
         }
         (x_next, p_next)
     }
-
-    /// One scalar measurement update; returns the innovation variance S.
-    fn update_scalar(x: &mut V9, p: &mut M9, j: usize, innovation: f64, r_var: f64) -> f64 {
-        let s = p[(j, j)] + r_var;
-        let k: V9 = p.column(j) / s;
-        *x += k * innovation;
-        let pj = p.row(j).into_owned();
-        *p -= k * pj;
-        s
-    }
 }
 
 impl Method for Kalman {
@@ -341,30 +331,15 @@ impl Method for Kalman {
         let mut next = *state;
         let mut skipped = false;
         if !next.started {
-            let needed = [s.north_m, s.east_m, s.heading_rad, s.u_mps, s.v_mps];
-            if needed.iter().any(|v| !v.is_finite()) {
+            let Some(motion) = ekf::first_motion(s) else {
                 let est = Estimate {
                     skipped: true,
                     ..Estimate::default()
                 };
                 return (*state, est);
-            }
-            let r = if s.r_radps.is_finite() {
-                s.r_radps
-            } else {
-                0.0
             };
-            next.x = V9::from_column_slice(&[
-                s.north_m,
-                s.east_m,
-                s.heading_rad,
-                s.u_mps,
-                s.v_mps,
-                r,
-                0.0,
-                0.0,
-                0.0,
-            ]);
+            next.x = V9::zeros();
+            next.x.fixed_rows_mut::<6>(0).copy_from_slice(&motion);
             next.p = M9::from_diagonal(&V9::from_iterator(self.p0_std.iter().map(|v| v * v)));
             next.started = true;
             next.start_time_s = s.time_s;
@@ -375,37 +350,18 @@ impl Method for Kalman {
             }
         } else {
             let dt = time_step(state.prev_time_s, s.time_s);
-            // predict with the actuator force held over the interval
-            // a persistent mean in the velocity innovations (beyond 5 sigma of an exponential
-            // mean of white noise) says the weather has changed: let the bias move faster
-            let a = (self.max_step_s / self.adapt_time_s).min(1.0);
-            let threshold = 5.0 * (a / (2.0 - a)).sqrt();
-            let changed = next.innovation_mean.iter().any(|m| m.abs() > threshold);
-            let bias_gain = if changed { self.adapt_factor } else { 1.0 };
-            // the measurements [N, E, psi, u, v, r]; NaN = not measured
-            let z = [
-                s.north_m,
-                s.east_m,
-                s.heading_rad,
-                s.u_mps,
-                s.v_mps,
-                s.r_radps,
-            ];
+            // predict with the actuator force held over the interval; a persistent mean in
+            // the velocity innovations says the weather has changed: let the bias move faster
+            let bias_gain = ekf::walk_gain(
+                &next.innovation_mean,
+                self.max_step_s,
+                self.adapt_time_s,
+                self.adapt_factor,
+            );
+            let z = ekf::measurements(s);
             if dt > super::GAP_S {
-                // a gap: the motion is unknown, the weather persists. Restart the motion
-                // states from this sample's measurements (the predicted ones where it has
-                // none), their covariance from the initial one, uncorrelated with the bias;
-                // the bias walks over the gap.
-                for (i, zi) in z.iter().enumerate() {
-                    if zi.is_finite() {
-                        next.x[i] = *zi;
-                    }
-                    for j in 0..9 {
-                        next.p[(i, j)] = 0.0;
-                        next.p[(j, i)] = 0.0;
-                    }
-                    next.p[(i, i)] = self.p0_std[i] * self.p0_std[i];
-                }
+                // a gap: the motion is unknown, the weather persists and walks over the gap
+                ekf::restart_motion(&mut next.x, &mut next.p, &z, &self.p0_std);
                 for b in 6..9 {
                     next.p[(b, b)] += self.q[b - 3] * dt;
                 }
@@ -429,31 +385,15 @@ impl Method for Kalman {
                 }
                 None => skipped = true,
             }
-            // measurements, one by one; NaN = not measured
-            let mut measured = 0;
-            for (j, zj) in z.iter().enumerate() {
-                if zj.is_finite() {
-                    let innov = if j == 2 {
-                        ssa(zj - next.x[2])
-                    } else {
-                        zj - next.x[j]
-                    };
-                    let s_var = Self::update_scalar(
-                        &mut next.x,
-                        &mut next.p,
-                        j,
-                        innov,
-                        self.r_std[j] * self.r_std[j],
-                    );
-                    if j == 3 || j == 4 {
-                        // exponential mean of the normalised velocity innovations
-                        let a = (dt / self.adapt_time_s).min(1.0);
-                        let m = &mut next.innovation_mean[j - 3];
-                        *m += a * (innov / s_var.sqrt() - *m);
-                    }
-                    measured += 1;
-                }
-            }
+            let measured = ekf::measure(
+                &mut next.x,
+                &mut next.p,
+                &z,
+                &self.r_std,
+                &mut next.innovation_mean,
+                dt,
+                self.adapt_time_s,
+            );
             skipped |= measured < 5;
             // keep P symmetric against round-off, once per sample
             next.p = (next.p + next.p.transpose()) * 0.5;

@@ -46,9 +46,8 @@
 //! those of [`super::kalman`]; the default priors and walks ([`EnvironmentSettings`]) were
 //! chosen by `scripts/tune_kalman_environment.py` on its own seeds.
 use super::kalman::KalmanSettings;
-use super::{finish, plus, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample};
+use super::{ekf, finish, plus, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample};
 use super::{scaled, Scale, GAP_S};
-use crate::angle::ssa;
 use crate::model::{to_body, to_earth, Model, Vessel};
 use nalgebra::{SMatrix, SVector};
 
@@ -226,10 +225,10 @@ impl EnvironmentKalman {
                 // force per unit of state along each body axis: the damping's secant over the
                 // prior, the windage's coefficient times area
                 let c0 = env.current_prior_mps;
-                let gx = (model.damping(c0, 0.0, 0.0)[0] - model.damping(-c0, 0.0, 0.0)[0])
-                    / (2.0 * c0);
-                let gy = (model.damping(0.0, c0, 0.0)[1] - model.damping(0.0, -c0, 0.0)[1])
-                    / (2.0 * c0);
+                let gx =
+                    (model.damping(c0, 0.0, 0.0)[0] - model.damping(-c0, 0.0, 0.0)[0]) / (2.0 * c0);
+                let gy =
+                    (model.damping(0.0, c0, 0.0)[1] - model.damping(0.0, -c0, 0.0)[1]) / (2.0 * c0);
                 let w = &vessel.windage;
                 let (wx, wy) = (w.c_x * w.frontal_area_m2, w.c_y * w.lateral_area_m2);
                 let axes = |x: f64, y: f64| {
@@ -397,7 +396,11 @@ impl EnvironmentKalman {
             let cor = self.model.coriolis(nu);
             let d = self.model.damping(nu[0] - u_c, nu[1] - v_c, nu[2]);
             let w = self.wind_from_body_pressure(nu, a_x, a_y);
-            [w[0] - cor[0] - d[0], w[1] - cor[1] - d[1], w[2] - cor[2] - d[2]]
+            [
+                w[0] - cor[0] - d[0],
+                w[1] - cor[1] - d[1],
+                w[2] - cor[2] - d[2],
+            ]
         };
         for j in 0..3 {
             let h = 1e-6 * (1.0 + nu[j].abs());
@@ -501,16 +504,6 @@ impl EnvironmentKalman {
         (x_next, p_next)
     }
 
-    /// One scalar measurement update; returns the innovation variance S.
-    fn update_scalar(x: &mut V13, p: &mut M13, j: usize, innovation: f64, r_var: f64) -> f64 {
-        let s = p[(j, j)] + r_var;
-        let k: V13 = p.column(j) / s;
-        *x += k * innovation;
-        let pj = p.row(j).into_owned();
-        *p -= k * pj;
-        s
-    }
-
     /// The anemometer's wind as a measurement of the wind-pressure states:
     /// `a = 1/2 rho |V| V`, with the error `rho |V| sigma_V` (sigma_V = std + share |V|).
     fn measure_wind(&self, st: &mut EnvironmentKalmanState, s: &Sample, std_mps: f64, share: f64) {
@@ -525,7 +518,7 @@ impl EnvironmentKalman {
         let sigma_a = (2.0 * half_rho * speed * sigma_v).max(half_rho * sigma_v * sigma_v);
         for (j, z) in [(AN, half_rho * speed * wn), (AN + 1, half_rho * speed * we)] {
             let innov = z - st.x[j];
-            Self::update_scalar(&mut st.x, &mut st.p, j, innov, sigma_a * sigma_a);
+            ekf::update_scalar(&mut st.x, &mut st.p, j, innov, sigma_a * sigma_a);
         }
     }
 
@@ -562,30 +555,23 @@ impl Method for EnvironmentKalman {
         }
     }
 
-    fn step(&self, state: &EnvironmentKalmanState, s: &Sample) -> (EnvironmentKalmanState, Estimate) {
+    fn step(
+        &self,
+        state: &EnvironmentKalmanState,
+        s: &Sample,
+    ) -> (EnvironmentKalmanState, Estimate) {
         let mut next = *state;
         let mut skipped = false;
         if !next.started {
-            let needed = [s.north_m, s.east_m, s.heading_rad, s.u_mps, s.v_mps];
-            if needed.iter().any(|v| !v.is_finite()) {
+            let Some(motion) = ekf::first_motion(s) else {
                 let est = Estimate {
                     skipped: true,
                     ..Estimate::default()
                 };
                 return (*state, est);
-            }
-            let r = if s.r_radps.is_finite() {
-                s.r_radps
-            } else {
-                0.0
             };
             next.x = V13::zeros();
-            for (i, v) in [s.north_m, s.east_m, s.heading_rad, s.u_mps, s.v_mps, r]
-                .iter()
-                .enumerate()
-            {
-                next.x[i] = *v;
-            }
+            next.x.fixed_rows_mut::<6>(0).copy_from_slice(&motion);
             next.p = M13::from_diagonal(&V13::from_iterator(self.p0_std.iter().map(|v| v * v)));
             // the current's and the wind's priors along the body axes at this heading
             let (sn, cs) = s.heading_rad.sin_cos();
@@ -610,32 +596,16 @@ impl Method for EnvironmentKalman {
             }
         } else {
             let dt = time_step(state.prev_time_s, s.time_s);
-            // a persistent mean in the velocity innovations (beyond 5 sigma of an exponential
-            // mean of white noise) says the weather has changed: let its states move faster
-            let a = (self.max_step_s / self.adapt_time_s).min(1.0);
-            let threshold = 5.0 * (a / (2.0 - a)).sqrt();
-            let changed = next.innovation_mean.iter().any(|m| m.abs() > threshold);
-            let walk_gain = if changed { self.adapt_factor } else { 1.0 };
-            let z = [
-                s.north_m,
-                s.east_m,
-                s.heading_rad,
-                s.u_mps,
-                s.v_mps,
-                s.r_radps,
-            ];
+            let walk_gain = ekf::walk_gain(
+                &next.innovation_mean,
+                self.max_step_s,
+                self.adapt_time_s,
+                self.adapt_factor,
+            );
+            let z = ekf::measurements(s);
             if dt > GAP_S {
                 // a gap: restart the motion states, let the weather walk over it
-                for (i, zi) in z.iter().enumerate() {
-                    if zi.is_finite() {
-                        next.x[i] = *zi;
-                    }
-                    for j in 0..NX {
-                        next.p[(i, j)] = 0.0;
-                        next.p[(j, i)] = 0.0;
-                    }
-                    next.p[(i, i)] = self.p0_std[i] * self.p0_std[i];
-                }
+                ekf::restart_motion(&mut next.x, &mut next.p, &z, &self.p0_std);
                 for w in CN..NX {
                     next.p[(w, w)] += self.q[w - 3] * dt;
                 }
@@ -659,29 +629,15 @@ impl Method for EnvironmentKalman {
                 }
                 None => skipped = true,
             }
-            let mut measured = 0;
-            for (j, zj) in z.iter().enumerate() {
-                if zj.is_finite() {
-                    let innov = if j == PSI {
-                        ssa(zj - next.x[PSI])
-                    } else {
-                        zj - next.x[j]
-                    };
-                    let s_var = Self::update_scalar(
-                        &mut next.x,
-                        &mut next.p,
-                        j,
-                        innov,
-                        self.r_std[j] * self.r_std[j],
-                    );
-                    if j == U || j == U + 1 {
-                        let a = (dt / self.adapt_time_s).min(1.0);
-                        let m = &mut next.innovation_mean[j - U];
-                        *m += a * (innov / s_var.sqrt() - *m);
-                    }
-                    measured += 1;
-                }
-            }
+            let measured = ekf::measure(
+                &mut next.x,
+                &mut next.p,
+                &z,
+                &self.r_std,
+                &mut next.innovation_mean,
+                dt,
+                self.adapt_time_s,
+            );
             skipped |= measured < 5;
             if let Some((std_mps, share)) = self.wind_sensor {
                 self.measure_wind(&mut next, s, std_mps, share);

@@ -22,6 +22,7 @@ use serde::Deserialize;
 pub mod arx;
 pub mod baseline;
 pub mod disturbance_velocity;
+pub mod ekf;
 pub mod kalman;
 pub mod kalman_environment;
 pub mod passive_observer;
@@ -696,6 +697,7 @@ pub enum AnyMethod {
 
 /// The state of [`AnyMethod`].
 #[derive(Debug, Clone)]
+#[allow(clippy::large_enum_variant)] // one state per estimator, made once: no box, no heap
 pub enum AnyState {
     Baseline(baseline::BaselineState),
     PassiveObserver(passive_observer::PassiveObserverState),
@@ -759,9 +761,7 @@ impl Method for AnyMethod {
             }
             (AnyMethod::Arx(m), AnyState::Arx(st)) => m.update(st, s),
             (AnyMethod::Kalman(m), AnyState::Kalman(st)) => m.update(st, s),
-            (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st)) => {
-                m.update(st, s)
-            }
+            (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st)) => m.update(st, s),
             _ => unreachable!("a state always belongs to its own method"),
         }
     }
