@@ -71,6 +71,7 @@ def test_matrix_has_the_issue_dimensions():
     assert {c.turn_deg for c in turns} == {45.0, 90.0, 180.0}
     assert {c.relative_deg for c in turns} == {45.0, 135.0, 225.0, 315.0}
     assert {c.vessel for c in turns} == {"thesis-30ft", "cruiser-50ft", "supply"}
+    assert {c.weather for c in turns} == {"aligned", "crossed"}
     sp = scenario_of(turns[0], 1)["setpoints"]
     assert sp[-1]["time_s"] == 150.0 and sp[-1]["heading_deg"] == pytest.approx(
         sp[0]["heading_deg"] + turns[0].turn_deg)

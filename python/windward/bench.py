@@ -12,7 +12,7 @@ for a seed. The matrix:
   wind with waves; light weather near the limit where the direction stops being observable;
 * 12 headings relative to the weather (every 30°), and a 90° turn of the weather in mid-run;
 * turns of the boat: 45°, 90° and 180° at 150 s with the weather at four oblique angles (45°,
-  135°, 225°, 315° off the bow) on every vessel that can hold station obliquely (not the
+  135°, 225°, 315° off the bow), aligned or crossed (the wind 90° from the current) on every vessel that can hold station obliquely (not the
   otter, which has no sway force), scored against the sharp truth
   ``true_weather_from_10s_deg`` (a 10 s average keeps the turn) by the settle time after the
   turn command (until the error stays within 10°) and the p95 error in the 120 s after it;
@@ -68,6 +68,8 @@ class Cell:
 TURN_TIME_S = 150.0
 TURNS_DEG = (45.0, 90.0, 180.0)
 TURN_RELATIVE_DEG = (45.0, 135.0, 225.0, 315.0)
+#: wind, current and waves from one direction, and the wind 90° from the current
+TURN_WEATHER = ("aligned", "crossed")
 
 
 def matrix(quick: bool, seeds: int | None = None) -> list[Cell]:
@@ -89,7 +91,8 @@ def matrix(quick: bool, seeds: int | None = None) -> list[Cell]:
                 continue
             for turn in ((90.0,) if quick else TURNS_DEG):
                 for r in ((45.0, 315.0) if quick else TURN_RELATIVE_DEG):
-                    cells.append(Cell(v, "aligned", r, s, turn_deg=turn))
+                    for k in (("aligned",) if quick else TURN_WEATHER):
+                        cells.append(Cell(v, k, r, s, turn_deg=turn))
     return cells
 
 
@@ -384,6 +387,19 @@ def turn_table(table: pd.DataFrame) -> pd.DataFrame:
                              lambda x: float(np.mean(x <= 15.0)))}).astype({"cells": int})
 
 
+def turn_by_vessel(table: pd.DataFrame, turn_deg: float = 90.0) -> pd.DataFrame:
+    """The exact model's turns of one size, per method, vessel and weather: the worst settle
+    time and the worst p95 error after the turn (the targets hold on every vessel and
+    weather or they do not)."""
+    t = table[(table["turn_deg"] == turn_deg) & (table["model"] == "exact")
+              & table["method"].isin(["kalman", "kalman-ned", "passive-observer"])]
+    g = t.groupby(["method", "vessel", "weather"], sort=True)
+    return pd.DataFrame({"cells": g.size(),
+                         "settle, worst [s]": g["turn_settle_10_s"].max(),
+                         "p95 after, worst [deg]": g["turn_p95_error_deg"].max()}
+                        ).astype({"cells": int})
+
+
 def summary_table(table: pd.DataFrame) -> pd.DataFrame:
     """One screen: each method on the exact model (steady cells), re-convergence after the
     weather's 90° turn, and the median error with the perturbed and identified models."""
@@ -478,7 +494,7 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
             columns=["model", "method"]), "model / method"), "",
         "## Turns of the boat", "",
         "The boat turns by 45°, 90° or 180° at 150 s with the weather 45°, 135°, 225° or 315° "
-        "off the bow. Scored against the sharp truth (`true_weather_from_10s_deg`): the time "
+        "off the bow, aligned or crossed (the wind 90° from the current). Scored against the sharp truth (`true_weather_from_10s_deg`): the time "
         "after the turn command until the error stays within 10° and the p95 error in the "
         "120 s after it. `kalman` carries current, wind and a residual force through the "
         "vessel's model, so its force turns with the hull; `kalman-ned` is the NED-bias "
@@ -487,6 +503,11 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
             row=lambda d: d["model"] + " / " + d["method"] + " / "
             + d["turn_deg"].map(lambda x: f"{x:.0f}°")).set_index("row").drop(
             columns=["model", "method", "turn_deg"]), "model / method / turn"), "",
+        "The 90° turns per vessel and weather (exact model), worst cell:", "",
+        _md(turn_by_vessel(table).reset_index().assign(
+            row=lambda d: d["method"] + " / " + d["vessel"] + " / " + d["weather"]).set_index(
+            "row").drop(columns=["method", "vessel", "weather"]),
+            "method / vessel / weather"), "",
         "## By vessel (exact model)", "",
         _md(steady[steady["model"] == "exact"].groupby(["vessel", "method"])
             ["median_error_deg"].median().unstack(0).rename_axis(None)), "",
