@@ -22,6 +22,11 @@ NON_DAMPING = ["thrust_gain", "reverse_factor", "idle_ahead_n", "idle_astern_n",
                "mass_sway_kg", "mass_yaw_kgm2"]
 
 
+def _value(v, name: str) -> float:
+    """The vessel's value of an identified parameter."""
+    return idn.parameter(name, v).value(v)
+
+
 def main(n: int) -> None:
     base = ww.load_vessel("thesis-30ft")
     prog = idn.trials_program(base)
@@ -38,9 +43,9 @@ def main(n: int) -> None:
             idn.fit_arx(log, res.vessel)
             t2 = time.perf_counter()
             tab = res.parameters.set_index("name")
-            err = max(abs(tab.loc[p, "value"] / idn._get(truth, p) - 1) for p in NON_DAMPING)
+            err = max(abs(tab.loc[p, "value"] / _value(truth, p) - 1) for p in NON_DAMPING)
             ferr = np.abs(idn.damping_forces(res.vessel) / idn.damping_forces(truth) - 1).max()
-            z = max(abs((r["value"] - idn._get(truth, r["name"])) / r["std_error"])
+            z = max(abs((r["value"] - _value(truth, r["name"])) / r["std_error"])
                     for _, r in res.parameters.iterrows())
             print(f"{s:>5}{name:>9}{t1 - t0:>14.2f}{t2 - t1:>9.2f}{100 * err:>14.1f}%"
                   f"{100 * ferr:>22.1f}%{z:>9.1f}")

@@ -22,7 +22,7 @@ import numpy as np
 import windward as ww
 from windward import _core
 from windward.estimate import core_columns
-from windward.identify import _arx_predict, _arx_regress
+from windward.identify import arx_predict, arx_regress
 
 
 def trials(vessel: str, seed: int, points: list[tuple[float, float]]) -> ww.Log:
@@ -40,11 +40,11 @@ def design(rng: np.random.Generator, n: int) -> list[tuple[float, float]]:
 
 
 def regress(y, u, na, nb, nk):
-    return _arx_regress(y, u, na, nb, nk)
+    return arx_regress(y, u, na, nb, nk)
 
 
 def simulate_arx(a, b, nk, y0, u):
-    return _arx_predict(a, b, nk, y0, u, simulate=True)
+    return arx_predict(a, b, nk, y0, u, simulate=True)
 
 
 def io(log: ww.Log, vessel: ww.Vessel):

@@ -2,9 +2,9 @@
 
 ``python scripts/tune_kalman_environment.py [--quick]`` simulates its own cells (seeds
 1000+, used by no test and not by the benchmark): every preset vessel holding station in
-current, wind and waves from 0, 30, 60, 120 or 180 deg off the bow, the boat turning 90 deg at 150 s,
-and the same without the turn; then runs the filter over a grid of settings and prints per
-setting, for the worst vessel, the median over its cells of
+current, wind and waves from 0, 30, 60, 120 or 180 deg off the bow, the boat turning 90 deg
+at 150 s (the 150 s before the turn are the steady part); then runs the filter over a grid
+of settings and prints per setting, for the worst vessel, the median over its cells of
 
 * the settle time after the turn (until the error stays within 10 deg; truth: the lumped
   force averaged over a centred 10 s window),

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import windward as ww
-from windward.calibrate import CalibrationError, calibrate
 from windward.estimate import circular_error_deg
+from windward.identify import CalibrationError, calibrate
 
 BOAT = ww.load_vessel("thesis-30ft")
 

@@ -19,6 +19,11 @@ NON_DAMPING = ["thrust_gain", "reverse_factor", "idle_ahead_n", "idle_astern_n",
                "mass_sway_kg", "mass_yaw_kgm2"]
 
 
+def _value(v, name: str) -> float:
+    """The vessel's value of an identified parameter."""
+    return idn.parameter(name, v).value(v)
+
+
 @pytest.fixture(scope="module")
 def truth():
     return idn.perturbed(BASE, np.random.default_rng(100))
@@ -36,7 +41,7 @@ def weather_log(truth):
 
 def _errors(res, truth):
     tab = res.parameters.set_index("name")
-    rel = {n: tab.loc[n, "value"] / idn._get(truth, n) - 1 for n in NON_DAMPING}
+    rel = {n: tab.loc[n, "value"] / _value(truth, n) - 1 for n in NON_DAMPING}
     forces = idn.damping_forces(res.vessel) / idn.damping_forces(truth) - 1
     return rel, forces
 
@@ -47,7 +52,7 @@ def test_recovers_an_unknown_boat_within_5_percent_in_calm_water(calm_log, truth
     assert max(abs(v) for v in rel.values()) < 0.05, rel
     assert np.abs(forces).max() < 0.05, forces
     # and the base it started from was much further off
-    base_rel = [abs(idn._get(BASE, n) / idn._get(truth, n) - 1) for n in NON_DAMPING]
+    base_rel = [abs(_value(BASE, n) / _value(truth, n) - 1) for n in NON_DAMPING]
     assert max(base_rel) > 0.10
 
 
@@ -64,7 +69,7 @@ def test_recovers_it_within_15_percent_in_current_and_wind(weather_log, truth):
 def test_standard_errors_cover_the_true_values(weather_log, truth):
     res = idn.identify(weather_log, BASE)
     for _, r in res.parameters.iterrows():
-        z = (r["value"] - idn._get(truth, r["name"])) / r["std_error"]
+        z = (r["value"] - _value(truth, r["name"])) / r["std_error"]
         assert abs(z) < 5.0, (r["name"], z)
     assert all(np.isfinite(list(s.nrmse.values())).all() for s in res.segments)
 
@@ -128,10 +133,10 @@ def test_stepwise_thesis_procedure_is_as_good_as_its_damping_guess(calm_log, tru
     10-16 %); the joint fit does not need that guess."""
     step = idn.identify(calm_log, BASE, method="stepwise").parameters.set_index("name")
     joint = idn.identify(calm_log, BASE).parameters.set_index("name")
-    assert abs(step.loc["reverse_factor", "value"] / idn._get(truth, "reverse_factor") - 1) < 0.1
+    assert abs(step.loc["reverse_factor", "value"] / _value(truth, "reverse_factor") - 1) < 0.1
     for n in NON_DAMPING:
-        e_step = abs(step.loc[n, "value"] / idn._get(truth, n) - 1)
-        e_joint = abs(joint.loc[n, "value"] / idn._get(truth, n) - 1)
+        e_step = abs(step.loc[n, "value"] / _value(truth, n) - 1)
+        e_joint = abs(joint.loc[n, "value"] / _value(truth, n) - 1)
         assert e_step < 0.25, n
         assert e_joint <= e_step + 0.01, n
 
@@ -160,5 +165,5 @@ def test_a_boat_without_sway_force_holds_sway_at_the_base():
     tab = res.parameters.set_index("name")
     for n in ("thrust_gain", "astern_gain", "mass_yaw_kgm2", "surge_linear_ahead",
               "yaw_linear"):
-        assert abs(tab.loc[n, "value"] / idn._get(truth, n) - 1) < 0.05, n
+        assert abs(tab.loc[n, "value"] / _value(truth, n) - 1) < 0.05, n
     assert "held at the base" in res.summary()

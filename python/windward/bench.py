@@ -12,10 +12,11 @@ for a seed. The matrix:
   wind with waves; light weather near the limit where the direction stops being observable;
 * 12 headings relative to the weather (every 30°), and a 90° turn of the weather in mid-run;
 * turns of the boat: 45°, 90° and 180° at 150 s with the weather at four oblique angles (45°,
-  135°, 225°, 315° off the bow), aligned or crossed (the wind 90° from the current) on every vessel that can hold station obliquely (not the
-  otter, which has no sway force), scored against the sharp truth
-  ``true_weather_from_10s_deg`` (a 10 s average keeps the turn) by the settle time after the
-  turn command (until the error stays within 10°) and the p95 error in the 120 s after it;
+  135°, 225°, 315° off the bow), aligned or crossed (the wind 90° from the current), on every
+  vessel that can hold station obliquely (not the otter, which has no sway force), scored
+  against the sharp truth ``true_weather_from_10s_deg`` (a 10 s average keeps the turn) by
+  the settle time after the turn command (until the error stays within 10°) and the p95
+  error in the 120 s after it;
 * the estimators' model: exact; identified from simulated trials (starting from a perturbed
   base); perturbed (±30 % masses and damping, ±20 % thrust gain per drive, ahead and astern
   independently); and the thesis' generality test, the 30 ft model on the 50 ft boat (§5.4).
@@ -199,7 +200,7 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
     linear are left out (calibration fits linear maps)."""
     import time
 
-    from windward.calibrate import calibrate
+    from windward.identify import calibrate
     from windward.sim import simulate_many
 
     out: dict[tuple[str, str], tuple[Vessel | None, str, float]] = {}
@@ -494,7 +495,8 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
             columns=["model", "method"]), "model / method"), "",
         "## Turns of the boat", "",
         "The boat turns by 45°, 90° or 180° at 150 s with the weather 45°, 135°, 225° or 315° "
-        "off the bow, aligned or crossed (the wind 90° from the current). Scored against the sharp truth (`true_weather_from_10s_deg`): the time "
+        "off the bow, aligned or crossed (the wind 90° from the current). Scored against the "
+        "sharp truth (`true_weather_from_10s_deg`): the time "
         "after the turn command until the error stays within 10° and the p95 error in the "
         "120 s after it. `kalman` carries current, wind and a residual force through the "
         "vessel's model, so its force turns with the hull; `kalman-ned` is the NED-bias "

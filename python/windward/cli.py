@@ -413,7 +413,7 @@ def calibrate(
     report: Annotated[Path | None, typer.Option("--report", help="report folder")] = None,
 ) -> None:
     """Fit the thrust map to ordinary station keeping with heading changes (no trials)."""
-    from windward.calibrate import calibrate as run
+    from windward.identify import calibrate as run
     from windward.readers import import_log
 
     try:

@@ -34,6 +34,8 @@ from windward import _core
 from windward.config import Vessel, load_vessel
 from windward.errors import WindwardError
 from windward.estimate import check_columns, core_columns
+from windward.identify.parameters import DriveMapValue, with_uncertainty, with_values
+from windward.identify.weather import describe_weather, weather_line
 from windward.log import Log
 
 #: Block length of the balance's means, s.
@@ -59,12 +61,15 @@ class CalibrationResult:
 
     vessel: Vessel
     parameters: pd.DataFrame  # name, prior, value, std_error, prior_std
-    weather: list[dict[str, float]]
+    weather: list[dict[str, float]]  # per log: describe_weather
     rms_before_n: float
     rms_after_n: float
     heading_span_deg: float
     blocks: int
     notes: list[str] = field(default_factory=list)
+    #: per log the fitted current and wind as NED velocities
+    weather_ne: list[tuple[tuple[float, float], tuple[float, float]]] = field(
+        default_factory=list)
 
     def summary(self) -> str:
         lines = [f"calibration from {self.blocks} blocks of {BLOCK_S:g} s over "
@@ -74,10 +79,8 @@ class CalibrationResult:
         for _, r in self.parameters.iterrows():
             lines.append(f"{r['name']:<26}{r['prior']:>12.5g}{r['value']:>12.5g}"
                          f"{r['std_error']:>10.3g}{r['prior_std']:>10.3g}")
-        for i, w in enumerate(self.weather):
-            lines.append(f"log {i}: current {w['current_mps']:.2f} m/s to "
-                         f"{w['current_to_deg']:.0f} deg, wind {w['wind_mps']:.1f} m/s from "
-                         f"{w['wind_from_deg']:.0f} deg")
+        for i, (c, w) in enumerate(self.weather_ne):
+            lines.append(f"log {i}: " + weather_line(c, w))
         return "\n".join(lines + self.notes) + "\n"
 
     def write_vessel(self, path: str | Path) -> Path:
@@ -165,52 +168,26 @@ def _mean_ne(body_xy: np.ndarray, psi: np.ndarray, block: np.ndarray, n: int) ->
     return out
 
 
-@dataclass(frozen=True)
-class _Param:
-    thruster: int
-    key: str  # gain_n, reverse_factor, idle_ahead_n, idle_astern_n
-    prior: float
-    prior_std: float
-
-    @property
-    def name(self) -> str:
-        return f"thrusters[{self.thruster}].{self.key}"
-
-
-def _params(v: Vessel) -> list[_Param]:
-    out = []
+def _params(v: Vessel) -> tuple[list[DriveMapValue], np.ndarray, np.ndarray]:
+    """Each linear drive's gain, reverse factor and idle thrusts, with their priors (the
+    vessel's values) and prior sigmas (its uncertainty, docs/vessels.md)."""
+    params, prior, prior_std = [], [], []
     for i, t in enumerate(v.thrusters):
         if t.map.kind != "linear":
             continue
         u = t.to_core()["uncertainty"]
         m = t.map
-        out += [_Param(i, "gain_n", m.gain_n, max(u["gain_rel"] * m.gain_n, 1e-9)),
-                _Param(i, "reverse_factor", m.reverse_factor,
-                       max(u["reverse_factor_rel"] * m.reverse_factor, 1e-9)),
-                _Param(i, "idle_ahead_n", m.idle_ahead_n, max(u["idle_ahead_n"], 1e-9)),
-                _Param(i, "idle_astern_n", m.idle_astern_n, max(u["idle_astern_n"], 1e-9))]
-    return out
-
-
-def _vessel_with(v: Vessel, params: list[_Param], x: np.ndarray,
-                 se: np.ndarray | None = None) -> Vessel:
-    d = v.model_dump(mode="python")
-    for p, val in zip(params, x, strict=True):
-        d["thrusters"][p.thruster]["map"][p.key] = float(max(val, 1e-6 if p.key in (
-            "gain_n", "reverse_factor") else 0.0))
-    if se is not None:
-        for i, t in enumerate(d["thrusters"]):
-            by = {p.key: (val, e) for p, val, e in zip(params, x, se, strict=True)
-                  if p.thruster == i}
-            if not by:
-                continue
-            unc = dict(t.get("uncertainty") or {})
-            unc["gain_rel"] = abs(by["gain_n"][1] / by["gain_n"][0])
-            unc["reverse_factor_rel"] = abs(by["reverse_factor"][1] / by["reverse_factor"][0])
-            unc["idle_ahead_n"] = abs(by["idle_ahead_n"][1])
-            unc["idle_astern_n"] = abs(by["idle_astern_n"][1])
-            t["uncertainty"] = unc
-    return load_vessel(d)
+        for key, lower, std in (("gain_n", 1e-6, u["gain_rel"] * m.gain_n),
+                                ("reverse_factor", 1e-6,
+                                 u["reverse_factor_rel"] * m.reverse_factor),
+                                ("idle_ahead_n", 0.0, u["idle_ahead_n"]),
+                                ("idle_astern_n", 0.0, u["idle_astern_n"])):
+            params.append(DriveMapValue(f"thrusters[{i}].{key}", lower,
+                                        "a sweep of the heading while holding station",
+                                        thruster=i, key=key))
+            prior.append(float(getattr(m, key)))
+            prior_std.append(max(float(std), 1e-9))
+    return params, np.array(prior), np.array(prior_std)
 
 
 def _tau_ne(v: Vessel, blocks: _Blocks) -> np.ndarray:
@@ -242,7 +219,7 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
 
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     logs = logs if isinstance(logs, list) else [logs]
-    params = _params(v)
+    params, prior, prior_std = _params(v)
     if not params:
         raise CalibrationError(f"calibrate: vessel {v.name!r} has no linear thrust map; "
                                "expected drives with gain, reverse factor and idle thrusts")
@@ -262,8 +239,6 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
             f"least {MIN_SPAN_DEG:.0f} deg (e.g. ±45 deg in 3 minutes: see the sweep in "
             "`windward trials`)")
     total = sum(t.to_core()["map"].get("gain_n", 0.0) for t in v.thrusters) or 1.0
-    prior = np.array([p.prior for p in params])
-    prior_std = np.array([p.prior_std for p in params])
     nw = 6 * len(blocks)
     w_scale = np.tile([PRIOR_CURRENT_MPS] * 2 + [PRIOR_WIND_MPS] * 2
                       + [PRIOR_OTHER_SHARE * total] * 2, len(blocks))
@@ -273,7 +248,7 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
 
     def balance(z: np.ndarray) -> np.ndarray:
         x, w = unpack(z)
-        vv = _vessel_with(v, params, x)
+        vv = with_values(v, params, x)
         res = []
         for j, b in enumerate(blocks):
             cur, wind, other = w[6 * j:6 * j + 2], w[6 * j + 2:6 * j + 4], w[6 * j + 4:6 * j + 6]
@@ -316,18 +291,15 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     se_z = np.sqrt(np.clip(np.diag(cov_z), 0.0, None))
     x, w = unpack(fit.x)
     se = se_z[:len(params)] * prior_std
-    out = _vessel_with(v, params, x, se)
+    out = with_uncertainty(with_values(v, params, x), params, x, se)
     if name:
         out = out.model_copy(update={"name": name})
-    weather = []
-    for j in range(len(blocks)):
-        cn, ce, wn, we = w[6 * j:6 * j + 4]
-        weather.append({"current_mps": float(math.hypot(cn, ce)),
-                        "current_to_deg": float(math.degrees(math.atan2(ce, cn)) % 360.0),
-                        "wind_mps": float(math.hypot(wn, we)),
-                        "wind_from_deg": float((math.degrees(math.atan2(we, wn)) + 180) % 360)})
+    weather_ne = [(tuple(float(x) for x in w[6 * j:6 * j + 2]),
+                   tuple(float(x) for x in w[6 * j + 2:6 * j + 4])) for j in range(len(blocks))]
+    weather = [describe_weather(c, wd) for c, wd in weather_ne]
     table = pd.DataFrame({"name": [p.name for p in params], "prior": prior, "value": x,
                           "std_error": se, "prior_std": prior_std})
     return CalibrationResult(out, table, weather, float(np.sqrt(np.mean(before ** 2))),
                              float(np.sqrt(np.mean(after ** 2))), span,
-                             int(sum(np.isfinite(b.heading_deg).sum() for b in blocks)))
+                             int(sum(np.isfinite(b.heading_deg).sum() for b in blocks)),
+                             weather_ne=weather_ne)

@@ -1,0 +1,264 @@
+"""The numbers identification and calibration fit, as typed objects.
+
+Each :class:`Parameter` knows how to read its value from a vessel, how to set it in a vessel
+description, what lower bound it has, which manoeuvre excites it (for the one-line refusal
+when the trials do not), and which of the thrusters' uncertainty fields its standard error
+becomes (docs/vessels.md). :func:`with_values` builds a vessel from a base and fitted values,
+:func:`with_uncertainty` writes the standard errors into it; both are shared by
+:func:`~windward.identify.identify` (one shared thrust map, masses and damping) and
+:func:`~windward.identify.calibrate` (each drive's map on its own).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from windward.config import Vessel, load_vessel
+from windward.errors import WindwardError
+
+
+class IdentificationError(WindwardError):
+    """Trials that cannot give a parameter (too little excitation) or cannot be read."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One identified number of a vessel."""
+
+    name: str
+    lower: float
+    manoeuvre: str  # what excites it, for the message when it is not identifiable
+
+    def value(self, v: Vessel) -> float:
+        raise NotImplementedError
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        """Sets the value in ``d``, a ``model_dump`` of ``base``."""
+        raise NotImplementedError
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        """Where the standard error goes: (thruster index, uncertainty field, relative?)."""
+        return []
+
+
+def _linear(d: dict[str, Any]) -> list[int]:
+    return [i for i, t in enumerate(d["thrusters"]) if t["map"]["kind"] == "linear"]
+
+
+@dataclass(frozen=True)
+class ThrustGain(Parameter):
+    """Every drive's gain ahead scaled together (a linear map's ``gain_n`` or a quadratic
+    one's ``k_ahead_n_per_rpm2``); the value is the first drive's."""
+
+    def value(self, v: Vessel) -> float:
+        m = v.thrusters[0].map
+        return m.gain_n if m.kind == "linear" else m.k_ahead_n_per_rpm2
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        g0 = self.value(base)
+        for t in d["thrusters"]:
+            key = "gain_n" if t["map"]["kind"] == "linear" else "k_ahead_n_per_rpm2"
+            t["map"][key] = t["map"][key] / g0 * value
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        return [(i, "gain_rel", True) for i in range(len(d["thrusters"]))]
+
+
+@dataclass(frozen=True)
+class AsternGain(Parameter):
+    """Every quadratic drive's gain astern scaled together."""
+
+    def value(self, v: Vessel) -> float:
+        return v.thrusters[0].map.k_astern_n_per_rpm2
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        a0 = self.value(base)
+        for t in d["thrusters"]:
+            if t["map"]["kind"] == "quadratic":
+                t["map"]["k_astern_n_per_rpm2"] = t["map"]["k_astern_n_per_rpm2"] / a0 * value
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        return [(i, "reverse_factor_rel", True) for i, t in enumerate(d["thrusters"])
+                if t["map"]["kind"] == "quadratic"]
+
+
+_UNCERTAINTY = {"gain_n": ("gain_rel", True), "reverse_factor": ("reverse_factor_rel", True),
+                "idle_ahead_n": ("idle_ahead_n", False), "idle_astern_n": ("idle_astern_n", False)}
+
+
+@dataclass(frozen=True)
+class SharedMapValue(Parameter):
+    """A linear map's ``reverse_factor``, ``idle_ahead_n`` or ``idle_astern_n``, one value for
+    every linear drive (the name is the key)."""
+
+    def value(self, v: Vessel) -> float:
+        return float(getattr(next(t.map for t in v.thrusters if t.map.kind == "linear"),
+                             self.name))
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        for i in _linear(d):
+            d["thrusters"][i]["map"][self.name] = value
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        field, rel = _UNCERTAINTY[self.name]
+        return [(i, field, rel) for i in _linear(d)]
+
+
+@dataclass(frozen=True)
+class DriveMapValue(Parameter):
+    """One drive's linear-map value (``gain_n``, ``reverse_factor``, ``idle_ahead_n``,
+    ``idle_astern_n``), as calibration fits them drive by drive."""
+
+    thruster: int = 0
+    key: str = "gain_n"
+
+    def value(self, v: Vessel) -> float:
+        return float(getattr(v.thrusters[self.thruster].map, self.key))
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        d["thrusters"][self.thruster]["map"][self.key] = float(max(value, self.lower))
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        field, rel = _UNCERTAINTY[self.key]
+        return [(self.thruster, field, rel)]
+
+
+@dataclass(frozen=True)
+class Inertia(Parameter):
+    """The sway (axis 1) or yaw (axis 2) diagonal of the mass matrix, rigid body plus added
+    mass; set through the added mass (or the matrix, when the vessel gives one)."""
+
+    axis: int = 1
+
+    def value(self, v: Vessel) -> float:
+        return float(np.array(v.mass.mass_matrix())[self.axis, self.axis])
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        mass = d["mass"]
+        if mass.get("matrix") is not None:
+            mat = [list(r) for r in mass["matrix"]]
+            mat[self.axis][self.axis] = value
+            mass["matrix"] = mat
+        elif self.axis == 1:
+            mass["added_mass_sway_kg"] = max(value - mass["mass_kg"], 0.0)
+        else:
+            mass["added_mass_yaw_kgm2"] = max(value - mass["inertia_z_kgm2"], 0.0)
+
+
+@dataclass(frozen=True)
+class DampingTerm(Parameter):
+    """One damping coefficient (the name is the key in ``[damping]``)."""
+
+    def value(self, v: Vessel) -> float:
+        return float(getattr(v.damping, self.name))
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        d["damping"][self.name] = value
+
+
+def vessel_parameters(v: Vessel) -> list[Parameter]:
+    """What the trials identify for this vessel: the thrust map shared by its drives, the
+    sway and yaw inertia and every damping term (the surge inertia is the known scale)."""
+    kinds = {t.map.kind for t in v.thrusters}
+    if "table" in kinds:
+        raise IdentificationError(
+            f"vessel {v.name!r}: thrust tables are not identified yet; expected linear or "
+            "quadratic maps (identify those, then tabulate)")
+    out: list[Parameter] = [ThrustGain("thrust_gain", 1e-6,
+                                       "accelerate-ahead (a run ahead from rest)")]
+    if "linear" in kinds:
+        out += [SharedMapValue("reverse_factor", 0.05,
+                               "astern or sideways-starboard (a drive in reverse)"),
+                SharedMapValue("idle_ahead_n", 0.0, "idle-ahead (in gear ahead at zero throttle)"),
+                SharedMapValue("idle_astern_n", 0.0,
+                               "idle-astern (in gear astern at zero throttle)")]
+    else:
+        out += [AsternGain("astern_gain", 1e-6, "astern (propellers reversed)")]
+    D = DampingTerm
+    out += [Inertia("mass_sway_kg", 1e-6, "sideways-starboard / sideways-port (sway from rest)",
+                    axis=1),
+            Inertia("mass_yaw_kgm2", 1e-6, "turn-starboard / turn-port (turns from rest)",
+                    axis=2),
+            D("surge_linear_ahead", 0.0, "accelerate-ahead and coast (two speeds ahead)"),
+            D("surge_quadratic_ahead", 0.0, "ahead-faster (a second steady speed ahead)"),
+            D("surge_linear_astern", 0.0, "astern (a steady speed astern)"),
+            D("surge_quadratic_astern", 0.0, "astern (a steady speed astern)"),
+            D("sway_linear", 0.0, "sideways-starboard / sideways-port"),
+            D("sway_quadratic", 0.0, "sideways-starboard / sideways-port"),
+            D("yaw_linear", 0.0, "turn-starboard / turn-port"),
+            D("yaw_quadratic", 0.0, "turn-starboard / turn-port")]
+    return out
+
+
+def parameter(name: str, v: Vessel) -> Parameter:
+    """The parameter of that name among the vessel's (for reports and tests)."""
+    for p in vessel_parameters(v):
+        if p.name == name:
+            return p
+    raise KeyError(name)
+
+
+def with_values(base: Vessel, params: Sequence[Parameter], values: Sequence[float],
+                name: str | None = None) -> Vessel:
+    """The base vessel with the parameters set to the values."""
+    d = base.model_dump(mode="python")
+    if name:
+        d["name"] = name
+    for p, val in zip(params, values, strict=True):
+        p.apply(d, float(val), base)
+    return load_vessel(d)
+
+
+def with_uncertainty(v: Vessel, params: Sequence[Parameter], values: Sequence[float],
+                     std_errors: Sequence[float], *, gain_rel: float | None = None,
+                     reverse_factor_rel: float | None = None) -> Vessel:
+    """The vessel carrying the standard errors as its thrusters' uncertainty: a relative
+    field as |SE / value|, an absolute one as |SE|. A drive's fields no parameter reaches
+    keep what the vessel had, or, when given, ``gain_rel`` and ``reverse_factor_rel`` where
+    the vessel had none (identification: a fit that replaces the uncertainty)."""
+    d = v.model_dump(mode="python")
+    unc = [dict(t.get("uncertainty") or {}) for t in d["thrusters"]]
+    for u in unc:
+        for key, default in (("gain_rel", gain_rel), ("reverse_factor_rel", reverse_factor_rel)):
+            if default is not None:
+                u.setdefault(key, default)
+    for p, x, e in zip(params, values, std_errors, strict=True):
+        if e is None or not math.isfinite(float(e)):
+            continue
+        for i, field, rel in p.uncertainty(d):
+            if rel:
+                if x:
+                    unc[i][field] = abs(float(e) / float(x))
+            else:
+                unc[i][field] = abs(float(e))
+    for t, u in zip(d["thrusters"], unc, strict=True):
+        t["uncertainty"] = u or t.get("uncertainty")
+    return load_vessel(d)
+
+
+def damping_forces(v: Vessel) -> np.ndarray:
+    """Damping force (N, N m) at speeds the standard trials reach: surge 0.3 and 1 m/s ahead,
+    0.3 and 0.8 m/s astern, sway 0.2 and 0.4 m/s, yaw 0.05 and 0.2 rad/s. Linear and quadratic
+    terms apart are ill-conditioned at such low speeds; their sum at these speeds is what a
+    model needs and what the trials determine."""
+    d = v.damping
+    return np.array(
+        [d.surge_linear_ahead * u + d.surge_quadratic_ahead * u * u for u in (0.3, 1.0)]
+        + [d.surge_linear_astern * u + d.surge_quadratic_astern * u * u for u in (0.3, 0.8)]
+        + [d.sway_linear * u + d.sway_quadratic * u * u for u in (0.2, 0.4)]
+        + [d.yaw_linear * u + d.yaw_quadratic * u * u for u in (0.05, 0.2)])
+
+
+def perturbed(vessel: Vessel, rng: np.random.Generator, spread: float = 0.2) -> Vessel:
+    """A random perturbation of a vessel (every identified parameter by up to ±spread;
+    the surge inertia, the known scale, stays)."""
+    params = vessel_parameters(vessel)
+    vals = [p.value(vessel) * (1.0 + rng.uniform(-spread, spread)) for p in params]
+    vals = [min(x, 1.2) if p.name == "reverse_factor" else x
+            for p, x in zip(params, vals, strict=True)]
+    return with_values(vessel, params, vals, name=f"{vessel.name}-perturbed")
