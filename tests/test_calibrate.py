@@ -102,3 +102,44 @@ def test_calibrate_command_writes_the_vessel_and_refuses_in_one_line(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and r.stderr.startswith("error: calibrate: the logs span")
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_table_map_is_calibrated_by_its_level_ahead_and_astern():
+    """Issue 10, part 4: the thesis boat's maps as throttle tables, each drive's knots ahead
+    and astern planted 15 % / 20 % off; one sweep recovers each side's level within 2.5 SE."""
+    from test_thrust_table import as_table
+
+    truth = as_table(BOAT)
+    d = truth.model_dump(mode="python")
+    for t, (ka, ks) in zip(d["thrusters"], ((1.15, 0.8), (0.9, 1.2)), strict=True):
+        t["map"]["ahead"] = [[x, f * ka] for x, f in t["map"]["ahead"]]
+        t["map"]["astern"] = [[x, f * ks] for x, f in t["map"]["astern"]]
+        t.pop("uncertainty")  # the default rule: 15 % ahead, 20 % astern
+    wrong = ww.load_vessel(d)
+    log = ww.simulate(ww.load_scenario(sweep(3).metadata["scenario"] | {
+        "vessel": truth.model_dump(mode="json", exclude_none=True)}))
+    res = calibrate(log.without_truth(), wrong)
+    p = res.parameters.set_index("name")
+    for i in (0, 1):
+        for side in ("ahead", "astern"):
+            r = p.loc[f"thrusters[{i}].{side}"]
+            true = max(f for _, f in getattr(truth.thrusters[i].map, side))
+            assert abs(r["value"] - true) < 2.5 * r["std_error"], (i, side, r.to_dict())
+            assert abs(r["value"] - true) < abs(r["prior"] - true) or abs(
+                r["prior"] - true) < 1.2 * r["std_error"], (i, side, r.to_dict())
+    # the knots keep their shape: every knot of a side scaled by one factor
+    m = res.vessel.thrusters[0].map
+    assert m.kind == "table" and len(m.ahead) == 2
+    assert m.ahead[1][1] / m.ahead[0][1] == pytest.approx(9100.0 / 500.0)
+    # and the calibrated boat points better at another heading than the planted one
+    test = ww.simulate(ww.load_scenario("thesis-facing").with_changes(
+        vessel=truth.model_dump(mode="json", exclude_none=True),
+        initial={"heading_deg": 120.0}, setpoints=[{"time_s": 0.0, "heading_deg": 120.0}],
+        wind={"speed_mps": 5.0, "from_deg": 70.0},
+        current={"speed_mps": 0.2, "to_deg": 250.0}, duration_s=240.0))
+    tr = test["true_weather_from_deg"].to_numpy()
+    errs = {}
+    for name, v in (("planted", wrong), ("calibrated", res.vessel)):
+        r = ww.estimate(test.without_truth(), v, methods=["kalman"])["kalman"]
+        errs[name] = float(np.median(np.abs(circular_error_deg(r.weather_from_deg, tr))[1200:]))
+    assert errs["calibrated"] < 0.5 * errs["planted"], errs

@@ -196,16 +196,15 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
                       ) -> dict[tuple[str, str], tuple[Vessel | None, str, float]]:
     """Each vessel's perturbed model calibrated (``windward calibrate``) from one simulated
     sweep of the heading (+45, back, -45, back; 200 s) in each kind of weather of the
-    matrix: (vessel or None, note, seconds) per (vessel, weather). Vessels whose maps are not
-    linear are left out (calibration fits linear maps)."""
+    matrix: (vessel or None, note, seconds) per (vessel, weather). The otter is left out: it
+    has no sway force, so it cannot hold station through a sweep of ±45° off the weather."""
     import time
 
     from windward.identify import calibrate
     from windward.sim import simulate_many
 
     out: dict[tuple[str, str], tuple[Vessel | None, str, float]] = {}
-    jobs = [(v, k) for v in vessels for k in weathers
-            if all(t.map.kind == "linear" for t in perturbed[v].thrusters)]
+    jobs = [(v, k) for v in vessels for k in weathers if v != "otter"]
     scns = []
     for v, k in jobs:
         d = scenario_of(Cell(v, k, 0.0, 97), base_seed)
@@ -524,8 +523,8 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
         lines += ["", "## Calibration from a heading sweep", "",
                   "Each vessel's perturbed model calibrated by `windward calibrate` from one "
                   "simulated 200 s sweep of the heading (±45°) in each kind of weather, then "
-                  "scored on that weather's cells (model `calibrated`; vessels with linear "
-                  "thrust maps):", ""]
+                  "scored on that weather's cells (model `calibrated`; every vessel but the "
+                  "otter, which cannot hold station obliquely):", ""]
         for (v, k), (_model, note, sec) in sorted(calib.items(), key=lambda kv: kv[0]):
             lines.append(f"- {v}, {k}: {note}, {sec:.1f} s")
     lines += ["", "## Pictures", ""]

@@ -161,6 +161,10 @@ class LinearMap(_Strict):
     idle_ahead_n: NonNegFloat
     idle_astern_n: NonNegFloat
 
+    @property
+    def max_thrust_ahead_n(self) -> float:
+        return self.idle_ahead_n + self.gain_n
+
 
 class QuadraticMap(_Strict):
     """T = k n|n| with n the shaft speed in rpm; separate k ahead and astern."""
@@ -169,6 +173,10 @@ class QuadraticMap(_Strict):
     k_ahead_n_per_rpm2: PositiveFloat
     k_astern_n_per_rpm2: PositiveFloat
     max_rpm: PositiveFloat
+
+    @property
+    def max_thrust_ahead_n(self) -> float:
+        return self.k_ahead_n_per_rpm2 * self.max_rpm ** 2
 
 
 class TableMap(_Strict):
@@ -184,6 +192,10 @@ class TableMap(_Strict):
                      Field(min_length=2, max_length=16)]
     astern: Annotated[list[Annotated[list[float], Field(min_length=2, max_length=2)]],
                       Field(min_length=2, max_length=16)]
+
+    @property
+    def max_thrust_ahead_n(self) -> float:
+        return max(f for _, f in self.ahead)
 
     @model_validator(mode="after")
     def _knots(self) -> TableMap:

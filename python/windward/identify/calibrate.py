@@ -10,7 +10,9 @@ A sweep of the heading (about ±45° in 3 minutes, or the heading changes of a n
 therefore separates them.
 
 The fit (scipy ``least_squares``) works on 10 s block means of that balance in NED. It fits
-per drive the gain, the reverse factor and the idle thrusts ahead and astern, and per log a
+per drive the gain, the reverse factor and the idle thrusts ahead and astern (a linear map)
+or the level ahead and astern (a quadratic or table map, every knot of a side scaled
+together: a sweep fixes a drive's level, not its curve's shape), and per log a
 current, a wind and a small constant NED force (the waves, what the model lacks). It is
 regularised toward the given vessel by that vessel's 1σ uncertainty (docs/vessels.md): a
 parameter the data do not reach stays at its prior with its prior sigma. The fitted vessel
@@ -34,7 +36,8 @@ from windward import _core
 from windward.config import Vessel, load_vessel
 from windward.errors import WindwardError
 from windward.estimate import check_columns, core_columns
-from windward.identify.parameters import DriveMapValue, with_uncertainty, with_values
+from windward.identify.parameters import (DriveMapValue, DriveScale, Parameter,
+                                          with_uncertainty, with_values)
 from windward.identify.weather import describe_weather, weather_line
 from windward.log import Log
 
@@ -51,7 +54,7 @@ PRIOR_OTHER_SHARE = 0.05
 
 
 class CalibrationError(WindwardError):
-    """Logs that cannot calibrate the vessel (too little heading diversity, no linear map)."""
+    """Logs that cannot calibrate the vessel (too little heading diversity)."""
 
 
 @dataclass
@@ -168,25 +171,33 @@ def _mean_ne(body_xy: np.ndarray, psi: np.ndarray, block: np.ndarray, n: int) ->
     return out
 
 
-def _params(v: Vessel) -> tuple[list[DriveMapValue], np.ndarray, np.ndarray]:
-    """Each linear drive's gain, reverse factor and idle thrusts, with their priors (the
-    vessel's values) and prior sigmas (its uncertainty, docs/vessels.md)."""
-    params, prior, prior_std = [], [], []
+def _params(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
+    """Per drive what decides the direction, with its prior (the vessel's value) and prior
+    sigma (its uncertainty, docs/vessels.md): a linear map's gain, reverse factor and idle
+    thrusts; a quadratic or table map's level ahead and astern (:class:`DriveScale`)."""
+    params: list[Parameter] = []
+    prior, prior_std = [], []
+    hint = "a sweep of the heading while holding station"
     for i, t in enumerate(v.thrusters):
-        if t.map.kind != "linear":
-            continue
         u = t.to_core()["uncertainty"]
         m = t.map
-        for key, lower, std in (("gain_n", 1e-6, u["gain_rel"] * m.gain_n),
-                                ("reverse_factor", 1e-6,
-                                 u["reverse_factor_rel"] * m.reverse_factor),
-                                ("idle_ahead_n", 0.0, u["idle_ahead_n"]),
-                                ("idle_astern_n", 0.0, u["idle_astern_n"])):
-            params.append(DriveMapValue(f"thrusters[{i}].{key}", lower,
-                                        "a sweep of the heading while holding station",
-                                        thruster=i, key=key))
-            prior.append(float(getattr(m, key)))
-            prior_std.append(max(float(std), 1e-9))
+        if m.kind == "linear":
+            for key, lower, std in (("gain_n", 1e-6, u["gain_rel"] * m.gain_n),
+                                    ("reverse_factor", 1e-6,
+                                     u["reverse_factor_rel"] * m.reverse_factor),
+                                    ("idle_ahead_n", 0.0, u["idle_ahead_n"]),
+                                    ("idle_astern_n", 0.0, u["idle_astern_n"])):
+                params.append(DriveMapValue(f"thrusters[{i}].{key}", lower, hint,
+                                            thruster=i, key=key))
+                prior.append(float(getattr(m, key)))
+                prior_std.append(max(float(std), 1e-9))
+        else:
+            for side, rel in (("ahead", u["gain_rel"]), ("astern", u["reverse_factor_rel"])):
+                p = DriveScale(f"thrusters[{i}].{side}", 1e-9, hint, thruster=i, side=side)
+                level = p.value(v)
+                params.append(p)
+                prior.append(level)
+                prior_std.append(max(rel * level, 1e-9))
     return params, np.array(prior), np.array(prior_std)
 
 
@@ -214,15 +225,12 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     """Fits the vessel's thrust map to logs of it holding station in unknown weather.
 
     Raises :class:`CalibrationError` when the logs span less than ``MIN_SPAN_DEG`` of
-    heading or the vessel has no linear thrust map to calibrate."""
+    heading."""
     from scipy.optimize import least_squares
 
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     logs = logs if isinstance(logs, list) else [logs]
     params, prior, prior_std = _params(v)
-    if not params:
-        raise CalibrationError(f"calibrate: vessel {v.name!r} has no linear thrust map; "
-                               "expected drives with gain, reverse factor and idle thrusts")
     blocks = [_blocks(lg, v) for lg in logs]
     headings = np.concatenate([b.heading_deg for b in blocks])
     headings = headings[np.isfinite(headings)]
@@ -238,7 +246,7 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
             f"calibrate: the logs span {span:.0f} deg of heading; expected a sweep of at "
             f"least {MIN_SPAN_DEG:.0f} deg (e.g. ±45 deg in 3 minutes: see the sweep in "
             "`windward trials`)")
-    total = sum(t.to_core()["map"].get("gain_n", 0.0) for t in v.thrusters) or 1.0
+    total = sum(t.map.max_thrust_ahead_n for t in v.thrusters) or 1.0
     nw = 6 * len(blocks)
     w_scale = np.tile([PRIOR_CURRENT_MPS] * 2 + [PRIOR_WIND_MPS] * 2
                       + [PRIOR_OTHER_SHARE * total] * 2, len(blocks))

@@ -129,6 +129,40 @@ class DriveMapValue(Parameter):
 
 
 @dataclass(frozen=True)
+class DriveScale(Parameter):
+    """One drive's thrust ahead or astern (``side``) of a quadratic or table map, scaled as a
+    whole: the value is ``k_ahead_n_per_rpm2`` / ``k_astern_n_per_rpm2``, or the table's
+    largest thrust on that side, and setting it scales every knot of that side by the same
+    factor (a sweep fixes a drive's level, not the shape of its curve; the shape stays the
+    given table's). Its standard error becomes ``gain_rel`` (ahead) or
+    ``reverse_factor_rel`` (astern), as docs/vessels.md defines them for these maps."""
+
+    thruster: int = 0
+    side: str = "ahead"
+
+    @staticmethod
+    def _level(m: dict[str, Any], side: str) -> float:
+        if m["kind"] == "quadratic":
+            return float(m[f"k_{side}_n_per_rpm2"])
+        return float(max(f for _, f in m[side]))
+
+    def value(self, v: Vessel) -> float:
+        return self._level(v.thrusters[self.thruster].map.model_dump(mode="python"), self.side)
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        m = d["thrusters"][self.thruster]["map"]
+        k = max(value, self.lower) / max(self.value(base), 1e-300)
+        if m["kind"] == "quadratic":
+            m[f"k_{self.side}_n_per_rpm2"] *= k
+        else:
+            m[self.side] = [[x, f * k] for x, f in m[self.side]]
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        return [(self.thruster, "gain_rel" if self.side == "ahead" else "reverse_factor_rel",
+                 True)]
+
+
+@dataclass(frozen=True)
 class Inertia(Parameter):
     """The sway (axis 1) or yaw (axis 2) diagonal of the mass matrix, rigid body plus added
     mass; set through the added mass (or the matrix, when the vessel gives one)."""
