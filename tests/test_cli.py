@@ -202,3 +202,25 @@ def test_replay_bad_input_exits_2(tmp_path, log_name, speed, expected):
             "thesis-30ft", "--speed", speed, "--token-file", str(tmp_path / "t.json"))
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert expected in r.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_live_stops_on_sigint_or_sigterm_even_started_with_sigint_ignored(sig):
+    """A background job starts with SIGINT ignored, and a service manager stops with
+    SIGTERM: live must still stop cleanly (it hung until killed when SIGINT was ignored)."""
+    import signal
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "windward.cli", "live", "--signalk",
+                          "ws://127.0.0.1:9", "--vessel", "thesis-30ft", "--no-page"],
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(4.0)  # running: reconnecting to a server that is not there
+        assert p.poll() is None
+        p.send_signal(getattr(signal, sig))
+        assert p.wait(15) == 0
+        assert "Traceback" not in p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()

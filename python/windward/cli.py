@@ -37,6 +37,16 @@ def _say(msg: str) -> None:
     err.print(msg, markup=False, highlight=False, soft_wrap=True)
 
 
+def _stoppable() -> None:
+    """Ctrl-C and a service manager's SIGTERM stop ``live`` and ``replay`` cleanly, also when
+    they were started with SIGINT ignored (as a shell starts a background job): asyncio then
+    cancels the running task and the command exits 0."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, lambda *_: signal.raise_signal(signal.SIGINT))
+
+
 def _fail(e: Exception) -> None:
     err.print(f"error: {e}", markup=False, highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
@@ -292,6 +302,7 @@ def live(
                 await lp.stop()
 
     try:
+        _stoppable()
         state = asyncio.run(main())
     except WindwardError as e:
         _fail(e)
@@ -322,6 +333,7 @@ def replay(
             raise WindwardError(f"--speed: {speed} is not usable; expected a number > 0")
         log = Log.read(log_path)
         access = Access(signalk, role="replay", store=TokenStore(token_file), say=_say)
+        _stoppable()
         n = asyncio.run(run(log.without_truth(), vessel, signalk, speed=speed, access=access,
                             say=_say))
     except WindwardError as e:
