@@ -81,6 +81,10 @@ def simulate(
         Path, typer.Option("-o", "--output", help="log file, .parquet or .csv")
     ] = Path("log.parquet"),
     seed: Annotated[int | None, typer.Option(help="override the scenario's seed")] = None,
+    feed_forward: Annotated[str | None, typer.Option(
+        "--feed-forward", help="an estimator in the loop whose force the station keeper "
+        "feeds forward (e.g. kalman); overrides the scenario's [controller] feed_forward")
+    ] = None,
 ) -> None:
     """Run a scenario and write its log (with truth columns)."""
     from windward.sim import simulate as run
@@ -90,6 +94,13 @@ def simulate(
         scn = load_scenario(scenario)
         if seed is not None:
             scn = scn.with_changes(seed=seed)
+        if feed_forward is not None:
+            if scn.open_loop is not None:
+                raise WindwardError(f"--feed-forward: scenario {scn.name!r} is open loop; "
+                                    "expected a station-keeping scenario")
+            ctrl = (scn.controller.model_dump() if scn.controller else {}) | {
+                "feed_forward": feed_forward}
+            scn = scn.with_changes(controller=ctrl)
         _output_path("--output", output)
         with out.status(f"simulating {scn.name} ({scn.duration_s:g} s)"):
             log = run(scn)

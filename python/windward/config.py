@@ -414,6 +414,38 @@ class ControllerConfig(_Strict):
     reference_yaw_rate_dps: PositiveFloat = 5.0
     integral_limit_fraction: Annotated[float, Field(gt=0, le=1)] = 0.7
     rate_hz: PositiveFloat = 10.0
+    #: an estimator in the loop whose force is fed forward (issue 12); none = off
+    feed_forward: str | None = None
+    #: full feed-forward while the estimate is ok with sigma at or below this, deg ...
+    feed_forward_full_below_deg: NonNegFloat = 10.0
+    #: ... none from this sigma on, deg
+    feed_forward_none_above_deg: PositiveFloat = 30.0
+    #: the largest change of the feed-forward gain per second
+    feed_forward_gain_rate_per_s: PositiveFloat = 0.1
+    #: fault injection (tests, demonstrations): the fed-forward force turned by this, deg
+    feed_forward_error_deg: float = 0.0
+
+    @model_validator(mode="after")
+    def _feed_forward(self) -> ControllerConfig:
+        usable = [m for m in _core.METHOD_NAMES if m not in ("arx", "baseline-gain-free")]
+        if self.feed_forward is not None and self.feed_forward not in usable:
+            raise ValueError(f"feed_forward = {self.feed_forward!r}: expected one of "
+                             f"{', '.join(usable)} (a method that estimates a force)")
+        if self.feed_forward_none_above_deg <= self.feed_forward_full_below_deg:
+            raise ValueError(f"feed_forward_none_above_deg = {self.feed_forward_none_above_deg}"
+                             ": expected a sigma above feed_forward_full_below_deg's "
+                             f"{self.feed_forward_full_below_deg}")
+        return self
+
+    def feed_forward_core(self) -> dict[str, Any] | None:
+        """The core's ``feed_forward`` table, or None when off."""
+        if self.feed_forward is None:
+            return None
+        return {"method": {"name": self.feed_forward},
+                "full_below_rad": math.radians(self.feed_forward_full_below_deg),
+                "none_above_rad": math.radians(self.feed_forward_none_above_deg),
+                "gain_rate_per_s": self.feed_forward_gain_rate_per_s,
+                "error_rad": math.radians(self.feed_forward_error_deg)}
 
     def to_core(self, length_m: float) -> dict[str, Any]:
         # w_n = 0.3 sqrt(g / L): 0.31 rad/s at 9 m, 0.11 rad/s at 76 m (docs/conventions.md)
@@ -626,7 +658,10 @@ class Scenario(_Strict):
                        "controller": ctrl.to_core(self.vessel.length_m),
                        "setpoints": self.core_setpoints()}
         i = self.initial
+        ff = self.controller.feed_forward_core() if (
+            self.controller is not None and self.open_loop is None) else None
         return {
+            "feed_forward": ff,
             "name": self.name,
             "vessel": self.vessel.to_core(),
             "weather": {

@@ -22,7 +22,7 @@ ScenarioLike = Scenario | str | Path | dict[str, Any]
 def _log(scn: Scenario, columns: dict[str, Any]) -> Log:
     frame = pd.DataFrame(columns)
     for c in frame.columns:
-        if c.endswith("_gear") or c == "alloc_saturated":
+        if c.endswith("_gear") or c in ("alloc_saturated", "est_status"):
             frame[c] = frame[c].astype("int8")
     meta = {"source": "windward.simulate", "scenario": scn.model_dump(mode="json")}
     return Log(frame, meta)

@@ -96,7 +96,42 @@ pub struct Scenario {
     pub dt_s: f64,
     pub seed: u64,
     pub truth_window_s: f64,
+    /// an estimator in the loop whose force the station keeper feeds forward; none = off
+    #[serde(default)]
+    pub feed_forward: Option<FeedForward>,
 }
+
+/// Feed-forward of the estimated weather force (issue 12). The estimator runs on every log
+/// row, on exactly what the row holds (the measurements and helm signals a boat logs, never
+/// the truth), so its `est_*` columns equal an offline run over the log; the station keeper
+/// subtracts `gain x` its force (in the body frame) from its demand at each control step,
+/// the integral keeping what remains. The gain follows the estimate's status and sigma: 1
+/// while it is `ok` with sigma at or below `full_below_rad`, falling linearly to 0 at
+/// `none_above_rad`, and 0 otherwise; it moves by at most `gain_rate_per_s` per second, so a
+/// flickering status does not jerk the demand.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeedForward {
+    pub method: crate::estimators::MethodConfig,
+    pub full_below_rad: f64,
+    pub none_above_rad: f64,
+    pub gain_rate_per_s: f64,
+    /// fault injection for tests and demonstrations: the estimated force is turned by this
+    /// (clockwise) before it is fed forward; 0 in use
+    #[serde(default)]
+    pub error_rad: f64,
+}
+
+/// Columns the in-loop estimator and the feed-forward add to the log.
+pub const FEED_FORWARD_COLUMNS: [&str; 7] = [
+    "est_weather_from_deg",
+    "est_force_n",
+    "est_sigma_deg",
+    "est_status",
+    "ff_gain",
+    "ff_north_n",
+    "ff_east_n",
+];
 
 /// A simulated log: named columns of equal length.
 #[derive(Debug, Clone, PartialEq)]
@@ -218,7 +253,7 @@ fn steps_per(field: &str, rate_hz: f64, dt_s: f64) -> Result<usize, CoreError> {
     Ok(kr as usize)
 }
 
-fn column_names(vessel: &Vessel) -> Vec<String> {
+fn column_names(vessel: &Vessel, feed_forward: bool) -> Vec<String> {
     let mut n: Vec<String> = [
         "time_s",
         "north_m",
@@ -252,6 +287,13 @@ fn column_names(vessel: &Vessel) -> Vec<String> {
         "demand_y_n",
         "demand_n_nm",
         "alloc_saturated",
+    ] {
+        n.push(s.to_string());
+    }
+    if feed_forward {
+        n.extend(FEED_FORWARD_COLUMNS.iter().map(|s| s.to_string()));
+    }
+    for s in [
         "true_north_m",
         "true_east_m",
         "true_heading_deg",
@@ -381,6 +423,30 @@ pub fn check(scn: &Scenario) -> Result<Model, CoreError> {
             ),
         ));
     }
+    if let Some(f) = &scn.feed_forward {
+        crate::estimators::Pipeline::new(&f.method, &scn.vessel)?;
+        if !(f.full_below_rad >= 0.0 && f.none_above_rad > f.full_below_rad) {
+            return Err(CoreError::invalid(
+                "feed_forward.none_above",
+                f.none_above_rad.to_degrees(),
+                "a sigma above full_below's, deg",
+            ));
+        }
+        if !(f.gain_rate_per_s > 0.0 && f.gain_rate_per_s.is_finite()) {
+            return Err(CoreError::invalid(
+                "feed_forward.gain_rate_per_s",
+                f.gain_rate_per_s,
+                "a rate > 0 per second",
+            ));
+        }
+        if !f.error_rad.is_finite() {
+            return Err(CoreError::invalid(
+                "feed_forward.error",
+                f.error_rad,
+                "a finite angle, deg",
+            ));
+        }
+    }
     Ok(model)
 }
 
@@ -456,7 +522,22 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
     };
 
     let mut control_clock = Every::new(ctrl.as_ref().map_or(1, |c| c.1));
-    let names = column_names(&model.vessel);
+    let names = column_names(&model.vessel, scn.feed_forward.is_some());
+    // the in-loop estimator: made here, stepped without allocation on every log row
+    let mut ff = match &scn.feed_forward {
+        Some(f) => {
+            let pipe = crate::estimators::Pipeline::new(&f.method, &model.vessel)?;
+            let state = crate::estimators::Method::init(&pipe);
+            Some((f, pipe, state))
+        }
+        None => None,
+    };
+    let mut ff_gain = 0.0;
+    let mut ff_force_ne = [0.0; 2];
+    let est_at = names
+        .iter()
+        .position(|n| n == FEED_FORWARD_COLUMNS[0])
+        .unwrap_or(0);
     let n_rows = n_steps / log_every + 1;
     let mut columns: Vec<Vec<f64>> = (0..names.len())
         .map(|_| Vec::with_capacity(n_rows))
@@ -530,9 +611,19 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             }
             if control_clock.due() && setpoint[0].is_finite() {
                 let dt_c = *every_c as f64 * dt;
-                let (next, tau) =
+                let (next, mut tau) =
                     controller::step(params, &cstate, &meas, &setpoint, saturated, dt_c);
                 cstate = next;
+                if ff.is_some() {
+                    // the weather's force counteracted: minus its body-frame components
+                    let (sp, cp) = meas.eta[2].sin_cos();
+                    let (fx, fy) = (
+                        cp * ff_force_ne[0] + sp * ff_force_ne[1],
+                        -sp * ff_force_ne[0] + cp * ff_force_ne[1],
+                    );
+                    tau[0] -= ff_gain * fx;
+                    tau[1] -= ff_gain * fy;
+                }
                 let mut prev_alpha = [0.0; MAX_THRUSTERS];
                 for i in 0..nt {
                     prev_alpha[i] = thrusters[i].thrust_direction_rad(cmd[i].angle_rad);
@@ -615,6 +706,11 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             put(demand[1]);
             put(demand[2]);
             put(if saturated { 1.0 } else { 0.0 });
+            if ff.is_some() {
+                for _ in FEED_FORWARD_COLUMNS {
+                    put(f64::NAN); // filled below, from this row
+                }
+            }
             put(x.eta[0]);
             put(x.eta[1]);
             put(compass_deg(x.eta[2]));
@@ -652,6 +748,42 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
             put(f64::NAN); // true_weather_from_deg, after the run
             put(f64::NAN); // true_weather_force_n, after the run
             put(f64::NAN); // true_weather_from_10s_deg, after the run
+            if let Some((cfg, pipe, state)) = ff.as_mut() {
+                let sample = boat_sample(&row, thrusters);
+                let est = crate::estimators::Method::update(pipe, state, &sample);
+                // the gain from the estimate's status and sigma, rate limited
+                let target = if est.status == crate::estimators::Status::Ok
+                    && est.sigma_rad.is_finite()
+                    && est.force_n.is_finite()
+                {
+                    ((cfg.none_above_rad - est.sigma_rad)
+                        / (cfg.none_above_rad - cfg.full_below_rad))
+                        .clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let step = cfg.gain_rate_per_s * log_every as f64 * dt;
+                ff_gain += (target - ff_gain).clamp(-step, step);
+                if est.weather_from_rad.is_finite() && est.force_n.is_finite() {
+                    // where the weather pushes: away from where it comes from
+                    let to = est.weather_from_rad + core::f64::consts::PI + cfg.error_rad;
+                    ff_force_ne = [est.force_n * to.cos(), est.force_n * to.sin()];
+                }
+                let vals = [
+                    if est.weather_from_rad.is_finite() {
+                        compass_deg(est.weather_from_rad)
+                    } else {
+                        f64::NAN
+                    },
+                    est.force_n,
+                    est.sigma_rad.to_degrees(),
+                    est.status as u8 as f64,
+                    ff_gain,
+                    ff_gain * ff_force_ne[0],
+                    ff_gain * ff_force_ne[1],
+                ];
+                row[est_at..est_at + vals.len()].copy_from_slice(&vals);
+            }
             for (col, v) in columns.iter_mut().zip(row.iter()) {
                 col.push(*v);
             }
@@ -683,6 +815,38 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
 /// the boat (the lumped force turns with the hull within seconds), long enough to average
 /// the waves' oscillation and the controller's own motion.
 pub const SHARP_TRUTH_WINDOW_S: f64 = 10.0;
+
+/// The estimators' sample from a log row, converted exactly as an offline run converts the
+/// log's columns (degrees to radians, throttle per cent to 0..1): the in-loop estimate
+/// equals the offline one.
+fn boat_sample(row: &[f64], thrusters: &[crate::thruster::Thruster]) -> crate::estimators::Sample {
+    let mut s = crate::estimators::Sample {
+        time_s: row[0],
+        north_m: row[1],
+        east_m: row[2],
+        heading_rad: row[3].to_radians(),
+        u_mps: row[4],
+        v_mps: row[5],
+        r_radps: row[6].to_radians(),
+        ..Default::default()
+    };
+    let mut c = 7;
+    for (i, th) in thrusters.iter().enumerate() {
+        if th.map.uses_throttle() {
+            s.throttle[i] = row[c] / 100.0;
+            s.gear[i] = row[c + 1];
+            c += 2;
+        } else {
+            s.shaft_rpm[i] = row[c];
+            c += 1;
+        }
+        if !matches!(th.mount, Mount::Fixed { .. }) {
+            s.angle_rad[i] = row[c].to_radians();
+            c += 1;
+        }
+    }
+    s
+}
 
 /// Centred moving averages of the NED environmental force over `window_rows` (the truth)
 /// and `sharp_rows` (the sharp truth), then their "from" directions.

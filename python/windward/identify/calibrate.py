@@ -36,8 +36,13 @@ from windward import _core
 from windward.config import Vessel, load_vessel
 from windward.errors import WindwardError
 from windward.estimate import check_columns, core_columns
-from windward.identify.parameters import (DriveMapValue, DriveScale, Parameter,
-                                          with_uncertainty, with_values)
+from windward.identify.parameters import (
+    DriveMapValue,
+    DriveScale,
+    Parameter,
+    with_uncertainty,
+    with_values,
+)
 from windward.identify.weather import describe_weather, weather_line
 from windward.log import Log
 

@@ -1,0 +1,104 @@
+"""The estimator in the simulator's loop and the feed-forward of its force (issue 12, parts
+1 and 2): the in-loop estimate is the offline one, a right estimate tightens the hold while
+the integral winds up and costs nothing after a change of the weather, and a wrong one
+(90 deg off) does not destabilise it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import windward as ww
+from windward.errors import ConfigError
+
+
+def calibrated_boat() -> dict:
+    """The thesis boat as a calibrated one knows itself: 3 % on each drive's gain, 5 % on the
+    reverse factor, 30 N on the idle thrusts, 0.5 deg on the steering (the in-loop estimator
+    is told this uncertainty; the simulator's boat is the preset)."""
+    d = ww.load_vessel("thesis-30ft").model_dump(mode="json", exclude_none=True)
+    for t in d["thrusters"]:
+        t["uncertainty"] = {"gain_rel": 0.03, "reverse_factor_rel": 0.05, "idle_ahead_n": 30.0,
+                            "idle_astern_n": 30.0, "angle_deg": 0.5}
+    return d
+
+
+def scenario(seed: int, ff: str | None = None, error_deg: float = 0.0,
+             change: bool = True) -> ww.Scenario:
+    """The calibrated thesis boat 60 deg off moderate weather that turns by 90 deg at 200 s."""
+    ctrl: dict = {}
+    if ff:
+        ctrl = {"feed_forward": ff, "feed_forward_error_deg": error_deg}
+    d = {"name": "ff", "vessel": calibrated_boat(), "duration_s": 400.0, "seed": seed,
+         "initial": {"heading_deg": 0.0}, "controller": ctrl,
+         "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": 0.0}],
+         "wind": {"speed_mps": 6.0, "from_deg": 60.0, "gust_std_mps": 0.8},
+         "current": {"speed_mps": 0.35, "to_deg": 240.0},
+         "waves": {"mean_force_n": 80.0, "from_deg": 60.0, "oscillation_std_n": 30.0}}
+    if change:
+        d["weather_change"] = {"time_s": 200.0, "turn_deg": 90.0}
+    return ww.load_scenario(d)
+
+
+def position_error_m(log: ww.Log, after_s: float = 0.0) -> np.ndarray:
+    f = log.frame
+    k = f["time_s"] >= after_s
+    return np.hypot(f["true_north_m"][k], f["true_east_m"][k]).to_numpy()
+
+
+def test_without_feed_forward_nothing_changes_and_no_est_columns_are_written():
+    a = ww.simulate(scenario(1))
+    assert not any(c.startswith(("est_", "ff_")) for c in a.columns)
+    b = ww.simulate(scenario(1).with_changes(controller={"feed_forward": None}))
+    assert a.frame.equals(b.frame)
+
+
+def test_the_in_loop_estimate_is_the_offline_estimate_of_the_same_log():
+    log = ww.simulate(scenario(2, ff="kalman"))
+    off = ww.estimate(log.without_truth(), ww.load_vessel(calibrated_boat()),
+                      methods=["kalman"])["kalman"]
+    inloop = log["est_weather_from_deg"].to_numpy()
+    ok = np.isfinite(off.weather_from_deg)
+    assert np.array_equal(ok, np.isfinite(inloop))
+    d = (inloop[ok] - off.weather_from_deg[ok] + 180.0) % 360.0 - 180.0
+    assert np.abs(d).max() < 1e-9
+    assert np.allclose(log["est_sigma_deg"].to_numpy()[ok], off.sigma_deg[ok], rtol=1e-12)
+    assert np.array_equal(log["est_status"].to_numpy(), np.asarray(
+        off.status.codes if hasattr(off.status, "codes") else off.status))
+    # the gain rose once the estimate said ok (its sigma, some 20 deg here, holds it below 1)
+    g = log["ff_gain"].to_numpy()
+    assert g.min() >= 0.0 and g.max() <= 1.0 and np.median(g[1000:]) > 0.3
+
+
+def test_feed_forward_holds_tighter_while_the_integral_winds_up_and_no_worse_after_a_change():
+    """Over five seeds (medians): the p95 distance from the setpoint from 60 s to the change
+    at 200 s is smaller with the Kalman filter's force fed forward (the integral alone is
+    still taking up the weather), and in the 120 s after the weather turns by 90 deg it is
+    no more than 10 % larger (the estimate re-converges about as fast as the integral)."""
+    before: dict = {None: [], "kalman": []}
+    after: dict = {None: [], "kalman": []}
+    for seed in range(11, 16):
+        for ff in before:
+            log = ww.simulate(scenario(seed, ff=ff))
+            before[ff].append(float(np.percentile(position_error_m(log, 60.0)[:1400], 95)))
+            after[ff].append(float(np.percentile(position_error_m(log, 200.0)[:1200], 95)))
+    assert np.median(before["kalman"]) < 0.95 * np.median(before[None]), before
+    assert np.median(after["kalman"]) < 1.1 * np.median(after[None]), after
+
+
+def test_a_90_deg_wrong_estimate_degrades_gracefully():
+    """The fed-forward force turned 90 deg off (fault injection): the integral takes it
+    up; the hold stays bounded, its p95 within 1.5 times the hold without feed-forward."""
+    for seed in (21, 22, 23):
+        base = position_error_m(ww.simulate(scenario(seed, change=False)), 60.0)
+        wrong = position_error_m(ww.simulate(scenario(seed, ff="kalman", error_deg=90.0,
+                                                      change=False)), 60.0)
+        assert np.all(np.isfinite(wrong))
+        assert np.percentile(wrong, 95) < 1.5 * np.percentile(base, 95), seed
+        assert wrong.max() < 10.0, seed
+
+
+def test_a_method_that_gives_no_force_is_refused_naming_the_field():
+    with pytest.raises(ConfigError, match="feed_forward") as e:
+        scenario(1, ff="baseline-gain-free")
+    assert "\n" not in str(e.value)
