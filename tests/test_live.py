@@ -166,6 +166,12 @@ def test_live_estimate_matches_the_truth_and_survives_a_server_restart():
     sigma = float(np.degrees(late[-1]["sigma_rad"]))
     err = (est - truth + 180) % 360 - 180
     assert abs(err) < max(3 * sigma, 5.0), (est, truth, sigma)
+    # advice only: every path live published is windward's own, none an actuator reads
+    paths = {v["path"] for m in published if m.startswith("{") and "windward" in m
+             for u in json.loads(m).get("updates", []) if u.get("$source") == "windward"
+             for v in u.get("values", [])}
+    assert paths and all(p.startswith(("environment.windward.", "navigation.windward."))
+                         for p in paths), paths
 
 
 def test_replay_of_an_imported_real_log_round_trips_through_the_signalk_reader(tmp_path):
@@ -189,3 +195,16 @@ def test_replay_of_an_imported_real_log_round_trips_through_the_signalk_reader(t
         diff = (a[both] - b[both] + 180.0) % 360.0 - 180.0 if col.endswith("deg") else \
             a[both] - b[both]
         assert np.abs(diff).max() < 1e-6, col
+
+
+def test_the_thrust_saving_is_published_as_a_ratio_only_when_ok_and_fresh():
+    e = {"weather_from_rad": 1.0, "sigma_rad": 0.1, "force_n": 100.0, "status": 1}
+    d = delta_of(e, False, with_meta=True, saving_pct=62.0)
+    vals = {v["path"]: v["value"] for v in d["updates"][0]["values"]}
+    assert vals["navigation.windward.thrustSaving"] == pytest.approx(0.62)
+    meta = {m["path"]: m["value"] for m in d["updates"][0]["meta"]}
+    assert meta["navigation.windward.thrustSaving"]["units"] == "ratio"
+    for stale, saving in ((True, 62.0), (False, float("nan")), (False, None)):
+        d = delta_of(e, stale, with_meta=False, saving_pct=saving)
+        assert "navigation.windward.thrustSaving" not in {
+            v["path"] for v in d["updates"][0]["values"]}

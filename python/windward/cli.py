@@ -85,6 +85,10 @@ def simulate(
         "--feed-forward", help="an estimator in the loop whose force the station keeper "
         "feeds forward (e.g. kalman); overrides the scenario's [controller] feed_forward")
     ] = None,
+    heading_mode: Annotated[str | None, typer.Option(
+        "--heading-mode", help="fixed or weather-optimal (the heading setpoint follows the "
+        "in-loop estimate bow into the weather); overrides [controller] heading_mode")
+    ] = None,
 ) -> None:
     """Run a scenario and write its log (with truth columns)."""
     from windward.sim import simulate as run
@@ -94,12 +98,14 @@ def simulate(
         scn = load_scenario(scenario)
         if seed is not None:
             scn = scn.with_changes(seed=seed)
-        if feed_forward is not None:
+        changes = {k: v for k, v in (("feed_forward", feed_forward),
+                                      ("heading_mode", heading_mode)) if v is not None}
+        if changes:
             if scn.open_loop is not None:
-                raise WindwardError(f"--feed-forward: scenario {scn.name!r} is open loop; "
-                                    "expected a station-keeping scenario")
-            ctrl = (scn.controller.model_dump() if scn.controller else {}) | {
-                "feed_forward": feed_forward}
+                raise WindwardError(f"--{next(iter(changes)).replace('_', '-')}: scenario "
+                                    f"{scn.name!r} is open loop; expected a station-keeping "
+                                    "scenario")
+            ctrl = (scn.controller.model_dump() if scn.controller else {}) | changes
             scn = scn.with_changes(controller=ctrl)
         _output_path("--output", output)
         with out.status(f"simulating {scn.name} ({scn.duration_s:g} s)"):
@@ -138,12 +144,21 @@ def _fmt(v: float, unit: str = "") -> str:
     return f"{v:.1f}{unit}"
 
 
+def _advice(final: dict) -> str:
+    h, p = final.get("suggested_heading_deg", math.nan), final.get("thrust_saving_pct", math.nan)
+    return "–" if not (math.isfinite(h) and math.isfinite(p)) else f"{h:.0f}° −{p:.0f}%"
+
+
 def _estimate_table(title: str, results: dict) -> Table:
     table = Table(title=title, caption="from, ±1σ, status: final estimate; median, p95: "
                   "|error| after convergence; →22.5°, →10°: time until the error stays within; "
-                  "cover: share within ±1σ")
+                  "cover: share within ±1σ; advice: the heading with the bow into the weather, "
+                  "and the summed thrust the model predicts it saves (windward commands "
+                  "nothing)")
     for col in ("method", "from", "±1σ", "status", "median", "p95", "→22.5°", "→10°", "cover"):
-        table.add_column(col, justify="right" if col != "method" else "left", no_wrap=True)
+        table.add_column(col, justify="right" if col != "method" else "left", no_wrap=True,
+                         min_width=len(max(results, key=len)) if col == "method" else None)
+    table.add_column("advice", justify="right", min_width=10)  # may wrap when narrow
     for name, r in results.items():
         f = r.final()
         m = r.metrics()
@@ -153,7 +168,8 @@ def _estimate_table(title: str, results: dict) -> Table:
             _fmt(m.get("p95_error_deg", math.nan), "°"),
             _fmt(m.get("time_to_22_5_s", math.nan), " s"),
             _fmt(m.get("time_to_10_s", math.nan), " s"),
-            _fmt(100 * m.get("coverage_1sigma", math.nan), " %"))
+            _fmt(100 * m.get("coverage_1sigma", math.nan), " %"),
+            _advice(f))
     return table
 
 

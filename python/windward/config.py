@@ -424,6 +424,21 @@ class ControllerConfig(_Strict):
     feed_forward_gain_rate_per_s: PositiveFloat = 0.1
     #: fault injection (tests, demonstrations): the fed-forward force turned by this, deg
     feed_forward_error_deg: float = 0.0
+    #: "fixed" (the setpoints' heading) or "weather-optimal": the heading setpoint follows
+    #: the in-loop estimate (the feed_forward method, or kalman) bow into the weather
+    heading_mode: Literal["fixed", "weather-optimal"] = "fixed"
+    #: 0 = bow into the weather, 180 = stern to it (boats that hold better that way)
+    heading_offset_deg: float = 0.0
+    #: start turning when the weather is more than this off the target, deg
+    heading_dead_band_deg: PositiveFloat = 10.0
+    #: the heading setpoint's largest rate, deg/s
+    heading_rate_dps: PositiveFloat = 2.0
+    #: follow only an ok estimate with sigma at or below this, deg (30: any ok one; the
+    #: sigma shrinks as the bow comes into the weather, so a first turn on a rough estimate
+    #: is what sharpens it)
+    heading_max_sigma_deg: PositiveFloat = 30.0
+    #: the estimated direction followed through an exponential mean over this time, s
+    heading_smoothing_s: PositiveFloat = 30.0
 
     @model_validator(mode="after")
     def _feed_forward(self) -> ControllerConfig:
@@ -437,15 +452,24 @@ class ControllerConfig(_Strict):
                              f"{self.feed_forward_full_below_deg}")
         return self
 
-    def feed_forward_core(self) -> dict[str, Any] | None:
-        """The core's ``feed_forward`` table, or None when off."""
-        if self.feed_forward is None:
+    def in_loop_core(self) -> dict[str, Any] | None:
+        """The core's ``in_loop`` table (the estimator in the loop, its feed-forward and the
+        weather-optimal heading), or None when neither is on."""
+        optimal = self.heading_mode == "weather-optimal"
+        if self.feed_forward is None and not optimal:
             return None
-        return {"method": {"name": self.feed_forward},
+        return {"method": {"name": self.feed_forward or "kalman"},
+                "feed_forward": self.feed_forward is not None,
                 "full_below_rad": math.radians(self.feed_forward_full_below_deg),
                 "none_above_rad": math.radians(self.feed_forward_none_above_deg),
                 "gain_rate_per_s": self.feed_forward_gain_rate_per_s,
-                "error_rad": math.radians(self.feed_forward_error_deg)}
+                "error_rad": math.radians(self.feed_forward_error_deg),
+                "heading": {"offset_rad": math.radians(self.heading_offset_deg),
+                            "dead_band_rad": math.radians(self.heading_dead_band_deg),
+                            "rate_radps": math.radians(self.heading_rate_dps),
+                            "max_sigma_rad": math.radians(self.heading_max_sigma_deg),
+                            "smoothing_s": self.heading_smoothing_s}
+                if optimal else None}
 
     def to_core(self, length_m: float) -> dict[str, Any]:
         # w_n = 0.3 sqrt(g / L): 0.31 rad/s at 9 m, 0.11 rad/s at 76 m (docs/conventions.md)
@@ -658,10 +682,10 @@ class Scenario(_Strict):
                        "controller": ctrl.to_core(self.vessel.length_m),
                        "setpoints": self.core_setpoints()}
         i = self.initial
-        ff = self.controller.feed_forward_core() if (
+        in_loop = self.controller.in_loop_core() if (
             self.controller is not None and self.open_loop is None) else None
         return {
-            "feed_forward": ff,
+            "in_loop": in_loop,
             "name": self.name,
             "vessel": self.vessel.to_core(),
             "weather": {

@@ -374,9 +374,13 @@ class EstimateResult:
         if len(ok) == 0:
             return {"weather_from_deg": math.nan, "sigma_deg": math.nan, "status": "converging"}
         k = ok[-1]
-        return {"weather_from_deg": float(self.weather_from_deg[k]),
-                "sigma_deg": float(self.sigma_deg[k]), "force_n": float(self.force_n[k]),
-                "status": str(self.status[k])}
+        out = {"weather_from_deg": float(self.weather_from_deg[k]),
+               "sigma_deg": float(self.sigma_deg[k]), "force_n": float(self.force_n[k]),
+               "status": str(self.status[k])}
+        for key in ("suggested_heading_deg", "thrust_saving_pct"):
+            if key in self.extra:
+                out[key] = float(self.extra[key][k])
+        return out
 
     def metrics(self) -> dict[str, float]:
         """Scores against the truth (``true_weather_from_deg``); empty without truth.
@@ -561,7 +565,7 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
             raise ConfigError(f"method {name}: {e}") from None
     actuators = _core.Actuators(vjson)
     out = {name: {key: _Output(rows, dt) for key, _, dt in _RESULT_COLUMNS} for name in names}
-    time_in, yaw = _Output(rows, float), _Output(rows, float)
+    time_in, yaw, heading = _Output(rows, float), _Output(rows, float), _Output(rows, float)
     truth: _Output | None = None
     chk = LogCheck()
     at = 0
@@ -576,6 +580,7 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
             truth = truth or _Output(rows, float)
             truth.put(chk.number(block, "true_weather_from_deg"))
         yaw.put(actuators.run(cols)["n_nm"])
+        heading.put(cols["heading_rad"])
         for name, est in runners.items():
             r = est.run(cols)
             o = out[name]
@@ -591,13 +596,20 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     t_reached = np.maximum.accumulate(np.where(np.isfinite(t), t, -np.inf))
     mean_n = rolling_mean(t_reached, yaw.result(), 60.0, in_place=True)
     del t_reached
+    heading_rad = heading.result()
     results = {}
     for name in names:
         o = {key: out[name][key].result() for key, _, _ in _RESULT_COLUMNS}
+        # advice (issue 12): bow into the estimated weather, and the thrust it saves
+        adv = _core.advise(vjson, np.radians(o["weather_from_deg"]), o["force_n"],
+                           o["status"], heading_rad, 0.0)
         # one byte a sample, compared with strings like an array of them
         o["status"] = pd.Categorical.from_codes(o["status"], categories=list(STATUS))
+        extra = {"actuator_yaw_moment_nm": mean_n,
+                 "suggested_heading_deg": np.degrees(adv["suggested_heading_rad"]),
+                 "thrust_saving_pct": adv["thrust_saving_pct"]}
         results[name] = EstimateResult(method=name, time_s=t, truth_from_deg=truth_deg,
-                                       extra={"actuator_yaw_moment_nm": mean_n}, **o)
+                                       extra=extra, **o)
     return results
 
 

@@ -9,7 +9,10 @@ of its own (an estimate is not a measured wind or current):
 * ``environment.windward.weatherFromSigma`` (rad), ``environment.windward.weatherForce`` (N),
   ``environment.windward.status`` (``converging``/``ok``/``unobservable``/``stale``);
 * ``navigation.windward.bowIntoWeatherHeadingTrue`` (rad): the heading that puts the bow into
-  the weather;
+  the weather, and ``navigation.windward.thrustSaving`` (ratio): the share of the summed
+  thrust the model predicts that heading saves (:mod:`windward.advice` in the core; only
+  while the estimate is ``ok``). This is advice: windward never commands a boat's actuators
+  or autopilot, and ``live`` writes no path that any of them reads;
 
 with Signal K metadata (units, description, the "from" convention) in the first delta. It
 reconnects with back-off when the server goes away, keeps running through missing or stale data
@@ -52,6 +55,9 @@ OUR_PATHS = {
     "environment.windward.status": (None, "converging, ok, unobservable, or stale inputs"),
     "navigation.windward.bowIntoWeatherHeadingTrue": (
         "rad", "Heading that puts the bow into the weather (= weatherFromTrue)"),
+    "navigation.windward.thrustSaving": (
+        "ratio", "Share of the summed thrust the vessel's model predicts turning the bow into "
+        "the weather saves (advice only: windward commands nothing)"),
 }
 
 
@@ -168,7 +174,8 @@ def method_path(method: str) -> str:
 
 def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
              stamp_s: float | None = None,
-             others: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+             others: dict[str, dict[str, Any]] | None = None,
+             saving_pct: float | None = None) -> dict[str, Any]:
     """The Signal K delta that publishes an estimate (and the metadata, the first time),
     stamped with the data's time ``stamp_s`` (Unix seconds; now when None). ``others`` are
     the estimates of further methods, each on its own branch (:func:`method_path`)."""
@@ -183,6 +190,8 @@ def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
         vals.append({"path": "environment.windward.weatherFromSigma", "value": est["sigma_rad"]})
     if math.isfinite(est["force_n"]):
         vals.append({"path": "environment.windward.weatherForce", "value": est["force_n"]})
+    if saving_pct is not None and math.isfinite(saving_pct) and not stale:
+        vals.append({"path": "navigation.windward.thrustSaving", "value": saving_pct / 100.0})
     vals.append({"path": "environment.windward.status", "value": status})
     for m, e in (others or {}).items():
         base = method_path(m)
@@ -244,8 +253,21 @@ def _deg(x: float | None) -> float | None:
     return math.degrees(x) % 360.0 if x is not None and math.isfinite(x) else None
 
 
+def saving_of(vessel_json: str, est: dict[str, Any], heading_rad: float) -> float:
+    """The summed-thrust saving (%) the model predicts for the bow into the weather (NaN
+    unless the estimate is ok), by the core's advisor."""
+    import numpy as np
+
+    from windward import _core
+
+    a = _core.advise(vessel_json, np.array([est["weather_from_rad"]]), np.array([est["force_n"]]),
+                     np.array([int(est["status"])], dtype=np.uint8), np.array([heading_rad]), 0.0)
+    return float(a["thrust_saving_pct"][0])
+
+
 def _view_of(e: dict[str, Any], stale: bool, t_data: float, heading_rad: float | None,
-             method: str, others: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+             method: str, others: dict[str, dict[str, Any]] | None = None,
+             saving_pct: float | None = None) -> dict[str, Any]:
     """What the console and the live page show of an estimate, in degrees."""
     sig = lambda x: math.degrees(x["sigma_rad"]) if math.isfinite(x["sigma_rad"]) else None  # noqa: E731
     status = lambda x: "stale" if stale else STATUS[int(x["status"])]  # noqa: E731
@@ -253,6 +275,8 @@ def _view_of(e: dict[str, Any], stale: bool, t_data: float, heading_rad: float |
             "heading_deg": _deg(heading_rad), "weather_from_deg": _deg(e["weather_from_rad"]),
             "sigma_deg": sig(e), "suggested_heading_deg": _deg(e["weather_from_rad"]),
             "force_n": e["force_n"] if math.isfinite(e["force_n"]) else None,
+            "thrust_saving_pct": saving_pct if saving_pct is not None
+            and math.isfinite(saving_pct) and not stale else None,
             "others": [{"method": m, "weather_from_deg": _deg(o["weather_from_rad"]),
                         "sigma_deg": sig(o), "status": status(o)}
                        for m, o in (others or {}).items()]}
@@ -300,6 +324,7 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
     if not names:
         raise LiveError(f"method: {method!r} names no estimator; expected e.g. kalman")
     estimators = {m: streaming(m, v) for m in names}
+    vjson = v.to_core_json()
     primary = names[0]
     state = SignalState()
     access = access or Access(url, role="live", say=say)
@@ -354,10 +379,12 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                     ests, stale, t_data, heading, stamp = last
                     e = ests[primary]
                     others = {m: o for m, o in ests.items() if m != primary}
+                    saving = saving_of(vjson, e, heading)
                     await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent,
-                                                      stamp_s=stamp, others=others)))
+                                                      stamp_s=stamp, others=others,
+                                                      saving_pct=saving)))
                     meta_sent = True
-                    view = _view_of(e, stale, t_data, heading, primary, others)
+                    view = _view_of(e, stale, t_data, heading, primary, others, saving)
                     if page is not None:
                         page.publish(view)
                     if on_estimate is not None:

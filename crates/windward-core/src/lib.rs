@@ -8,6 +8,7 @@
 //! z down; heading clockwise from true north; SI units and radians everywhere in this crate.
 //! Per-step functions allocate nothing and do no I/O.
 
+pub mod advice;
 pub mod allocation;
 pub mod angle;
 pub mod controller;

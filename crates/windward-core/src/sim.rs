@@ -96,9 +96,10 @@ pub struct Scenario {
     pub dt_s: f64,
     pub seed: u64,
     pub truth_window_s: f64,
-    /// an estimator in the loop whose force the station keeper feeds forward; none = off
+    /// an estimator in the loop, whose force the station keeper may feed forward and whose
+    /// direction it may turn the bow into; none = off
     #[serde(default)]
-    pub feed_forward: Option<FeedForward>,
+    pub in_loop: Option<InLoop>,
 }
 
 /// Feed-forward of the estimated weather force (issue 12). The estimator runs on every log
@@ -111,8 +112,10 @@ pub struct Scenario {
 /// flickering status does not jerk the demand.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct FeedForward {
+pub struct InLoop {
     pub method: crate::estimators::MethodConfig,
+    /// feed the estimated force forward (false: the estimate only logged, or steering)
+    pub feed_forward: bool,
     pub full_below_rad: f64,
     pub none_above_rad: f64,
     pub gain_rate_per_s: f64,
@@ -120,6 +123,29 @@ pub struct FeedForward {
     /// (clockwise) before it is fed forward; 0 in use
     #[serde(default)]
     pub error_rad: f64,
+    /// weather-optimal heading: the heading setpoint follows the estimate; none = fixed
+    #[serde(default)]
+    pub heading: Option<WeatherHeading>,
+}
+
+/// Weather-optimal heading (issue 12, after Fossen & Strand 2001): the heading setpoint turns
+/// the bow (`offset_rad` 0) or the stern (pi) into where the estimated weather comes from. It
+/// follows only an `ok` estimate with sigma at or below `max_sigma_rad`; it starts turning when
+/// the target is off by more than `dead_band_rad` and keeps turning until within a quarter of
+/// it (hysteresis), at no more than `rate_radps`, and it follows the estimate's direction
+/// smoothed over `smoothing_s`, so it does not chase gusts nor its own turns. The position
+/// setpoint is still held.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeatherHeading {
+    pub offset_rad: f64,
+    pub dead_band_rad: f64,
+    pub rate_radps: f64,
+    pub max_sigma_rad: f64,
+    /// the estimated direction is followed through an exponential mean of its unit vector
+    /// over this time, s: the estimate moves a few degrees while the boat itself turns, and
+    /// following it at once closes a loop (heading, estimate, heading) that cycles
+    pub smoothing_s: f64,
 }
 
 /// Columns the in-loop estimator and the feed-forward add to the log.
@@ -423,8 +449,37 @@ pub fn check(scn: &Scenario) -> Result<Model, CoreError> {
             ),
         ));
     }
-    if let Some(f) = &scn.feed_forward {
+    if let Some(f) = &scn.in_loop {
         crate::estimators::Pipeline::new(&f.method, &scn.vessel)?;
+        if let Some(h) = &f.heading {
+            for (field, v) in [
+                ("heading_dead_band", h.dead_band_rad),
+                ("heading_rate", h.rate_radps),
+                ("heading_max_sigma", h.max_sigma_rad),
+            ] {
+                if !(v > 0.0 && v.is_finite()) {
+                    return Err(CoreError::invalid(
+                        field,
+                        v.to_degrees(),
+                        "an angle > 0, deg",
+                    ));
+                }
+            }
+            if !(h.smoothing_s > 0.0 && h.smoothing_s.is_finite()) {
+                return Err(CoreError::invalid(
+                    "heading_smoothing_s",
+                    h.smoothing_s,
+                    "a time > 0, s",
+                ));
+            }
+            if !h.offset_rad.is_finite() {
+                return Err(CoreError::invalid(
+                    "heading_offset",
+                    h.offset_rad,
+                    "a finite angle, deg",
+                ));
+            }
+        }
         if !(f.full_below_rad >= 0.0 && f.none_above_rad > f.full_below_rad) {
             return Err(CoreError::invalid(
                 "feed_forward.none_above",
@@ -522,9 +577,9 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
     };
 
     let mut control_clock = Every::new(ctrl.as_ref().map_or(1, |c| c.1));
-    let names = column_names(&model.vessel, scn.feed_forward.is_some());
+    let names = column_names(&model.vessel, scn.in_loop.is_some());
     // the in-loop estimator: made here, stepped without allocation on every log row
-    let mut ff = match &scn.feed_forward {
+    let mut ff = match &scn.in_loop {
         Some(f) => {
             let pipe = crate::estimators::Pipeline::new(&f.method, &model.vessel)?;
             let state = crate::estimators::Method::init(&pipe);
@@ -534,6 +589,10 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
     };
     let mut ff_gain = 0.0;
     let mut ff_force_ne = [0.0; 2];
+    // the weather-optimal heading setpoint and whether it is turning (hysteresis)
+    let mut heading_target = scn.initial.heading_rad;
+    let mut heading_turning = false;
+    let mut heading_mean = [0.0f64; 2]; // smoothed unit vector of the estimated direction
     let est_at = names
         .iter()
         .position(|n| n == FEED_FORWARD_COLUMNS[0])
@@ -608,6 +667,12 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
                 let s = &setpoints[sp_idx];
                 setpoint = [s.north_m, s.east_m, s.heading_rad];
                 sp_idx += 1;
+                if k == 0 {
+                    heading_target = s.heading_rad;
+                }
+            }
+            if matches!(&ff, Some((cfg, _, _)) if cfg.heading.is_some()) {
+                setpoint[2] = heading_target;
             }
             if control_clock.due() && setpoint[0].is_finite() {
                 let dt_c = *every_c as f64 * dt;
@@ -764,6 +829,32 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
                 };
                 let step = cfg.gain_rate_per_s * log_every as f64 * dt;
                 ff_gain += (target - ff_gain).clamp(-step, step);
+                if !cfg.feed_forward {
+                    ff_gain = 0.0;
+                }
+                if let Some(h) = &cfg.heading {
+                    if est.status == crate::estimators::Status::Ok
+                        && est.sigma_rad <= h.max_sigma_rad
+                        && est.weather_from_rad.is_finite()
+                    {
+                        let a = (log_every as f64 * dt / h.smoothing_s).min(1.0);
+                        let (sn, cs) = est.weather_from_rad.sin_cos();
+                        if heading_mean == [0.0, 0.0] {
+                            heading_mean = [cs, sn];
+                        } else {
+                            heading_mean[0] += a * (cs - heading_mean[0]);
+                            heading_mean[1] += a * (sn - heading_mean[1]);
+                        }
+                        let from = heading_mean[1].atan2(heading_mean[0]);
+                        let off = crate::angle::ssa(from + h.offset_rad - heading_target);
+                        heading_turning |= off.abs() > h.dead_band_rad;
+                        if heading_turning {
+                            let most = h.rate_radps * log_every as f64 * dt;
+                            heading_target += off.clamp(-most, most);
+                            heading_turning = off.abs() > 0.25 * h.dead_band_rad;
+                        }
+                    }
+                }
                 if est.weather_from_rad.is_finite() && est.force_n.is_finite() {
                     // where the weather pushes: away from where it comes from
                     let to = est.weather_from_rad + core::f64::consts::PI + cfg.error_rad;

@@ -98,7 +98,7 @@ fn open_loop(
         dt_s: 0.02,
         seed: 7,
         truth_window_s: 60.0,
-        feed_forward: None,
+        in_loop: None,
     }
 }
 

@@ -363,6 +363,68 @@ impl Actuators {
     }
 }
 
+/// Advice per sample (issue 12): from each estimate (weather from, force, status code) at the
+/// boat's heading, the suggested heading and the summed thrust the model predicts now and
+/// there, and the saving in per cent (NaN where the estimate is not ok).
+#[pyfunction]
+fn advise<'py>(
+    py: Python<'py>,
+    vessel_json: &str,
+    weather_from_rad: PyReadonlyArray1<f64>,
+    force_n: PyReadonlyArray1<f64>,
+    status: PyReadonlyArray1<u8>,
+    heading_rad: PyReadonlyArray1<f64>,
+    offset_rad: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let vessel: Vessel = parse("vessel", vessel_json)?;
+    let adv = windward_core::advice::Advisor::new(&vessel, offset_rad).map_err(core_err)?;
+    let (w, f, st, h) = (
+        weather_from_rad.as_slice()?,
+        force_n.as_slice()?,
+        status.as_slice()?,
+        heading_rad.as_slice()?,
+    );
+    if [f.len(), st.len(), h.len()].iter().any(|&l| l != w.len()) {
+        return Err(PyValueError::new_err(
+            "advise: every column must have the same length",
+        ));
+    }
+    let n = w.len();
+    let mut out: [Vec<f64>; 4] = core::array::from_fn(|_| Vec::with_capacity(n));
+    py.detach(|| {
+        for k in 0..n {
+            let est = windward_core::estimators::Estimate {
+                weather_from_rad: w[k],
+                force_n: f[k],
+                status: if st[k] == 1 {
+                    windward_core::estimators::Status::Ok
+                } else {
+                    windward_core::estimators::Status::Unobservable
+                },
+                ..Default::default()
+            };
+            let a = adv.advise(&est, h[k]);
+            out[0].push(a.suggested_heading_rad);
+            out[1].push(a.thrust_now_n);
+            out[2].push(a.thrust_suggested_n);
+            out[3].push(a.thrust_saving_pct);
+        }
+    });
+    let d = PyDict::new(py);
+    for (key, v) in [
+        "suggested_heading_rad",
+        "thrust_now_n",
+        "thrust_suggested_n",
+        "thrust_saving_pct",
+    ]
+    .iter()
+    .zip(out)
+    {
+        d.set_item(*key, v.into_pyarray(py))?;
+    }
+    Ok(d)
+}
+
 /// The force balance of a boat at its logged motion, body frame, per sample: the weather's
 /// force (wind through the windage, current through the damping of the relative velocity)
 /// for one current and wind (NED, m/s), and the boat's own `C(nu) nu + d(nu)`. In steady
@@ -631,6 +693,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate, m)?)?;
     m.add_function(wrap_pyfunction!(actuator_tau, m)?)?;
     m.add_function(wrap_pyfunction!(force_balance, m)?)?;
+    m.add_function(wrap_pyfunction!(advise, m)?)?;
     m.add_function(wrap_pyfunction!(trial_response, m)?)?;
     m.add_function(wrap_pyfunction!(helm_commands, m)?)?;
     m.add_class::<Estimator>()?;

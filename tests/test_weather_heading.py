@@ -1,0 +1,88 @@
+"""Weather-optimal heading (issue 12, part 3): the heading setpoint follows the in-loop
+estimate bow (or stern) into the weather, holds the position, does not chase gusts, and
+needs far less thrust than holding beam-on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_feed_forward import calibrated_boat
+
+import windward as ww
+from windward.estimate import circular_error_deg
+
+
+def beam_on(seed: int, mode: str = "fixed", offset: float = 0.0) -> ww.Scenario:
+    """The calibrated thesis boat starting beam-on to moderate weather from 50 deg."""
+    return ww.load_scenario({
+        "name": "beam-on", "vessel": calibrated_boat(), "duration_s": 500.0, "seed": seed,
+        "initial": {"heading_deg": 320.0},
+        "controller": {"heading_mode": mode, "heading_offset_deg": offset},
+        "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": 320.0}],
+        "wind": {"speed_mps": 6.0, "from_deg": 50.0, "gust_std_mps": 1.0},
+        "current": {"speed_mps": 0.3, "to_deg": 230.0},
+        "waves": {"mean_force_n": 80.0, "from_deg": 50.0, "oscillation_std_n": 30.0}})
+
+
+def summed_thrust_n(log: ww.Log, after_s: float) -> float:
+    f = log.frame
+    k = f["time_s"] >= after_s
+    cols = [c for c in f.columns if c.startswith("true_") and c.endswith("_thrust_n")]
+    return float(f.loc[k, cols].abs().sum(axis=1).mean())
+
+
+@pytest.mark.parametrize("seed", [31, 32, 33])
+def test_the_bow_turns_into_the_weather_and_the_thrust_falls(seed):
+    fixed = ww.simulate(beam_on(seed))
+    opt = ww.simulate(beam_on(seed, "weather-optimal"))
+    f = opt.frame
+    late = f["time_s"] >= 300.0
+    # the bow ends within 15 deg of where the weather comes from (the truth)
+    off = circular_error_deg(f["true_heading_deg"][late].to_numpy(),
+                             f["true_weather_from_deg"][late].to_numpy())
+    assert np.median(np.abs(off)) < 15.0, np.median(np.abs(off))
+    # far less thrust than beam-on, for the same weather
+    assert summed_thrust_n(opt, 300.0) < 0.6 * summed_thrust_n(fixed, 300.0)
+    # the position is still held
+    dist = np.hypot(f["true_north_m"], f["true_east_m"])[f["time_s"] >= 60.0]
+    assert np.percentile(dist, 95) < 3.0
+    # and the setpoint does not chase gusts once there: its travel over the last 200 s (gusts
+    # of 1 m/s, the wind's direction wandering by 5 deg) is at most a couple of dead bands
+    sp = f["setpoint_heading_deg"][late].to_numpy()
+    travel = np.abs(circular_error_deg(sp[1:], sp[:-1])).sum()
+    assert travel < 25.0, travel
+
+
+def test_stern_to_turns_the_stern_into_the_weather():
+    f = ww.simulate(beam_on(31, "weather-optimal", offset=180.0)).frame
+    late = f["time_s"] >= 300.0
+    off = circular_error_deg(f["true_heading_deg"][late].to_numpy() + 180.0,
+                             f["true_weather_from_deg"][late].to_numpy())
+    assert np.median(np.abs(off)) < 20.0
+
+
+def test_fixed_heading_is_the_default_and_holds_the_setpoint():
+    f = ww.simulate(beam_on(31)).frame
+    assert "est_weather_from_deg" not in f.columns
+    assert np.all(f["setpoint_heading_deg"] == 320.0)
+
+
+def test_the_advice_predicts_the_saving_the_turn_then_gives():
+    """Watching only (fixed heading, beam-on): windward estimate suggests the bow into the
+    weather and predicts the summed-thrust saving; the weather-optimal run shows it."""
+    from test_feed_forward import calibrated_boat as boat
+
+    for seed in (34, 35):
+        fixed = ww.simulate(beam_on(seed))
+        r = ww.estimate(fixed.without_truth(), ww.load_vessel(boat()),
+                        methods=["kalman"])["kalman"]
+        f = r.final()
+        assert f["status"] == "ok"
+        truth = float(fixed["true_weather_from_deg"].iloc[-1])
+        assert abs(circular_error_deg(np.array([f["suggested_heading_deg"]]),
+                                      np.array([truth]))[0]) < 10.0
+        turned = ww.simulate(beam_on(seed, "weather-optimal"))
+        actual = 100.0 * (1.0 - summed_thrust_n(turned, 300.0) / summed_thrust_n(fixed, 300.0))
+        assert abs(f["thrust_saving_pct"] - actual) < 5.0, (f["thrust_saving_pct"], actual)
+    # an estimate that is not ok gives no advice
+    assert np.isnan(r.extra["suggested_heading_deg"][np.asarray(r.status != "ok")]).all()
