@@ -226,6 +226,76 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
     return out
 
 
+PAYOFF_MODES = ("fixed", "feed-forward", "weather-optimal")
+PAYOFF_CHANGE_S = 240.0
+#: the uncertainty the in-loop estimator is told in the payoff runs: a calibrated boat's
+CALIBRATED_UNCERTAINTY = {"gain_rel": 0.03, "reverse_factor_rel": 0.05, "idle_ahead_n": 0.0,
+                          "idle_astern_n": 0.0, "angle_deg": 0.5}
+
+
+def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: int
+                    ) -> dict[str, Any]:
+    """A payoff run: the vessel starts beam-on to its nominal weather, which veers by 60°
+    at 240 s; the station keeper holds a fixed heading, feeds the Kalman filter's force
+    forward, or turns the bow into the weather. The in-loop estimator is told the
+    uncertainty of a calibrated boat (3 % gain, 5 % reverse factor, 0.5° steering; idle
+    thrusts 3 % of each drive's largest thrust); the boat itself is the preset."""
+    d = scenario_of(Cell(vessel, weather, 90.0, seed), base_seed)
+    v = load_vessel(vessel).model_dump(mode="json", exclude_none=True)
+    for t, th in zip(v["thrusters"], load_vessel(vessel).thrusters, strict=True):
+        top = th.map.max_thrust_ahead_n
+        t["uncertainty"] = CALIBRATED_UNCERTAINTY | {"idle_ahead_n": 0.03 * top,
+                                                     "idle_astern_n": 0.03 * top}
+    d.update(name=f"{vessel}-{weather}-payoff-{mode}-{seed}", vessel=v, duration_s=480.0,
+             weather_change={"time_s": PAYOFF_CHANGE_S, "turn_deg": 60.0})
+    d["controller"] = {"feed_forward": "kalman"} if mode == "feed-forward" else (
+        {"heading_mode": "weather-optimal"} if mode == "weather-optimal" else {})
+    return d
+
+
+def payoff_metrics(log: Log) -> dict[str, float]:
+    """From the truth: the 95 % hold radius (from 60 s on), the worst excursion in the 120 s
+    after the weather veers, the recovery time (until the distance stays within the hold's
+    p95 before the veer), mean summed |thrust|, a fuel proxy (mean of the summed
+    |thrust|^1.5, N^1.5: a propeller's power goes as thrust^1.5 at zero speed), and the time
+    the allocation spent saturated."""
+    f = log.frame
+    t = f["time_s"].to_numpy()
+    dist = np.hypot(f["true_north_m"], f["true_east_m"]).to_numpy()
+    thrust = f[[c for c in f.columns if c.startswith("true_") and c.endswith("_thrust_n")
+                and c not in ("true_weather_force_n", "true_wave_force_n")]].abs().to_numpy()
+    before = dist[(t >= 60.0) & (t < PAYOFF_CHANGE_S)]
+    after = (t >= PAYOFF_CHANGE_S) & (t < PAYOFF_CHANGE_S + 120.0)
+    bound = float(np.percentile(before, 95))
+    bad = np.flatnonzero((t >= PAYOFF_CHANGE_S) & (dist > bound))
+    return {"hold_p95_m": float(np.percentile(dist[t >= 60.0], 95)),
+            "worst_after_change_m": float(dist[after].max()),
+            "recovery_s": 0.0 if len(bad) == 0 else float(t[bad[-1]] - PAYOFF_CHANGE_S),
+            "thrust_mean_n": float(thrust.sum(axis=1).mean()),
+            "fuel_proxy": float((thrust ** 1.5).sum(axis=1).mean()),
+            "saturated_share": float(f["alloc_saturated"].mean())}
+
+
+def payoff_table(base_seed: int, quick: bool, workers: int | None = None) -> pd.DataFrame:
+    """Every vessel that can turn freely (not the otter) in aligned and crossed weather,
+    each mode, 1 (quick) or 2 seeds; medians over the seeds, and each mode's ratio to fixed."""
+    from windward.sim import simulate_many
+
+    vessels = ["thesis-30ft", "supply"] if quick else ["thesis-30ft", "cruiser-50ft", "supply"]
+    runs = [(v, k, m, s) for v in vessels for k in ("aligned", "crossed")
+            for m in PAYOFF_MODES for s in range(1 if quick else 2)]
+    logs = simulate_many([load_scenario(payoff_scenario(*r, base_seed)) for r in runs],
+                         workers=workers)
+    rows = [{"vessel": v, "weather": k, "mode": m, "seed": s, **payoff_metrics(lg)}
+            for (v, k, m, s), lg in zip(runs, logs, strict=True)]
+    t = pd.DataFrame(rows).groupby(["vessel", "weather", "mode"], sort=False).median(
+        numeric_only=True).drop(columns="seed")
+    fixed = t.xs("fixed", level="mode")
+    for col in ("hold_p95_m", "worst_after_change_m", "thrust_mean_n"):
+        t[f"{col} / fixed"] = [t.loc[i, col] / fixed.loc[i[:2], col] for i in t.index]
+    return t
+
+
 def cell_metrics(r: EstimateResult, change_time_s: float | None,
                  turn_time_s: float | None = None,
                  sharp_truth_deg: np.ndarray | None = None) -> dict[str, float]:
@@ -347,8 +417,13 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
             say("estimating", k + 1, len(cells))
     table = pd.DataFrame(rows)
     table.to_csv(out / "cells.csv", index=False)
+    say("payoff runs: fixed, feed-forward, weather-optimal", 0, 1)
+    payoff = payoff_table(seed, quick, workers)
+    payoff.to_csv(out / "payoff.csv")
+    say("payoff runs: fixed, feed-forward, weather-optimal", 1, 1)
     say("writing the report", 0, 1)
-    write_report(table, out, ident, quick=quick, seed=seed, n_cells=len(cells), calib=calib)
+    write_report(table, out, ident, quick=quick, seed=seed, n_cells=len(cells), calib=calib,
+                 payoff=payoff)
     say("writing the report", 1, 1)
     return table
 
@@ -462,7 +537,8 @@ def _md(df: pd.DataFrame, index_name: str = "method") -> str:
 
 
 def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, seed: int,
-                 n_cells: int, calib: dict | None = None) -> Path:
+                 n_cells: int, calib: dict | None = None,
+                 payoff: pd.DataFrame | None = None) -> Path:
     from windward.plot import bench_figures
 
     figs = bench_figures(table, out)
@@ -527,6 +603,24 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "otter, which cannot hold station obliquely):", ""]
         for (v, k), (_model, note, sec) in sorted(calib.items(), key=lambda kv: kv[0]):
             lines.append(f"- {v}, {k}: {note}, {sec:.1f} s")
+    if payoff is not None:
+        lines += ["", "## Payoff: fixed heading, feed-forward, weather-optimal heading", "",
+                  "Each vessel that can turn freely starts beam-on to its nominal weather "
+                  "(aligned, or the wind 90° from the current), which veers by 60° at 240 s; "
+                  "480 s, medians over the seeds. The station keeper holds the heading "
+                  "(`fixed`), feeds the Kalman filter's force forward (`feed-forward`), or "
+                  "turns the bow into it (`weather-optimal`); the in-loop estimator is told a "
+                  "calibrated boat's uncertainty (`bench.payoff_scenario`). From the truth: "
+                  "the 95 % hold radius, the worst excursion in the 120 s after the veer, the "
+                  "recovery time (until the distance stays within the hold's p95 before it), "
+                  "mean summed |thrust|, a fuel proxy (mean summed |thrust|^1.5), the share "
+                  "of time saturated, and the first three as a ratio to `fixed`. Targets: "
+                  "feed-forward hold p95 and worst excursion ≤ 0.7 × fixed; weather-optimal "
+                  "thrust ≤ 0.5 × fixed with a hold p95 no worse. Data: `payoff.csv`.", "",
+                  _md(payoff.reset_index().assign(
+                      row=lambda d: d["vessel"] + " / " + d["weather"] + " / " + d["mode"])
+                      .set_index("row").drop(columns=["vessel", "weather", "mode"]),
+                      "vessel / weather / mode")]
     lines += ["", "## Pictures", ""]
     for title, p in figs.items():
         lines += [f"### {title}", "", f"![{title}]({p.name})", ""]
