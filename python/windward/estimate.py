@@ -456,7 +456,11 @@ def resolve_methods(methods: str | Sequence[str], vessel: Vessel,
     if isinstance(methods, str):
         methods = [m.strip() for m in methods.split(",") if m.strip()]
     if list(methods) == ["all"]:
-        return [m for m in METHODS if m != "arx" or arx is not None or vessel.name in arx_presets()]
+        if arx is None and vessel.name not in arx_presets():
+            _warn(f"method arx left out of all: vessel {vessel.name!r} has no ARX model "
+                  "(give one with --arx FILE; windward identify --arx writes it)")
+            return [m for m in METHODS if m != "arx"]
+        return list(METHODS)
     return list(methods)
 
 

@@ -132,8 +132,12 @@ def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
     sog, cog = g("navigation.speedOverGround"), g("navigation.courseOverGroundTrue")
     u = v = nan
     if sog is not None and heading is not None:
-        beta = (cog - heading) if (cog is not None and sog > 0.05) else 0.0
-        u, v = sog * math.cos(beta), sog * math.sin(beta)
+        # the vector from SOG and COG however slow (its sway is real at DP speeds); no COG
+        # is a known direction only at rest
+        if cog is not None:
+            u, v = sog * math.cos(cog - heading), sog * math.sin(cog - heading)
+        elif sog <= 0.05:
+            u, v = sog, 0.0
     r = g("navigation.rateOfTurn")
     s: dict[str, Any] = {"time_s": t_s, "north_m": north, "east_m": east,
                          "heading_rad": nan if heading is None else heading,

@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
 
 from windward.errors import LogError
 from windward.log import Log, is_log_file
@@ -862,6 +862,15 @@ class ColumnMap(_Strict):
     sign: Literal[1, -1] = 1
 
 
+#: The signals a CSV mapping may name (besides a thruster's helm signals and ref_* columns).
+MAPPED_SIGNALS = frozenset({
+    "north_m", "east_m", "heading_deg", "heading_true_deg", "heading_mag_deg", "deviation_deg",
+    "variation_deg", "u_mps", "v_mps", "r_dps", "lat_deg", "lon_deg", "sog_mps", "cog_deg",
+    "stw_mps", "stw_u_mps", "stw_v_mps"})
+_THRUSTER_SIGNAL = re.compile(
+    r"^[A-Za-z0-9-]+_(throttle_pct|gear|shaft_rpm|engine_rpm|steering_deg|azimuth_deg)$")
+
+
 class CsvMapping(_Strict):
     """A mapping file: which CSV column is which log signal (``[signals.<name>]`` tables).
 
@@ -872,6 +881,22 @@ class CsvMapping(_Strict):
 
     time: ColumnMap
     signals: dict[str, ColumnMap]
+
+    @model_validator(mode="after")
+    def _known_signals(self) -> CsvMapping:
+        for name in self.signals:
+            if name not in MAPPED_SIGNALS and not _THRUSTER_SIGNAL.match(name) \
+                    and not name.startswith("ref_"):
+                import difflib
+
+                near = difflib.get_close_matches(name, sorted(MAPPED_SIGNALS), n=1)
+                raise ValueError(
+                    f"signals.{name}: not a log signal"
+                    + (f" (did you mean {near[0]}?)" if near else "")
+                    + "; expected one of " + ", ".join(sorted(MAPPED_SIGNALS))
+                    + ", <thruster>_throttle_pct/_gear/_shaft_rpm/_steering_deg/_azimuth_deg"
+                    " or ref_*")
+        return self
 
 
 _FACTOR = {"deg": 1.0, "rad": 180.0 / math.pi, "mps": 1.0, "kn": KNOT_MPS, "kmh": 1 / 3.6,
@@ -967,7 +992,9 @@ def _grid(times: np.ndarray, rate_hz: float, gap_s: float) -> np.ndarray:
     parts = []
     for a, b in zip(np.r_[0, cut], np.r_[cut, len(u)], strict=True):
         t0, t1 = u[a], u[b - 1]
-        n = int(math.floor((t1 - t0) * rate_hz + 1e-9)) + 1
+        # up to and including the last event (a span of 485.8 s at 10 Hz is 4 859 rows,
+        # however its floating-point product rounds)
+        n = int(math.ceil((t1 - t0) * rate_hz - 1e-6)) + 1
         parts.append(t0 + np.arange(n) / rate_hz)
     return np.concatenate(parts)
 
@@ -1025,6 +1052,8 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
             hd = hd + var.ffill().bfill()
         else:
             rep.notes.append("magnetic heading without variation: heading_deg is magnetic")
+    elif "heading_deg" in out:  # given as such (a mapped CSV): wrapped like the others
+        hd = col("heading_deg")
     else:
         hd = None
     if hd is not None:
@@ -1040,8 +1069,10 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
     if "u_mps" not in out and "sog_mps" in out and "heading_deg" in out:
         beta = np.radians(col("cog_deg") - out["heading_deg"])
         sog = col("sog_mps")
-        # at rest COG is undefined: no velocity direction, but the speed is zero
-        beta = beta.where(sog > 0.05, 0.0)
+        # the vector from SOG and COG is the velocity however slow (at DP speeds, 0.02-0.08
+        # m/s, its course is noisy but its sway is real); only a missing COG with the speed
+        # at rest is taken as zero velocity
+        beta = beta.where(beta.notna() | ~(sog <= 0.05), 0.0)
         out["u_mps"] = sog * np.cos(beta)
         out["v_mps"] = sog * np.sin(beta)
     for c in list(out.columns):
@@ -1136,6 +1167,15 @@ def import_log(path: str | Path, *, mapping: str | Path | None = None,
     kind = detect(p) if fmt == "auto" else fmt
     if kind == "log":
         log = Log.read(p)
+        from windward.estimate import _REQUIRED
+
+        missing = [c for c in _REQUIRED if c not in log.columns]
+        if missing:
+            raise LogError(
+                f"log {str(p)!r}: not in windward's log schema (missing {', '.join(missing)}; "
+                f"it has {', '.join(list(log.columns)[:8])}"
+                + (", ..." if len(log.columns) > 8 else "") + "); expected a windward log "
+                "(docs/log-format.md), or --mapping FILE for a CSV from another source")
         return log, ReadReport(str(p), lines=len(log), used=len(log))
     reader = {"nmea0183": read_nmea0183, "nmea2000": read_nmea2000,
               "signalk": read_signalk}[kind]
