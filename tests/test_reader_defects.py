@@ -96,3 +96,22 @@ def test_all_methods_says_when_arx_is_left_out():
     assert "arx" not in names
     assert any(issubclass(x.category, LogWarning) and "arx left out" in str(x.message)
                for x in w)
+
+
+def test_without_truth_estimates_near_north_stay_inside_the_plot():
+    """Estimates between 350 and 10 deg: a non-circular median put the axes near 180 deg
+    and left the panel empty."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from windward.estimate import EstimateResult
+    from windward.plot import plot_estimate
+
+    t = np.arange(200.0)
+    est = (np.where(t % 2 == 0, 355.0, 5.0) + np.random.default_rng(0).normal(0, 2, 200)) % 360
+    r = EstimateResult("kalman", t, est, est, np.full(200, 100.0), np.full(200, 3.0),
+                       np.zeros(200, dtype=np.uint8), np.zeros(200, dtype=bool))
+    ax = plot_estimate(r)
+    lo, hi = ax.get_ylim()
+    y = ax.lines[0].get_ydata()
+    assert np.all((y > lo) & (y < hi)) and hi - lo < 200.0

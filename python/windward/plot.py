@@ -78,16 +78,22 @@ def plot_estimate(result, ax=None):
         _, ax = plt.subplots(figsize=(8, 3))
     t = result.time_s
     est = np.asarray(result.weather_from_deg, dtype=float)
-    ref = (np.asarray(result.truth_from_deg, dtype=float) if result.truth_from_deg is not None
-           else np.nanmedian(est) * np.ones_like(est))
-    ref = np.where(np.isfinite(ref), ref, np.nanmedian(ref))
+    if result.truth_from_deg is not None:
+        ref = np.asarray(result.truth_from_deg, dtype=float)
+        ref = np.where(np.isfinite(ref), ref, np.nanmedian(ref))
+    else:  # the estimates' circular mean: a median of angles near 0/360 lands across the rose
+        a = np.radians(est[np.isfinite(est)])
+        mean = float(np.degrees(np.arctan2(np.sin(a).mean(), np.cos(a).mean()))) if len(a) \
+            else 0.0
+        ref = np.full_like(est, mean)
     e = _unwrap_near(est, ref)
     s = np.minimum(np.asarray(result.sigma_deg, dtype=float), 90.0)
     ax.fill_between(t, e - s, e + s, alpha=0.25, lw=0, label="±1σ")
     ax.plot(t, e, lw=1.0, label=f"{result.method}")
     if result.truth_from_deg is not None:
         ax.plot(t, ref, "k--", lw=1.0, label="truth")
-    lo, hi = np.nanpercentile(ref, 1) - 60, np.nanpercentile(ref, 99) + 60
+    span = ref if result.truth_from_deg is not None else e
+    lo, hi = np.nanpercentile(span, 1) - 60, np.nanpercentile(span, 99) + 60
     ax.set_ylim(lo, hi)
     ax.set_ylabel("weather from [deg]")
     ax.set_title(result.method, fontsize=10)
