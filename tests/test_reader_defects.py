@@ -115,3 +115,19 @@ def test_without_truth_estimates_near_north_stay_inside_the_plot():
     lo, hi = ax.get_ylim()
     y = ax.lines[0].get_ydata()
     assert np.all((y > lo) & (y < hi)) and hi - lo < 200.0
+
+
+def test_the_gain_free_variant_is_never_surer_than_the_model_based_baseline():
+    """It has no force, so no force test could flag it: it said "ok" 70 deg off beside a
+    baseline that said "unobservable". Now it takes the baseline's sigma as a floor and its
+    status whenever that is not ok."""
+    log = ww.simulate("thesis-quarter-turn")
+    res = ww.estimate(log.without_truth(), "thesis-30ft",
+                      methods=["baseline", "baseline-gain-free"])
+    b, g = res["baseline"], res["baseline-gain-free"]
+    not_ok = np.asarray(b.status != "ok")
+    assert not_ok.any()
+    assert not np.any(np.asarray(g.status == "ok") & not_ok)
+    both = np.isfinite(g.sigma_deg) & np.isfinite(b.sigma_deg)
+    assert np.all(g.sigma_deg[both] >= b.sigma_deg[both] - 1e-9)
+    assert np.isnan(g.force_n).all()  # still a direction only

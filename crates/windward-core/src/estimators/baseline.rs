@@ -10,7 +10,10 @@
 //!
 //! Uncertainty: batch means over the window's blocks (see [`super::BlockMeans`]).
 //! The gain-free variant (`gain_free = true`, thesis Fig. 5.2) uses throttle times geometry
-//! with unit gain and no idle thrust: a direction only, no force.
+//! with unit gain and no idle thrust: a direction only, no force. Having no force, no force
+//! test could flag it, and its own scatter made it say `ok` 70 deg off; so the model-based
+//! baseline runs beside it on the same samples, and the variant's sigma is at least that
+//! one's and its status that one's whenever that one is not `ok`.
 //!
 //! The thesis' sanity check (§4.6) is reported beside it: the window's mean yaw moment of the
 //! actuators, near zero when the bow or the stern is into the weather.
@@ -29,6 +32,8 @@ pub struct Baseline {
     pub block_s: f64,
     pub blocks: usize,
     pub min_force_n: f64,
+    /// for the gain-free variant: the model-based baseline whose sigma and status it takes
+    pub checked_by: Option<Box<Baseline>>,
 }
 
 /// State: the lag of the thrust model, the window, the time of the previous sample.
@@ -39,6 +44,15 @@ pub struct BaselineState {
     pub yaw: BlockMeans,
     pub prev_time_s: f64,
     pub last: Estimate,
+    /// the model-based baseline's window and lag, for the gain-free variant
+    pub check: Option<CheckState>,
+}
+
+/// The model-based baseline's part of the gain-free variant's state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckState {
+    pub actuators: ActuatorState,
+    pub window: BlockMeans,
 }
 
 impl Baseline {
@@ -53,6 +67,7 @@ impl Baseline {
             } else {
                 super::Scale::of(vessel).min_force_n
             },
+            checked_by: gain_free.then(|| Box::new(Baseline::new(vessel, false))),
         }
     }
 
@@ -75,6 +90,10 @@ impl Method for Baseline {
             yaw: BlockMeans::default(),
             prev_time_s: f64::NAN,
             last: Estimate::default(),
+            check: self.checked_by.as_ref().map(|_| CheckState {
+                actuators: ActuatorState::default(),
+                window: BlockMeans::default(),
+            }),
         }
     }
 
@@ -101,7 +120,7 @@ impl Method for Baseline {
         let w = if dt > super::GAP_S { 0.0 } else { dt };
         next.window.push(tau_ned, w, self.block_s, self.blocks);
         next.yaw.push([tau[2], 0.0], w, self.block_s, self.blocks);
-        let est = match next.window.mean_cov(self.blocks) {
+        let mut est = match next.window.mean_cov(self.blocks) {
             // the weather force is minus the actuator force
             Some((m, cov)) => finish(
                 -m[0],
@@ -117,6 +136,40 @@ impl Method for Baseline {
             ),
             None => Estimate::default(),
         };
+        if let (Some(model), Some(check)) = (&self.checked_by, next.check.as_mut()) {
+            // the model-based baseline on the same sample: the variant is no surer than it
+            if let Some((_, act_m, tau_m)) = super::prepare(
+                &model.actuators,
+                &check.actuators,
+                state.prev_time_s,
+                s,
+                measured,
+            ) {
+                check.actuators = act_m;
+                let tau_m_ned = [cp * tau_m[0] - sp * tau_m[1], sp * tau_m[0] + cp * tau_m[1]];
+                check.window.push(tau_m_ned, w, model.block_s, model.blocks);
+            }
+            if let Some((m, cov)) = check.window.mean_cov(model.blocks) {
+                let c = finish(
+                    -m[0],
+                    -m[1],
+                    super::plus(
+                        scaled(cov, SIGMA_SCALE),
+                        model.actuators.model_cov(&check.actuators),
+                    ),
+                    s.heading_rad,
+                    check.window.complete() < 2,
+                    model.min_force_n,
+                    true,
+                );
+                if est.weather_from_rad.is_finite() {
+                    est.sigma_rad = est.sigma_rad.max(c.sigma_rad);
+                    if c.status != super::Status::Ok {
+                        est.status = c.status;
+                    }
+                }
+            }
+        }
         next.last = est;
         (next, est)
     }
