@@ -71,6 +71,29 @@ impl Baseline {
         }
     }
 
+    /// The estimate from a window of NED actuator forces (the weather force is minus their
+    /// mean), or None before the window holds anything.
+    fn estimate_of(
+        &self,
+        window: &BlockMeans,
+        actuators: &ActuatorState,
+        heading_rad: f64,
+    ) -> Option<Estimate> {
+        let (m, cov) = window.mean_cov(self.blocks)?;
+        Some(finish(
+            -m[0],
+            -m[1],
+            super::plus(
+                scaled(cov, SIGMA_SCALE),
+                self.actuators.model_cov(actuators),
+            ),
+            heading_rad,
+            window.complete() < 2,
+            self.min_force_n,
+            !self.actuators.gain_free,
+        ))
+    }
+
     /// The sanity check of thesis §4.6: mean actuator yaw moment over the window, N m.
     pub fn mean_yaw_moment_nm(&self, state: &BaselineState) -> f64 {
         state
@@ -120,22 +143,9 @@ impl Method for Baseline {
         let w = if dt > super::GAP_S { 0.0 } else { dt };
         next.window.push(tau_ned, w, self.block_s, self.blocks);
         next.yaw.push([tau[2], 0.0], w, self.block_s, self.blocks);
-        let mut est = match next.window.mean_cov(self.blocks) {
-            // the weather force is minus the actuator force
-            Some((m, cov)) => finish(
-                -m[0],
-                -m[1],
-                super::plus(
-                    scaled(cov, SIGMA_SCALE),
-                    self.actuators.model_cov(&next.actuators),
-                ),
-                s.heading_rad,
-                next.window.complete() < 2,
-                self.min_force_n,
-                !self.actuators.gain_free,
-            ),
-            None => Estimate::default(),
-        };
+        let mut est = self
+            .estimate_of(&next.window, &next.actuators, s.heading_rad)
+            .unwrap_or_default();
         if let (Some(model), Some(check)) = (&self.checked_by, next.check.as_mut()) {
             // the model-based baseline on the same sample: the variant is no surer than it
             if let Some((_, act_m, tau_m)) = super::prepare(
@@ -149,19 +159,7 @@ impl Method for Baseline {
                 let tau_m_ned = [cp * tau_m[0] - sp * tau_m[1], sp * tau_m[0] + cp * tau_m[1]];
                 check.window.push(tau_m_ned, w, model.block_s, model.blocks);
             }
-            if let Some((m, cov)) = check.window.mean_cov(model.blocks) {
-                let c = finish(
-                    -m[0],
-                    -m[1],
-                    super::plus(
-                        scaled(cov, SIGMA_SCALE),
-                        model.actuators.model_cov(&check.actuators),
-                    ),
-                    s.heading_rad,
-                    check.window.complete() < 2,
-                    model.min_force_n,
-                    true,
-                );
+            if let Some(c) = model.estimate_of(&check.window, &check.actuators, s.heading_rad) {
                 if est.weather_from_rad.is_finite() {
                     est.sigma_rad = est.sigma_rad.max(c.sigma_rad);
                     if c.status != super::Status::Ok {
