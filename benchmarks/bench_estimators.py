@@ -64,7 +64,11 @@ def speed(hours: float) -> None:
             est.update(s)
         stream = (time.perf_counter() - t0) / k
         print(f"{m:<22}{n / best / 1e6:>21.2f}{1e6 * best / n:>11.3f}{1e6 * stream:>23.2f}")
-    print(f"all methods together, batch: {total:.3f} s for {hours:g} h of 10 Hz log")
+    print(f"all methods together, batch, each with its own model check: {total:.3f} s for "
+          f"{hours:g} h of 10 Hz log")
+    names = resolve_methods("all", v)
+    best = min(_timed(lambda: ww.estimate(log, v, methods=names)) for _ in range(3))
+    print(f"ww.estimate(all methods), one model check shared, columns converted: {best:.3f} s")
 
 
 def _timed(fn) -> float:

@@ -102,3 +102,43 @@ def test_a_method_that_gives_no_force_is_refused_naming_the_field():
     with pytest.raises(ConfigError, match="feed_forward") as e:
         scenario(1, ff="baseline-gain-free")
     assert "\n" not in str(e.value)
+
+
+def test_feed_forward_is_gated_by_the_status():
+    """The gain rises only while the estimate is ok (to the sigma's share) or in model-doubt
+    (to half of it), and never while it converges or is unobservable."""
+    log = ww.simulate(scenario(5, "kalman"))
+    f = log.frame
+    status = f["est_status"].to_numpy().astype(int)
+    gain = f["ff_gain"].to_numpy()
+    rise = np.diff(gain, prepend=0.0) > 1e-12
+    from windward import _core
+    names = np.array(_core.STATUS_NAMES)[status]
+    assert not np.any(rise & np.isin(names, ["converging", "unobservable"]))
+    assert np.all(gain[names == "converging"] == 0.0) or names[0] != "converging"
+    assert np.all(gain[: np.argmax(names != "converging")] == 0.0)
+    # in doubt the gain does not rise past half (its rate step above that at most)
+    doubt_rise = rise & (names == "model-doubt")
+    assert np.all(gain[doubt_rise] <= 0.5 + 1e-9)
+    assert gain.max() > 0.2  # it did engage
+
+
+def test_the_live_bridge_has_no_path_that_commands_the_boat():
+    """windward advises only (docs/live.md): every path it publishes is its own, under
+    environment.windward or navigation.windward, and it sends no PUT request."""
+    import inspect
+
+    from windward import live
+
+    est = {"weather_from_rad": 1.0, "sigma_rad": 0.1, "force_n": 300.0, "status": 1}
+    delta = live.delta_of(est, False, True, saving_pct=40.0,
+                          others={"baseline": dict(est)})
+    paths = [v["path"] for u in delta["updates"] for v in u.get("values", [])]
+    assert paths
+    for p in paths:
+        assert p.startswith(("environment.windward.", "navigation.windward.")), p
+    source = inspect.getsource(live)
+    # a Signal K PUT (a request to change a value, e.g. an autopilot's) carries "put" and a
+    # requestId; the helm's paths (propulsion.*) are only subscribed to
+    for command in ('"put"', "'put'", "requestId", "steering.autopilot"):
+        assert command not in source, command

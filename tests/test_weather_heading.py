@@ -86,3 +86,20 @@ def test_the_advice_predicts_the_saving_the_turn_then_gives():
         assert abs(f["thrust_saving_pct"] - actual) < 5.0, (f["thrust_saving_pct"], actual)
     # an estimate that is not ok gives no advice
     assert np.isnan(r.extra["suggested_heading_deg"][np.asarray(r.status != "ok")]).all()
+
+
+@pytest.mark.parametrize("seed", [41, 42, 43])
+def test_the_hysteresis_holds_under_gusts(seed):
+    """Strong gusts (35 % of the wind speed) swing the estimate; the heading setpoint starts
+    a new turn no more than once a minute on average once it faces the weather."""
+    d = beam_on(seed, "weather-optimal").model_dump(mode="python")
+    d["wind"]["gust_std_mps"] = 2.0
+    d["duration_s"] = 600.0
+    log = ww.simulate(ww.load_scenario(d))
+    f = log.frame
+    late = f["time_s"] >= 240.0
+    sp = np.unwrap(np.radians(f["setpoint_heading_deg"][late].to_numpy()))
+    moving = np.abs(np.diff(sp)) > 1e-9
+    starts = int(np.sum(moving[1:] & ~moving[:-1]))
+    minutes = (f["time_s"][late].iloc[-1] - 240.0) / 60.0
+    assert starts / minutes <= 1.0, (starts, minutes)

@@ -321,6 +321,7 @@ def cell_metrics(r: EstimateResult, change_time_s: float | None,
         ok = sel[np.asarray(r.status[sel] == "ok") & np.isfinite(err[sel])]
         # how far off the estimates are that say "ok", in their own sigmas
         m["ok_share"] = len(ok) / len(sel)
+        m["doubt_share"] = float(np.mean(np.asarray(r.status[sel] == "model-doubt")))
         m["ok_error_over_sigma"] = (float(np.median(err[ok] / np.maximum(r.sigma_deg[ok],
                                                                             1e-9)))
                                     if len(ok) else math.nan)
@@ -499,13 +500,19 @@ def honesty_table(table: pd.DataFrame) -> pd.DataFrame:
     """Per model and method over the steady cells: how often the cell median is beyond
     30 deg, the 90th percentile of cell medians, the ±1σ coverage, how many cells are
     marked ok (most of their samples say "ok") and how many of those have their "ok"
-    estimates beyond 3 sigma (median error over sigma > 3)."""
+    estimates beyond 3 sigma (median error over sigma > 3); the share of samples in
+    ``model-doubt``, and of the cells beyond 30 deg the share that say ``model-doubt`` at
+    some time after converging, against that share among the cells within 10 deg."""
     steady = steady_cells(table)
     g = steady.groupby(["model", "method"], sort=False)
     marked_ok = steady["ok_share"] >= 0.5  # a cell is marked ok when most samples say so
     over = steady.assign(
         beyond=steady["median_error_deg"] > 30.0, marked_ok=marked_ok,
-        dishonest=marked_ok & (steady["ok_error_over_sigma"] > 3))
+        dishonest=marked_ok & (steady["ok_error_over_sigma"] > 3),
+        doubted_far=np.where(steady["median_error_deg"] > 30.0, steady["doubt_share"] > 0,
+                             np.nan),
+        doubted_near=np.where(steady["median_error_deg"] < 10.0, steady["doubt_share"] > 0,
+                              np.nan))
     h = over.groupby(["model", "method"], sort=False)
     out = pd.DataFrame({
         "cells": g.size(),
@@ -515,6 +522,9 @@ def honesty_table(table: pd.DataFrame) -> pd.DataFrame:
         "cells marked ok": h["marked_ok"].sum(),
         "of them beyond 3σ": h["dishonest"].sum(),
         "ok share": g["ok_share"].mean(),
+        "model-doubt share": g["doubt_share"].mean(),
+        "cells > 30° in doubt": h["doubted_far"].mean(),
+        "cells < 10° in doubt": h["doubted_near"].mean(),
     })
     return out.astype({"cells": int, "cells marked ok": int, "of them beyond 3σ": int})
 
@@ -561,7 +571,10 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
         "Over the steady cells: the share whose median error is beyond 30°, the 90th "
         "percentile of cell medians, the share of samples within ±1σ, the cells marked `ok` "
         "(most of their samples say so) and how many of them have their `ok` estimates "
-        "beyond 3σ (median error over σ), and the share of samples marked `ok`. The exact "
+        "beyond 3σ (median error over σ), the share of samples marked `ok`, the share "
+        "in `model-doubt` (the data contradict the model: docs/estimators.md), and the "
+        "share of the cells beyond 30° (within 10°) that say `model-doubt` at some time "
+        "after converging. The exact "
         "model is known exactly (zero uncertainty); the perturbed and generality models "
         "carry the default uncertainty of a boat whose map was never measured; the "
         "identified ones their standard errors (docs/vessels.md).", "",

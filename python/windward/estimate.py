@@ -36,7 +36,7 @@ from windward.log import Log
 from windward.textfile import read_text
 
 METHODS: tuple[str, ...] = tuple(_core.METHOD_NAMES)
-STATUS = ("converging", "ok", "unobservable")  # the core's status codes, in order
+STATUS = tuple(_core.STATUS_NAMES)  # the core's status names, by code
 
 _REQUIRED = ("time_s", "north_m", "east_m", "heading_deg", "u_mps", "v_mps")
 
@@ -537,6 +537,9 @@ class _Output:
         return np.concatenate(self.parts) if self.parts else np.empty(0, dtype=self.dtype)
 
 
+_KALMAN_METHODS = ("kalman", "kalman-ned")
+_CONVERGING, _DOUBT = STATUS.index("converging"), STATUS.index("model-doubt")
+
 _RESULT_COLUMNS = (("weather_from_deg", "weather_from_rad", float),
                    ("relative_deg", "relative_rad", float), ("force_n", "force_n", float),
                    ("sigma_deg", "sigma_rad", float), ("status", "status", np.uint8),
@@ -559,16 +562,24 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                           f"{', '.join(METHODS)}, comma-separated, or all")
     vjson = vessel.to_core_json()
     runners = {}
+    # the methods without innovations take model-doubt from the environment Kalman filter
+    # run beside them (the core's model check); when `kalman` itself runs here with those
+    # settings, they take its doubt instead of each running a copy (the same filter on the
+    # same samples gives the same result: tested)
+    shared_check = "kalman" in names and not wind_sensor
     for name in names:
         cfg = _method_config(name, vessel, rls_lambda_per_s, arx)
         if wind_sensor and name == "kalman":
             cfg["kalman"] = {"environment": {"wind_sensor": True}}
+        if shared_check and name not in _KALMAN_METHODS:
+            cfg["model_check"] = False
         try:
             runners[name] = _core.Estimator(json.dumps(cfg), vjson)
         except ValueError as e:
             raise ConfigError(f"method {name}: {e}") from None
     actuators = _core.Actuators(vjson)
     out = {name: {key: _Output(rows, dt) for key, _, dt in _RESULT_COLUMNS} for name in names}
+    misfit = {name: _Output(rows, float) for name in names}
     time_in, yaw, heading = _Output(rows, float), _Output(rows, float), _Output(rows, float)
     truth: _Output | None = None
     chk = LogCheck()
@@ -593,6 +604,7 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                 if key.endswith("_deg"):
                     v = np.degrees(v)
                 o[key].put(v)
+            misfit[name].put(r["misfit"])
     chk.finish()
     t = time_in.result()
     truth_deg = truth.result() if truth is not None else None
@@ -601,9 +613,16 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     mean_n = rolling_mean(t_reached, yaw.result(), 60.0, in_place=True)
     del t_reached
     heading_rad = heading.result()
+    if shared_check:
+        kalman_doubt = out["kalman"]["status"].result() == _DOUBT
     results = {}
     for name in names:
         o = {key: out[name][key].result() for key, _, _ in _RESULT_COLUMNS}
+        name_misfit = misfit[name].result()
+        if shared_check and name not in _KALMAN_METHODS:
+            o["status"] = np.where(kalman_doubt & (o["status"] != _CONVERGING), _DOUBT,
+                                   o["status"]).astype(np.uint8)
+            name_misfit = misfit["kalman"].result()
         # advice (issue 12): bow into the estimated weather, and the thrust it saves
         adv = _core.advise(vjson, np.radians(o["weather_from_deg"]), o["force_n"],
                            o["status"], heading_rad, 0.0)
@@ -611,7 +630,8 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
         o["status"] = pd.Categorical.from_codes(o["status"], categories=list(STATUS))
         extra = {"actuator_yaw_moment_nm": mean_n,
                  "suggested_heading_deg": np.degrees(adv["suggested_heading_rad"]),
-                 "thrust_saving_pct": adv["thrust_saving_pct"]}
+                 "thrust_saving_pct": adv["thrust_saving_pct"],
+                 "misfit": name_misfit}
         results[name] = EstimateResult(method=name, time_s=t, truth_from_deg=truth_deg,
                                        extra=extra, **o)
     return results

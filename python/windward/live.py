@@ -7,7 +7,8 @@ of its own (an estimate is not a measured wind or current):
 
 * ``environment.windward.weatherFromTrue`` (rad, true): where the lumped force comes from;
 * ``environment.windward.weatherFromSigma`` (rad), ``environment.windward.weatherForce`` (N),
-  ``environment.windward.status`` (``converging``/``ok``/``unobservable``/``stale``);
+  ``environment.windward.status`` (``converging``/``ok``/``unobservable``/``model-doubt``/
+  ``stale``);
 * ``navigation.windward.bowIntoWeatherHeadingTrue`` (rad): the heading that puts the bow into
   the weather, and ``navigation.windward.thrustSaving`` (ratio): the share of the summed
   thrust the model predicts that heading saves (:mod:`windward.advice` in the core; only
@@ -37,13 +38,12 @@ from datetime import UTC, datetime
 from typing import Any
 
 from windward.config import Vessel, load_vessel
-from windward.estimate import resolve_methods, streaming
+from windward.estimate import STATUS, resolve_methods, streaming
 from windward.log import Log
 from windward.readers import SIGNALK_PATHS
 from windward.signalk import Access, LiveError, stream_url
 
 EARTH_RADIUS_M = 6_371_000.0
-STATUS = ("converging", "ok", "unobservable")
 HEADING_PATHS = {"navigation.headingTrue", "navigation.headingMagnetic"}
 OUR_PATHS = {
     "environment.windward.weatherFromTrue": (
@@ -52,7 +52,9 @@ OUR_PATHS = {
         "points the opposite way."),
     "environment.windward.weatherFromSigma": ("rad", "1-sigma uncertainty of weatherFromTrue"),
     "environment.windward.weatherForce": ("N", "Size of the lumped weather force (estimate)"),
-    "environment.windward.status": (None, "converging, ok, unobservable, or stale inputs"),
+    "environment.windward.status": (
+        None, "converging, ok, unobservable, model-doubt (the data contradict the boat's "
+              "model), or stale inputs"),
     "navigation.windward.bowIntoWeatherHeadingTrue": (
         "rad", "Heading that puts the bow into the weather (= weatherFromTrue)"),
     "navigation.windward.thrustSaving": (

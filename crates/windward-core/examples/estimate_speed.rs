@@ -27,6 +27,7 @@ fn main() {
             rls_lambda_per_s: None,
             arx: Some(arx.clone()),
             kalman: None,
+            model_check: true,
         };
         let pipe = Pipeline::new(&cfg, &scn.vessel).expect("method");
         let mut best = f64::INFINITY;

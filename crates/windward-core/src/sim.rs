@@ -102,6 +102,9 @@ pub struct Scenario {
     pub in_loop: Option<InLoop>,
 }
 
+/// Share of the feed-forward gain given to an estimate in `model-doubt` ([`InLoop`]).
+pub const MODEL_DOUBT_WEIGHT: f64 = 0.5;
+
 /// Feed-forward of the estimated weather force (issue 12). The estimator runs on every log
 /// row, on exactly what the row holds (the measurements and helm signals a boat logs, never
 /// the truth), so its `est_*` columns equal an offline run over the log; the station keeper
@@ -109,7 +112,11 @@ pub struct Scenario {
 /// the integral keeping what remains. The gain follows the estimate's status and sigma: 1
 /// while it is `ok` with sigma at or below `full_below_rad`, falling linearly to 0 at
 /// `none_above_rad`, and 0 otherwise; it moves by at most `gain_rate_per_s` per second, so a
-/// flickering status does not jerk the demand.
+/// flickering status does not jerk the demand. An estimate in `model-doubt` is fed forward at
+/// [`MODEL_DOUBT_WEIGHT`] of that gain: the data contradict the model, yet most doubt comes
+/// while the filter follows a change of the weather, when feeding it forward helps most;
+/// half of it keeps most of that help and halves what a wrong one costs (the integral takes
+/// the rest). The weather-optimal heading follows `ok` estimates only.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InLoop {
@@ -817,13 +824,18 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
                 let sample = boat_sample(&row, thrusters);
                 let est = crate::estimators::Method::update(pipe, state, &sample);
                 // the gain from the estimate's status and sigma, rate limited
-                let target = if est.status == crate::estimators::Status::Ok
-                    && est.sigma_rad.is_finite()
-                    && est.force_n.is_finite()
+                use crate::estimators::Status;
+                let weight = match est.status {
+                    Status::Ok => 1.0,
+                    Status::ModelDoubt => MODEL_DOUBT_WEIGHT,
+                    _ => 0.0,
+                };
+                let target = if weight > 0.0 && est.sigma_rad.is_finite() && est.force_n.is_finite()
                 {
-                    ((cfg.none_above_rad - est.sigma_rad)
-                        / (cfg.none_above_rad - cfg.full_below_rad))
-                        .clamp(0.0, 1.0)
+                    weight
+                        * ((cfg.none_above_rad - est.sigma_rad)
+                            / (cfg.none_above_rad - cfg.full_below_rad))
+                            .clamp(0.0, 1.0)
                 } else {
                     0.0
                 };

@@ -77,6 +77,7 @@ fn no_estimator_allocates_per_sample() {
             rls_lambda_per_s: Some(0.95),
             arx: Some(arx.clone()),
             kalman: None,
+            model_check: true,
         };
         let mut est = Streaming::new(Pipeline::new(&cfg, &scn.vessel).unwrap());
         let before = allocations();

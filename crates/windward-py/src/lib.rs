@@ -234,6 +234,7 @@ struct EstimateColumns {
     sigma_rad: Vec<f64>,
     status: Vec<u8>,
     skipped: Vec<bool>,
+    misfit: Vec<f64>,
 }
 
 impl EstimateColumns {
@@ -245,6 +246,7 @@ impl EstimateColumns {
             sigma_rad: Vec::with_capacity(n),
             status: Vec::with_capacity(n),
             skipped: Vec::with_capacity(n),
+            misfit: Vec::with_capacity(n),
         }
     }
 
@@ -255,6 +257,7 @@ impl EstimateColumns {
         self.sigma_rad.push(e.sigma_rad);
         self.status.push(e.status as u8);
         self.skipped.push(e.skipped);
+        self.misfit.push(e.misfit);
     }
 
     fn into_dict(self, py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
@@ -265,6 +268,7 @@ impl EstimateColumns {
         d.set_item("sigma_rad", self.sigma_rad.into_pyarray(py))?;
         d.set_item("status", self.status.into_pyarray(py))?;
         d.set_item("skipped", self.skipped.into_pyarray(py))?;
+        d.set_item("misfit", self.misfit.into_pyarray(py))?;
         Ok(d)
     }
 }
@@ -699,6 +703,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Estimator>()?;
     m.add_class::<Actuators>()?;
     m.add("METHOD_NAMES", estimators::METHOD_NAMES.to_vec())?;
+    // the status names by code, so that no Python module copies them
+    let statuses: Vec<&str> = estimators::Status::ALL.iter().map(|s| s.as_str()).collect();
+    m.add("STATUS_NAMES", statuses)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(allocate, m)?)?;

@@ -92,17 +92,29 @@ pub fn restart_motion<const N: usize>(
     }
 }
 
-/// The measurements one by one (NaN = not applied), updating the exponential means of the
-/// normalised u and v innovations over `adapt_time_s`; returns how many were applied.
+/// What the filters keep of their u and v innovations: the exponential means of the
+/// normalised ones over `adapt_time_s` (the walk's adaptation) and over `misfit_time_s`, and
+/// the larger second mean's z-score ([`super::Estimate::misfit`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Innovations {
+    pub mean: [f64; 2],
+    pub misfit_mean: [f64; 2],
+    pub misfit_z: f64,
+}
+
+/// The measurements one by one (NaN = not applied), updating the [`Innovations`]; returns
+/// how many were applied.
 #[inline]
+#[allow(clippy::too_many_arguments)] // the filter's parts, borrowed apart
 pub fn measure<const N: usize>(
     x: &mut SVector<f64, N>,
     p: &mut SMatrix<f64, N, N>,
     z: &[f64; 6],
     r_std: &[f64; 6],
-    innovation_mean: &mut [f64; 2],
+    innovations: &mut Innovations,
     dt_s: f64,
     adapt_time_s: f64,
+    misfit_time_s: f64,
 ) -> usize {
     let mut measured = 0;
     for (j, zj) in z.iter().enumerate() {
@@ -115,8 +127,13 @@ pub fn measure<const N: usize>(
             let s_var = update_scalar(x, p, j, innov, r_std[j] * r_std[j]);
             if j == 3 || j == 4 {
                 let a = (dt_s / adapt_time_s).min(1.0);
-                let m = &mut innovation_mean[j - 3];
+                let m = &mut innovations.mean[j - 3];
                 *m += a * (innov / s_var.sqrt() - *m);
+                let b = (dt_s / misfit_time_s).min(1.0);
+                let m = &mut innovations.misfit_mean[j - 3];
+                *m += b * (innov / s_var.sqrt() - *m);
+                let [mu, mv] = innovations.misfit_mean;
+                innovations.misfit_z = mu.abs().max(mv.abs()) / (b / (2.0 - b)).sqrt();
             }
             measured += 1;
         }

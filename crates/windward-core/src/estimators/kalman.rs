@@ -50,6 +50,8 @@ pub struct Kalman {
     pub adapt_time_s: f64,
     /// the bias walk is this many times larger while that mean is beyond 5 of its sigmas
     pub adapt_factor: f64,
+    /// misfit z-score beyond which the status is `model-doubt` (0 = never)
+    pub model_doubt_z: f64,
 }
 
 /// Filter state: mean, covariance, thruster lag, last actuator force, clock.
@@ -95,8 +97,10 @@ pub struct KalmanState {
     pub prev_time_s: f64,
     pub start_time_s: f64,
     pub started: bool,
-    /// exponential means of the normalised u and v innovations
-    pub innovation_mean: [f64; 2],
+    /// the innovations' running means
+    pub innovations: ekf::Innovations,
+    /// the model is in doubt ([`super::doubt_latch`])
+    pub doubt: bool,
 }
 
 /// The filter's noise settings (the documented default rule in [`KalmanSettings::default`]).
@@ -121,6 +125,9 @@ pub struct KalmanSettings {
     pub weather_model: WeatherModel,
     /// priors and walks of the environment model
     pub environment: super::kalman_environment::EnvironmentSettings,
+    /// misfit z-score beyond which the status is `model-doubt` (0 = never; default
+    /// [`super::MODEL_DOUBT_Z`])
+    pub model_doubt_z: f64,
 }
 
 /// What the Kalman filter's weather states are.
@@ -152,6 +159,7 @@ impl Default for KalmanSettings {
             adapt_factor: 30.0,
             weather_model: WeatherModel::default(),
             environment: Default::default(),
+            model_doubt_z: super::MODEL_DOUBT_Z,
         }
     }
 }
@@ -204,6 +212,7 @@ impl Kalman {
             min_force_n: Scale::of(vessel).min_force_n,
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
+            model_doubt_z: st.model_doubt_z,
             model,
         })
     }
@@ -323,7 +332,8 @@ impl Method for Kalman {
             prev_time_s: f64::NAN,
             start_time_s: f64::NAN,
             started: false,
-            innovation_mean: [0.0; 2],
+            innovations: ekf::Innovations::default(),
+            doubt: false,
         }
     }
 
@@ -353,7 +363,7 @@ impl Method for Kalman {
             // predict with the actuator force held over the interval; a persistent mean in
             // the velocity innovations says the weather has changed: let the bias move faster
             let bias_gain = ekf::walk_gain(
-                &next.innovation_mean,
+                &next.innovations.mean,
                 self.max_step_s,
                 self.adapt_time_s,
                 self.adapt_factor,
@@ -365,7 +375,7 @@ impl Method for Kalman {
                 for b in 6..9 {
                     next.p[(b, b)] += self.q[b - 3] * dt;
                 }
-                next.innovation_mean = [0.0; 2];
+                next.innovations.mean = [0.0; 2];
             } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
@@ -390,9 +400,10 @@ impl Method for Kalman {
                 &mut next.p,
                 &z,
                 &self.r_std,
-                &mut next.innovation_mean,
+                &mut next.innovations,
                 dt,
                 self.adapt_time_s,
+                super::MISFIT_TIME_S,
             );
             skipped |= measured < 5;
             // keep P symmetric against round-off, once per sample
@@ -422,6 +433,8 @@ impl Method for Kalman {
             true,
         );
         est.skipped = skipped;
-        (next, est)
+        est.misfit = next.innovations.misfit_z;
+        next.doubt = super::doubt_latch(next.doubt, next.innovations.misfit_z, self.model_doubt_z);
+        (next, super::with_doubt(est, next.doubt))
     }
 }

@@ -136,6 +136,8 @@ pub struct EnvironmentKalman {
     pub min_force_n: f64,
     pub adapt_time_s: f64,
     pub adapt_factor: f64,
+    /// misfit z-score beyond which the status is `model-doubt` (0 = never)
+    pub model_doubt_z: f64,
     /// [`EnvironmentSettings::sigma_scale`]
     pub sigma_scale: f64,
     /// per source (current, wind) the prior's factor along body x and y
@@ -154,8 +156,10 @@ pub struct EnvironmentKalmanState {
     pub prev_time_s: f64,
     pub start_time_s: f64,
     pub started: bool,
-    /// exponential means of the normalised u and v innovations
-    pub innovation_mean: [f64; 2],
+    /// the innovations' running means
+    pub innovations: ekf::Innovations,
+    /// the model is in doubt ([`super::doubt_latch`])
+    pub doubt: bool,
 }
 
 impl EnvironmentKalman {
@@ -217,6 +221,7 @@ impl EnvironmentKalman {
             min_force_n: Scale::of(vessel).min_force_n,
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
+            model_doubt_z: st.model_doubt_z,
             sigma_scale: env.sigma_scale,
             wind_sensor: env
                 .wind_sensor
@@ -551,7 +556,8 @@ impl Method for EnvironmentKalman {
             prev_time_s: f64::NAN,
             start_time_s: f64::NAN,
             started: false,
-            innovation_mean: [0.0; 2],
+            innovations: ekf::Innovations::default(),
+            doubt: false,
         }
     }
 
@@ -597,7 +603,7 @@ impl Method for EnvironmentKalman {
         } else {
             let dt = time_step(state.prev_time_s, s.time_s);
             let walk_gain = ekf::walk_gain(
-                &next.innovation_mean,
+                &next.innovations.mean,
                 self.max_step_s,
                 self.adapt_time_s,
                 self.adapt_factor,
@@ -609,7 +615,7 @@ impl Method for EnvironmentKalman {
                 for w in CN..NX {
                     next.p[(w, w)] += self.q[w - 3] * dt;
                 }
-                next.innovation_mean = [0.0; 2];
+                next.innovations.mean = [0.0; 2];
             } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
@@ -634,9 +640,10 @@ impl Method for EnvironmentKalman {
                 &mut next.p,
                 &z,
                 &self.r_std,
-                &mut next.innovation_mean,
+                &mut next.innovations,
                 dt,
                 self.adapt_time_s,
+                super::MISFIT_TIME_S,
             );
             skipped |= measured < 5;
             if let Some((std_mps, share)) = self.wind_sensor {
@@ -671,7 +678,9 @@ impl Method for EnvironmentKalman {
             true,
         );
         est.skipped = skipped;
-        (next, est)
+        est.misfit = next.innovations.misfit_z;
+        next.doubt = super::doubt_latch(next.doubt, next.innovations.misfit_z, self.model_doubt_z);
+        (next, super::with_doubt(est, next.doubt))
     }
 }
 

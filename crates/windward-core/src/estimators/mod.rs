@@ -79,14 +79,29 @@ pub enum Status {
     Ok,
     /// The force is too small for its direction to mean anything (1-sigma wider than ~30 deg).
     Unobservable,
+    /// The data contradict the boat's model: the Kalman filter's velocity innovations keep a
+    /// mean that white noise would not give ([`Estimate::misfit`] beyond
+    /// [`MODEL_DOUBT_Z`]). The direction stands on the model, so it is in doubt whatever
+    /// its sigma says (a wrong thrust map, a wrong hull, or weather the filter has not yet
+    /// followed).
+    ModelDoubt,
 }
 
 impl Status {
+    /// Every status, in the order of its code (`status as u8`).
+    pub const ALL: [Status; 4] = [
+        Status::Converging,
+        Status::Ok,
+        Status::Unobservable,
+        Status::ModelDoubt,
+    ];
+
     pub fn as_str(&self) -> &'static str {
         match self {
             Status::Converging => "converging",
             Status::Ok => "ok",
             Status::Unobservable => "unobservable",
+            Status::ModelDoubt => "model-doubt",
         }
     }
 }
@@ -105,6 +120,10 @@ pub struct Estimate {
     pub status: Status,
     /// The sample lacked something the method needs; the state was held.
     pub skipped: bool,
+    /// How well the data fit the method's model: the Kalman filters' mean normalised
+    /// innovation squared over [`MISFIT_TIME_S`] (about 1 when they fit); NaN for methods
+    /// without innovations.
+    pub misfit: f64,
 }
 
 impl Default for Estimate {
@@ -116,6 +135,7 @@ impl Default for Estimate {
             sigma_rad: f64::NAN,
             status: Status::Converging,
             skipped: false,
+            misfit: f64::NAN,
         }
     }
 }
@@ -211,6 +231,7 @@ pub fn finish(
         sigma_rad: sigma,
         status,
         skipped: false,
+        misfit: f64::NAN,
     }
 }
 
@@ -286,6 +307,42 @@ pub fn scaled(cov: [[f64; 2]; 2], k: f64) -> [[f64; 2]; 2] {
         [cov[0][0] * k2, cov[0][1] * k2],
         [cov[1][0] * k2, cov[1][1] * k2],
     ]
+}
+
+/// Window of the Kalman filters' misfit statistic ([`Estimate::misfit`]), s.
+pub const MISFIT_TIME_S: f64 = 60.0;
+
+/// Misfit z-score beyond which the estimate is in [`Status::ModelDoubt`]: the smallest of a
+/// grid whose false alarms with the exact model stay under 1 % of the cells, chosen by
+/// `scripts/tune_model_doubt.py` on its own seeds (docs/tune_model_doubt.txt).
+pub const MODEL_DOUBT_Z: f64 = 5.0;
+/// The doubt ends when the misfit falls below this share of its threshold (hysteresis).
+pub const MODEL_DOUBT_RELEASE: f64 = 0.75;
+
+/// Whether the model is in doubt after this sample: raised when the misfit z-score passes
+/// `threshold` (0 or non-finite = never), kept until it falls below
+/// [`MODEL_DOUBT_RELEASE`] of it.
+#[inline]
+pub fn doubt_latch(doubt: bool, misfit_z: f64, threshold: f64) -> bool {
+    if !(threshold > 0.0 && threshold.is_finite()) {
+        false
+    } else if misfit_z > threshold {
+        true
+    } else if misfit_z < MODEL_DOUBT_RELEASE * threshold {
+        false
+    } else {
+        doubt
+    }
+}
+
+/// The estimate with the status [`Status::ModelDoubt`] when the model is in doubt and the
+/// method has settled (a converging estimate stays converging).
+#[inline]
+pub fn with_doubt(mut est: Estimate, doubt: bool) -> Estimate {
+    if doubt && est.status != Status::Converging {
+        est.status = Status::ModelDoubt;
+    }
+    est
 }
 
 /// 1-sigma direction uncertainty beyond which a direction means nothing (30 deg).
@@ -784,6 +841,15 @@ pub struct MethodConfig {
     /// noise settings of `kalman` (defaults: [`kalman::KalmanSettings::default`])
     #[serde(default)]
     pub kalman: Option<kalman::KalmanSettings>,
+    /// run the model check beside a method without innovations ([`Pipeline::check`]); a
+    /// caller that runs `kalman` with the same settings on the same samples may turn it off
+    /// and take that filter's doubt instead (the same filter: the same result)
+    #[serde(default = "yes")]
+    pub model_check: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The method names [`Pipeline::new`] knows.
@@ -797,16 +863,20 @@ pub const METHOD_NAMES: [&str; 7] = [
     "kalman-ned",
 ];
 
-/// A method and its optional smoother.
+/// A method, its optional smoother, and for the methods without innovations of their own
+/// the model check: the environment Kalman filter run beside them on the same samples,
+/// whose misfit ([`Status::ModelDoubt`]) says when the data contradict the shared model.
 #[derive(Debug, Clone)]
 pub struct Pipeline {
     pub method: AnyMethod,
     pub smoother: Option<rls::RlsSmoother>,
+    pub check: Option<kalman_environment::EnvironmentKalman>,
 }
 
 impl Pipeline {
     pub fn new(cfg: &MethodConfig, vessel: &Vessel) -> Result<Self, crate::CoreError> {
         crate::model::Model::new(vessel.clone())?; // the vessel's physics, thruster count
+        let st = cfg.kalman.unwrap_or_default();
         let method = match cfg.name.as_str() {
             "baseline" => AnyMethod::Baseline(baseline::Baseline::new(vessel, false)),
             "baseline-gain-free" => AnyMethod::Baseline(baseline::Baseline::new(vessel, true)),
@@ -827,7 +897,7 @@ impl Pipeline {
                 AnyMethod::Arx(arx::Arx::new(vessel, model)?)
             }
             "kalman" | "kalman-ned" => {
-                let mut st = cfg.kalman.unwrap_or_default();
+                let mut st = st;
                 if cfg.name == "kalman-ned" {
                     st.weather_model = kalman::WeatherModel::NedBias;
                 }
@@ -859,31 +929,61 @@ impl Pipeline {
                 ))
             }
         };
-        Ok(Pipeline { method, smoother })
+        let has_innovations = matches!(
+            method,
+            AnyMethod::Kalman(_) | AnyMethod::EnvironmentKalman(_)
+        );
+        let check = if has_innovations
+            || !cfg.model_check
+            || st.model_doubt_z.is_nan()
+            || st.model_doubt_z <= 0.0
+        {
+            None
+        } else {
+            let mut check_st = st;
+            check_st.weather_model = kalman::WeatherModel::Environment;
+            check_st.environment.wind_sensor = false;
+            Some(kalman_environment::EnvironmentKalman::with_settings(
+                vessel, &check_st,
+            )?)
+        };
+        Ok(Pipeline {
+            method,
+            smoother,
+            check,
+        })
     }
 }
 
 impl Method for Pipeline {
-    type State = (AnyState, rls::RlsSmootherState);
+    type State = (
+        AnyState,
+        rls::RlsSmootherState,
+        Option<kalman_environment::EnvironmentKalmanState>,
+    );
 
     fn init(&self) -> Self::State {
-        (self.method.init(), rls::RlsSmootherState::default())
+        (
+            self.method.init(),
+            rls::RlsSmootherState::default(),
+            self.check.as_ref().map(|c| c.init()),
+        )
     }
 
     fn step(&self, state: &Self::State, s: &Sample) -> (Self::State, Estimate) {
-        let (inner, est) = self.method.step(&state.0, s);
-        match &self.smoother {
-            Some(sm) => {
-                let (st, out) = sm.smooth(&state.1, &est, s);
-                ((inner, st), out)
-            }
-            None => ((inner, state.1), est),
-        }
+        let mut next = state.clone();
+        let est = self.update(&mut next, s);
+        (next, est)
     }
 
     #[inline]
     fn update(&self, state: &mut Self::State, s: &Sample) -> Estimate {
-        let est = self.method.update(&mut state.0, s);
+        let mut est = self.method.update(&mut state.0, s);
+        if let (Some(check), Some(cs)) = (&self.check, state.2.as_mut()) {
+            let c = check.update(cs, s);
+            est.misfit = c.misfit;
+            est = with_doubt(est, c.status == Status::ModelDoubt);
+        }
         match &self.smoother {
             Some(sm) => {
                 let (st, out) = sm.smooth(&state.1, &est, s);
