@@ -261,6 +261,9 @@ class Thruster(_Strict):
     map: Annotated[LinearMap | QuadraticMap | TableMap, Field(discriminator="kind")]
     time_constant_s: PositiveFloat = 0.5
     uncertainty: ThrusterUncertainty | None = None
+    #: what the logged shaft speed is (rpm maps): the helm's command, which the thrust follows
+    #: through ``time_constant_s``, or the measured shaft speed, which it follows at once
+    rpm_source: Literal["commanded", "measured"] = "commanded"
 
     @property
     def uses_throttle(self) -> bool:
@@ -292,7 +295,7 @@ class Thruster(_Strict):
             self.map.model_dump()
         return {"id": self.id, "x_m": self.x_m, "y_m": self.y_m, "mount": mount,
                 "map": core_map, "time_constant_s": self.time_constant_s,
-                "uncertainty": unc}
+                "uncertainty": unc, "rpm_source": self.rpm_source}
 
 
 class Vessel(_Strict):
@@ -404,6 +407,32 @@ class WeatherChange(_Strict):
     turn_deg: float
 
 
+#: Share of a vessel's yaw authority its yaw damping may take while the weather-optimal
+#: heading turns it, and the rate's bounds, deg/s (:func:`weather_heading_rate_dps`)
+HEADING_YAW_SHARE = 0.1
+HEADING_RATE_BOUNDS_DPS = (0.1, 2.0)
+
+
+def weather_heading_rate_dps(vessel: Vessel) -> float:
+    """The weather-optimal heading's default rate for a vessel: the yaw rate r at which the
+    hull's yaw damping, ``N_r r + N_rr r^2``, takes :data:`HEADING_YAW_SHARE` of the largest
+    yaw moment its thrusters give (a pure yaw demand through the allocation), within
+    :data:`HEADING_RATE_BOUNDS_DPS`. Turning a supply vessel at a small boat's 2 deg/s
+    takes most of its thrust (about 900 kN of summed thrust against 300 kN holding
+    beam-on); a tenth of the authority leaves the rest for holding position."""
+    moment = abs(_core.allocate(vessel.to_core_json(), [0.0, 0.0, 1e12])["achieved"][2])
+    m = HEADING_YAW_SHARE * moment
+    lin, quad = vessel.damping.yaw_linear, vessel.damping.yaw_quadratic or 0.0
+    lo, hi = HEADING_RATE_BOUNDS_DPS
+    if quad > 0:
+        r = (-lin + math.sqrt(lin * lin + 4.0 * quad * m)) / (2.0 * quad)
+    elif lin > 0:
+        r = m / lin
+    else:  # no yaw damping: nothing to spend the authority on
+        return hi
+    return float(min(max(math.degrees(r), lo), hi))
+
+
 class ControllerConfig(_Strict):
     """Nonlinear PID station keeper; bandwidths default from the vessel's length."""
 
@@ -431,8 +460,9 @@ class ControllerConfig(_Strict):
     heading_offset_deg: float = 0.0
     #: start turning when the weather is more than this off the target, deg
     heading_dead_band_deg: PositiveFloat = 10.0
-    #: the heading setpoint's largest rate, deg/s
-    heading_rate_dps: PositiveFloat = 2.0
+    #: the heading setpoint's largest rate, deg/s; none = the vessel's own
+    #: (:func:`weather_heading_rate_dps`: yaw damping taking a tenth of its yaw authority)
+    heading_rate_dps: PositiveFloat | None = None
     #: follow only an ok estimate with sigma at or below this, deg (30: any ok one; the
     #: sigma shrinks as the bow comes into the weather, so a first turn on a rough estimate
     #: is what sharpens it)
@@ -452,12 +482,13 @@ class ControllerConfig(_Strict):
                              f"{self.feed_forward_full_below_deg}")
         return self
 
-    def in_loop_core(self) -> dict[str, Any] | None:
+    def in_loop_core(self, vessel: Vessel) -> dict[str, Any] | None:
         """The core's ``in_loop`` table (the estimator in the loop, its feed-forward and the
         weather-optimal heading), or None when neither is on."""
         optimal = self.heading_mode == "weather-optimal"
         if self.feed_forward is None and not optimal:
             return None
+        rate_dps = self.heading_rate_dps or weather_heading_rate_dps(vessel)
         return {"method": {"name": self.feed_forward or "kalman"},
                 "feed_forward": self.feed_forward is not None,
                 "full_below_rad": math.radians(self.feed_forward_full_below_deg),
@@ -466,7 +497,7 @@ class ControllerConfig(_Strict):
                 "error_rad": math.radians(self.feed_forward_error_deg),
                 "heading": {"offset_rad": math.radians(self.heading_offset_deg),
                             "dead_band_rad": math.radians(self.heading_dead_band_deg),
-                            "rate_radps": math.radians(self.heading_rate_dps),
+                            "rate_radps": math.radians(rate_dps),
                             "max_sigma_rad": math.radians(self.heading_max_sigma_deg),
                             "smoothing_s": self.heading_smoothing_s}
                 if optimal else None}
@@ -682,7 +713,7 @@ class Scenario(_Strict):
                        "controller": ctrl.to_core(self.vessel.length_m),
                        "setpoints": self.core_setpoints()}
         i = self.initial
-        in_loop = self.controller.in_loop_core() if (
+        in_loop = self.controller.in_loop_core(self.vessel) if (
             self.controller is not None and self.open_loop is None) else None
         return {
             "in_loop": in_loop,

@@ -203,6 +203,14 @@ impl Model {
                 &format!("vessel.thrusters[{i}].time_constant_s"),
                 t.time_constant_s,
             )?;
+            if t.rpm_source == crate::thruster::RpmSource::Measured && t.map.uses_throttle() {
+                return Err(CoreError::invalid(
+                    format!("vessel.thrusters[{i}].rpm_source"),
+                    "measured",
+                    "commanded (the default) for a throttle map: a measured rpm needs an rpm \
+                     map (quadratic, or a table on shaft_rpm)",
+                ));
+            }
             if !t.uncertainty().is_valid() {
                 return Err(CoreError::invalid(
                     format!("vessel.thrusters[{i}].uncertainty"),

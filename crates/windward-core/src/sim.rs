@@ -759,6 +759,9 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
                 if th.map.uses_throttle() {
                     put(100.0 * cmd[i].throttle);
                     put(cmd[i].gear as f64);
+                } else if th.rpm_source == crate::thruster::RpmSource::Measured {
+                    // the shaft speed the produced thrust needs: what a tachometer reads
+                    put(th.command_from_thrust(x.thrust_n[i], 0.0).shaft_rpm);
                 } else {
                     put(cmd[i].shaft_rpm);
                 }

@@ -199,6 +199,20 @@ impl ThrustMap {
     }
 }
 
+/// What a drive's logged shaft speed is (rpm maps only; issue 10 part 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RpmSource {
+    /// the helm's or the DP's rpm command: the thrust follows it through the drive's lag
+    /// (`time_constant_s`), as the simulator's drives do
+    #[default]
+    Commanded,
+    /// the shaft speed as measured (a tachometer, an engine's reported rpm): the shaft's lag
+    /// is already in it, and the thrust follows it at once (the propeller's own response is
+    /// a fraction of a second)
+    Measured,
+}
+
 /// A thruster of the vessel.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -214,6 +228,9 @@ pub struct Thruster {
     /// [`ThrusterUncertainty::default_for`]).
     #[serde(default)]
     pub uncertainty: Option<ThrusterUncertainty>,
+    /// what the logged shaft speed is, for an rpm map
+    #[serde(default)]
+    pub rpm_source: RpmSource,
 }
 
 /// How well a thruster's map is known: the 1-sigma of each parameter that shapes its force.
@@ -557,6 +574,7 @@ mod tests {
             },
             time_constant_s: 0.5,
             uncertainty: None,
+            rpm_source: RpmSource::Commanded,
         }
     }
 

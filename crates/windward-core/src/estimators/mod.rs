@@ -477,6 +477,9 @@ impl ActuatorModel {
             } else if self.gain_free {
                 // the gain-free variant has no thrust dynamics: the throttle as logged
                 *c
+            } else if t.rpm_source == crate::thruster::RpmSource::Measured {
+                // a measured shaft speed carries the shaft's lag already
+                *c
             } else {
                 let a = (-dt_s.max(0.0) / t.time_constant_s).exp();
                 state.commanded_n[i] + (state.thrust_n[i] - state.commanded_n[i]) * a
