@@ -220,7 +220,7 @@ def estimate(
         if output is not None:
             _output_path("--output", output)
         _picture_path("--plot", plot)
-        if not log_path.is_file():
+        if not log_path.is_file() and not (log_path.is_dir() and mapping is not None):
             import_log(log_path)  # names what is wrong with the path in one line
         kind = fmt if fmt != "auto" or mapping is not None else detect(log_path)
         with out.status(f"estimating {log_path.name}"):
@@ -249,7 +249,8 @@ def estimate(
 
 @app.command(name="import")
 def import_(
-    source: Annotated[Path, typer.Argument(help="NMEA 0183, NMEA 2000, Signal K or CSV log")],
+    source: Annotated[Path, typer.Argument(
+        help="NMEA 0183, NMEA 2000, Signal K or CSV log, or a folder of per-topic CSVs")],
     output: Annotated[Path, typer.Option("-o", "--output", help="log, .parquet or .csv")] = Path(
         "log.parquet"),
     mapping: Annotated[Path | None, typer.Option(

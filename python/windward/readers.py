@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
-from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from windward.errors import LogError
 from windward.log import Log, is_log_file
@@ -862,11 +862,61 @@ class ColumnMap(_Strict):
     sign: Literal[1, -1] = 1
 
 
+class TimeMap(_Strict):
+    """The time of a row: one column in seconds (``unit = "s"``) or ISO 8601 strings
+    (``unit = "iso"``; ``timezone`` for strings without one, an IANA name such as
+    ``"Europe/Oslo"``, UTC when not given), or a ROS header's whole seconds and nanoseconds
+    (``sec`` and ``nanosec``: exact, whatever the strings of an export make of them)."""
+
+    column: str | None = None
+    unit: Literal["s", "iso"] = "s"
+    timezone: str | None = None
+    sec: str | None = None
+    nanosec: str | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> TimeMap:
+        if (self.column is None) == (self.sec is None):
+            raise ValueError("give either column (with unit s or iso) or sec and nanosec")
+        if self.sec is not None and self.nanosec is None:
+            raise ValueError("sec needs nanosec (the header's fraction of a second)")
+        if self.timezone is not None:
+            if self.unit != "iso" or self.column is None:
+                raise ValueError(f"timezone {self.timezone!r}: only for unit = \"iso\"")
+            from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+            try:
+                ZoneInfo(self.timezone)
+            except (ZoneInfoNotFoundError, ValueError):
+                raise ValueError(f"timezone {self.timezone!r} is not a known time zone; "
+                                 "expected an IANA name such as Europe/Oslo or UTC") from None
+        return self
+
+    def columns(self) -> list[str]:
+        return [c for c in (self.column, self.sec, self.nanosec) if c is not None]
+
+
+class QuaternionMap(_Strict):
+    """The heading from an orientation quaternion's columns. ``frame = "enu"``: ROS's
+    convention (REP 103: x east, y north, z up; body x forward, y left), the yaw counted
+    anticlockwise from east; ``"ned"``: x north, y east, z down (body forward, starboard,
+    down), the yaw is the heading."""
+
+    x: str
+    y: str
+    z: str
+    w: str
+    frame: Literal["enu", "ned"] = "enu"
+
+    def columns(self) -> list[str]:
+        return [self.x, self.y, self.z, self.w]
+
+
 #: The signals a CSV mapping may name (besides a thruster's helm signals and ref_* columns).
 MAPPED_SIGNALS = frozenset({
     "north_m", "east_m", "heading_deg", "heading_true_deg", "heading_mag_deg", "deviation_deg",
     "variation_deg", "u_mps", "v_mps", "r_dps", "lat_deg", "lon_deg", "sog_mps", "cog_deg",
-    "stw_mps", "stw_u_mps", "stw_v_mps"})
+    "stw_mps", "stw_u_mps", "stw_v_mps", "velocity_north_mps", "velocity_east_mps"})
 _THRUSTER_SIGNAL = re.compile(
     r"^[A-Za-z0-9-]+_(throttle_pct|gear|shaft_rpm|engine_rpm|steering_deg|azimuth_deg)$")
 
@@ -876,11 +926,14 @@ class CsvMapping(_Strict):
 
     Signal names are the log schema's (``heading_deg``, ``u_mps``, ``port_throttle_pct``, ...)
     plus ``lat_deg``, ``lon_deg``, ``sog_mps``, ``cog_deg``, ``heading_mag_deg``,
-    ``variation_deg``; ``time`` names the time column (unit ``s`` or ``iso``).
+    ``variation_deg``, ``velocity_north_mps``/``velocity_east_mps`` (the velocity over
+    ground as NED components); ``time`` says where the time is (:class:`TimeMap`);
+    ``orientation`` gives the heading from a quaternion (:class:`QuaternionMap`).
     """
 
-    time: ColumnMap
-    signals: dict[str, ColumnMap]
+    time: TimeMap
+    signals: dict[str, ColumnMap] = Field(default_factory=dict)
+    orientation: QuaternionMap | None = None
 
     @model_validator(mode="after")
     def _known_signals(self) -> CsvMapping:
@@ -906,14 +959,26 @@ _UNIT_KIND = {"_deg": ("deg", "rad"), "_mps": ("mps", "kn", "kmh"), "_pct": ("pc
               "_rpm": ("rpm", "hz"), "_dps": ("dps", "radps"), "_m": ("m",)}
 
 
-def load_mapping(path: str | Path) -> CsvMapping:
-    """A CSV mapping file (TOML), validated; raises :class:`LogError` naming the bad field."""
+class FolderMapping(_Strict):
+    """A mapping for a folder of one CSV per topic (the ``ros2 bag`` CSV export and similar):
+    ``[files."<name>.csv"]`` tables, each a :class:`CsvMapping` of its own file. Every file
+    keeps its own rate; the events of all of them go onto one time base."""
+
+    files: dict[str, CsvMapping] = Field(min_length=1)
+
+
+def load_mapping(path: str | Path) -> CsvMapping | FolderMapping:
+    """A mapping file (TOML), validated: one CSV's (``time`` and ``[signals]``) or a topic
+    folder's (``[files."<name>"]``); raises :class:`LogError` naming the bad field."""
     from windward.config import _format_error
 
     p = Path(path)
     text = read_text(p, "mapping", LogError)
     try:
-        return CsvMapping.model_validate(tomllib.loads(text))
+        data = tomllib.loads(text)
+        if "files" in data:
+            return FolderMapping.model_validate(data)
+        return CsvMapping.model_validate(data)
     except tomllib.TOMLDecodeError as e:
         raise LogError(f"mapping {str(p)!r}: not valid TOML ({e})") from None
     except ValidationError as e:
@@ -927,6 +992,9 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
     import io
 
     m = mapping if isinstance(mapping, CsvMapping) else load_mapping(mapping)
+    if not isinstance(m, CsvMapping):
+        raise LogError(f"mapping: names files ({', '.join(list(m.files)[:4])}) but "
+                       f"{str(path)!r} is one CSV; expected the folder that holds them")
     text = decode(read_bytes(path, "log", LogError), strict=False)
     try:
         frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
@@ -935,7 +1003,9 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
         raise LogError(f"log {str(path)!r}: not a readable CSV ({first}); expected a header "
                        "line and comma-separated rows") from None
     rep = ReadReport(str(path), lines=len(frame))
-    missing = [c.column for c in [m.time, *m.signals.values()] if c.column not in frame.columns]
+    wanted = m.time.columns() + [c.column for c in m.signals.values()] + (
+        m.orientation.columns() if m.orientation is not None else [])
+    missing = [c for c in wanted if c not in frame.columns]
     if missing:
         raise LogError(f"mapping: columns {missing} are not in {str(path)!r} (it has "
                        f"{list(frame.columns)[:20]}); expected the CSV's own column names")
@@ -944,11 +1014,7 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
         if kinds is not None and c.unit not in kinds:
             raise LogError(f"mapping: signals.{name}.unit is {c.unit!r}; expected one of "
                            f"{list(kinds)} for a {name.rsplit('_', 1)[1]} signal")
-    if m.time.unit == "iso":
-        t = pd.to_datetime(frame[m.time.column], errors="coerce", utc=True, format="mixed")
-        tt = (t - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy(dtype=float)
-    else:
-        tt = pd.to_numeric(frame[m.time.column], errors="coerce").to_numpy(dtype=float)
+    tt = _row_times(frame, m.time)
     line_no = np.arange(len(frame)) + 2  # the header is line 1
     bad_time = ~np.isfinite(tt)
     for k in np.flatnonzero(bad_time):
@@ -964,7 +1030,66 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
         vals = vals * _FACTOR[c.unit] * c.sign
         for k in np.flatnonzero(np.isfinite(vals) & ~bad_time):
             ev.rows.append((float(tt[k]), name, float(vals[k]), int(line_no[k])))
+    if m.orientation is not None:
+        q = [pd.to_numeric(frame[c], errors="coerce").to_numpy(dtype=float)
+             for c in m.orientation.columns()]
+        hd = heading_from_quaternion_deg(*q, frame=m.orientation.frame)
+        for k in np.flatnonzero(np.isfinite(hd) & ~bad_time):
+            ev.rows.append((float(tt[k]), "heading_deg", float(hd[k]), int(line_no[k])))
     rep.used = int((~bad_time).sum())
+    return ev, rep
+
+
+def _row_times(frame: pd.DataFrame, tm: TimeMap) -> np.ndarray:
+    """Unix seconds of each row (NaN where unreadable), as the time map says."""
+    if tm.sec is not None:
+        sec = pd.to_numeric(frame[tm.sec], errors="coerce").to_numpy(dtype=float)
+        ns = pd.to_numeric(frame[tm.nanosec], errors="coerce").to_numpy(dtype=float)
+        ns = np.where((ns >= 0) & (ns < 1e9), ns, np.nan)  # a fraction of a second, or bad
+        return sec + 1e-9 * ns
+    col = frame[tm.column]
+    if tm.unit != "iso":
+        return pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
+    t = pd.to_datetime(col, errors="coerce", format="mixed", utc=tm.timezone is None)
+    if tm.timezone is not None:
+        if getattr(t.dt, "tz", None) is None:  # local strings without a zone: that zone's
+            t = t.dt.tz_localize(tm.timezone, ambiguous="NaT", nonexistent="NaT")
+        t = t.dt.tz_convert("UTC")
+    return (t - pd.Timestamp(0, tz="UTC")).dt.total_seconds().to_numpy(dtype=float)
+
+
+def heading_from_quaternion_deg(x: Any, y: Any, z: Any, w: Any, *, frame: str = "enu"
+                                ) -> np.ndarray:
+    """Compass heading (deg, [0, 360)) of an orientation quaternion: its yaw (the z-y-x
+    Euler angle, ``atan2(2(wz + xy), 1 - 2(y^2 + z^2))``), which in NED is the heading and in
+    ENU (ROS, REP 103) is counted anticlockwise from east, so the heading is 90 deg - yaw."""
+    x, y, z, w = (np.asarray(a, dtype=float) for a in (x, y, z, w))
+    yaw = np.degrees(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return ((90.0 - yaw) if frame == "enu" else yaw) % 360.0
+
+
+def read_folder_mapped(path: str | Path, mapping: FolderMapping) -> tuple[Events, ReadReport]:
+    """A folder of per-topic CSVs through a :class:`FolderMapping`: each file read as
+    :func:`read_csv_mapped` reads one, its events merged; the report counts every file's
+    lines, its skips named by file."""
+    folder = Path(path)
+    rep = ReadReport(str(folder))
+    ev = Events()
+    for name, m in mapping.files.items():
+        f = folder / name
+        if not f.is_file():
+            have = sorted(p.name for p in folder.iterdir() if p.suffix.lower() == ".csv")
+            raise LogError(f"mapping: files.{name!r} is not in {str(folder)!r} (it has "
+                           f"{have[:20]}); expected the export's file names")
+        e, r = read_csv_mapped(f, m)
+        ev.rows += e.rows
+        rep.lines += r.lines
+        rep.used += r.used
+        for reason, n in r.skipped.items():
+            key = f"{name}: {reason}"
+            rep.skipped[key] += n
+            rep.examples[key] = r.examples[reason]
+        rep.notes += [f"{name}: {n}" for n in r.notes]
     return ev, rep
 
 
@@ -1066,6 +1191,12 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
             out["north_m"] = np.radians(lat - lat0) * EARTH_RADIUS_M
             out["east_m"] = np.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(
                 math.radians(lat0))
+    if "u_mps" not in out and "velocity_north_mps" in out and "heading_deg" in out:
+        # the velocity over ground as NED components (a GNSS receiver's), into the body
+        psi = np.radians(out["heading_deg"])
+        vn, ve = col("velocity_north_mps"), col("velocity_east_mps")
+        out["u_mps"] = vn * np.cos(psi) + ve * np.sin(psi)
+        out["v_mps"] = -vn * np.sin(psi) + ve * np.cos(psi)
     if "u_mps" not in out and "sog_mps" in out and "heading_deg" in out:
         beta = np.radians(col("cog_deg") - out["heading_deg"])
         sog = col("sog_mps")
@@ -1157,12 +1288,21 @@ def import_log(path: str | Path, *, mapping: str | Path | None = None,
     thrusters = check_thrusters(thrusters)
     if fmt not in ("auto", "log", *FORMATS):
         raise LogError(f"--format {fmt!r}: expected auto, {', '.join(FORMATS)} or log")
-    if p.is_dir():
-        raise LogError(f"log {str(p)!r}: is a directory; expected a file")
     if not p.exists():
         raise LogError(f"{str(p)!r}: no such file")
-    if mapping is not None:
-        ev, rep = read_csv_mapped(p, mapping)
+    m = load_mapping(mapping) if mapping is not None else None
+    if p.is_dir():
+        if not isinstance(m, FolderMapping):
+            raise LogError(f"log {str(p)!r}: is a directory; expected a file, or a folder of "
+                           "per-topic CSVs with --mapping FILE naming them ([files.\"<name>\"] "
+                           "tables, docs/readers.md)")
+        ev, rep = read_folder_mapped(p, m)
+        return align(ev, rep, rate_hz=rate_hz), rep
+    if isinstance(m, FolderMapping):
+        raise LogError(f"mapping: names files ({', '.join(list(m.files)[:4])}) but "
+                       f"{str(p)!r} is a file; expected the folder that holds them")
+    if m is not None:
+        ev, rep = read_csv_mapped(p, m)
         return align(ev, rep, rate_hz=rate_hz), rep
     kind = detect(p) if fmt == "auto" else fmt
     if kind == "log":
