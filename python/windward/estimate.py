@@ -581,6 +581,7 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     out = {name: {key: _Output(rows, dt) for key, _, dt in _RESULT_COLUMNS} for name in names}
     misfit = {name: _Output(rows, float) for name in names}
     time_in, yaw, heading = _Output(rows, float), _Output(rows, float), _Output(rows, float)
+    demand: dict[str, _Output] = {}  # the boat's own DP controller's demand, when logged
     truth: _Output | None = None
     chk = LogCheck()
     at = 0
@@ -596,6 +597,9 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
             truth.put(chk.number(block, "true_weather_from_deg"))
         yaw.put(actuators.run(cols)["n_nm"])
         heading.put(cols["heading_rad"])
+        for c in DEMAND_COLUMNS:
+            if c in block.columns:
+                demand.setdefault(c, _Output(rows, float)).put(chk.number(block, c))
         for name, est in runners.items():
             r = est.run(cols)
             o = out[name]
@@ -611,8 +615,10 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     # thesis §4.6: the actuators' mean yaw moment over 60 s, beside every method's estimates
     t_reached = np.maximum.accumulate(np.where(np.isfinite(t), t, -np.inf))
     mean_n = rolling_mean(t_reached, yaw.result(), 60.0, in_place=True)
-    del t_reached
     heading_rad = heading.result()
+    demand_from = (demand_from_deg(t_reached, heading_rad, demand["demand_x_n"].result(),
+                                   demand["demand_y_n"].result())
+                   if {"demand_x_n", "demand_y_n"} <= set(demand) else None)
     if shared_check:
         kalman_doubt = out["kalman"]["status"].result() == _DOUBT
     results = {}
@@ -632,9 +638,33 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                  "suggested_heading_deg": np.degrees(adv["suggested_heading_rad"]),
                  "thrust_saving_pct": adv["thrust_saving_pct"],
                  "misfit": name_misfit}
+        if demand_from is not None:
+            extra["demand_from_deg"] = demand_from
         results[name] = EstimateResult(method=name, time_s=t, truth_from_deg=truth_deg,
                                        extra=extra, **o)
     return results
+
+
+#: A DP controller's force demand (body frame), when a log carries it (docs/log-format.md)
+DEMAND_COLUMNS = ("demand_x_n", "demand_y_n", "demand_n_nm")
+
+
+def demand_from_deg(time_s: np.ndarray, heading_rad: np.ndarray, demand_x_n: np.ndarray,
+                    demand_y_n: np.ndarray, window_s: float = 60.0) -> np.ndarray:
+    """Where the boat's own DP controller says the weather comes from: its force demand
+    turned to NED and averaged over ``window_s`` (the demand resists the weather, so the
+    weather comes from where the mean demand points; thesis §4.6's second check, with the
+    controller's demand in place of the modelled actuator force). NaN where the mean is
+    zero or unknown. ``time_s`` must not decrease."""
+    c, s = np.cos(heading_rad), np.sin(heading_rad)
+    d_n = c * demand_x_n - s * demand_y_n
+    d_e = s * demand_x_n + c * demand_y_n
+    ok = np.isfinite(d_n) & np.isfinite(d_e)
+    m_n = rolling_mean(time_s, np.where(ok, d_n, np.nan), window_s)
+    m_e = rolling_mean(time_s, np.where(ok, d_e, np.nan), window_s)
+    out = np.degrees(np.arctan2(m_e, m_n)) % 360.0
+    out[~((np.abs(m_n) + np.abs(m_e)) > 0.0)] = np.nan
+    return out
 
 
 def rolling_mean(time_s: np.ndarray, x: np.ndarray, window_s: float,

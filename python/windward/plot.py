@@ -92,6 +92,11 @@ def plot_estimate(result, ax=None):
     ax.plot(t, e, lw=1.0, label=f"{result.method}")
     if result.truth_from_deg is not None:
         ax.plot(t, ref, "k--", lw=1.0, label="truth")
+    demand = result.extra.get("demand_from_deg")
+    if demand is not None:  # the boat's own DP controller: its mean demand's direction
+        d = np.asarray(demand, dtype=float)
+        ax.plot(t, _unwrap_near(d, np.where(np.isfinite(ref), ref, 0.0)), ":", color="C3",
+                lw=1.2, label="DP demand (60 s mean)")
     span = ref if result.truth_from_deg is not None else e
     lo, hi = np.nanpercentile(span, 1) - 60, np.nanpercentile(span, 99) + 60
     ax.set_ylim(lo, hi)

@@ -916,7 +916,8 @@ class QuaternionMap(_Strict):
 MAPPED_SIGNALS = frozenset({
     "north_m", "east_m", "heading_deg", "heading_true_deg", "heading_mag_deg", "deviation_deg",
     "variation_deg", "u_mps", "v_mps", "r_dps", "lat_deg", "lon_deg", "sog_mps", "cog_deg",
-    "stw_mps", "stw_u_mps", "stw_v_mps", "velocity_north_mps", "velocity_east_mps"})
+    "stw_mps", "stw_u_mps", "stw_v_mps", "velocity_north_mps", "velocity_east_mps",
+    "demand_x_n", "demand_y_n", "demand_n_nm"})
 _THRUSTER_SIGNAL = re.compile(
     r"^[A-Za-z0-9-]+_(throttle_pct|gear|shaft_rpm|engine_rpm|steering_deg|azimuth_deg)$")
 
