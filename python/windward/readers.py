@@ -968,7 +968,18 @@ class FolderMapping(_Strict):
     files: dict[str, CsvMapping] = Field(min_length=1)
 
 
-def load_mapping(path: str | Path) -> CsvMapping | FolderMapping:
+class BagMapping(_Strict):
+    """A mapping for a ROS bag (ROS 2: its folder with ``metadata.yaml``, SQLite or MCAP
+    storage; ROS 1: a ``.bag``): ``[topics."/<topic>"]`` tables, each a :class:`CsvMapping`
+    whose columns are the message's fields by dotted path (``header.stamp.sec``,
+    ``twist.linear.x``, ``orientation.w``; array elements as ``data.0``), plus
+    ``bag.timestamp_s``, the time the bag recorded the message (for messages without a
+    header)."""
+
+    topics: dict[str, CsvMapping] = Field(min_length=1)
+
+
+def load_mapping(path: str | Path) -> CsvMapping | FolderMapping | BagMapping:
     """A mapping file (TOML), validated: one CSV's (``time`` and ``[signals]``) or a topic
     folder's (``[files."<name>"]``); raises :class:`LogError` naming the bad field."""
     from windward.config import _format_error
@@ -979,6 +990,8 @@ def load_mapping(path: str | Path) -> CsvMapping | FolderMapping:
         data = tomllib.loads(text)
         if "files" in data:
             return FolderMapping.model_validate(data)
+        if "topics" in data:
+            return BagMapping.model_validate(data)
         return CsvMapping.model_validate(data)
     except tomllib.TOMLDecodeError as e:
         raise LogError(f"mapping {str(p)!r}: not valid TOML ({e})") from None
@@ -994,8 +1007,9 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
 
     m = mapping if isinstance(mapping, CsvMapping) else load_mapping(mapping)
     if not isinstance(m, CsvMapping):
-        raise LogError(f"mapping: names files ({', '.join(list(m.files)[:4])}) but "
-                       f"{str(path)!r} is one CSV; expected the folder that holds them")
+        kind = "files" if isinstance(m, FolderMapping) else "topics"
+        raise LogError(f"mapping: names {kind} but {str(path)!r} is one CSV; expected a "
+                       "mapping with time and [signals] for it")
     text = decode(read_bytes(path, "log", LogError), strict=False)
     try:
         frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
@@ -1003,7 +1017,15 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise LogError(f"log {str(path)!r}: not a readable CSV ({first}); expected a header "
                        "line and comma-separated rows") from None
-    rep = ReadReport(str(path), lines=len(frame))
+    return frame_events(frame, m, str(path), first_line=2)  # the header is line 1
+
+
+def frame_events(frame: pd.DataFrame, m: CsvMapping, source: str, first_line: int = 1
+                 ) -> tuple[Events, ReadReport]:
+    """The events of one table through a mapping (a CSV's rows, a bag topic's messages);
+    row k is line ``first_line + k`` of ``source``."""
+    path = source
+    rep = ReadReport(source, lines=len(frame))
     wanted = m.time.columns() + [c.column for c in m.signals.values()] + (
         m.orientation.columns() if m.orientation is not None else [])
     missing = [c for c in wanted if c not in frame.columns]
@@ -1016,7 +1038,7 @@ def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
             raise LogError(f"mapping: signals.{name}.unit is {c.unit!r}; expected one of "
                            f"{list(kinds)} for a {name.rsplit('_', 1)[1]} signal")
     tt = _row_times(frame, m.time)
-    line_no = np.arange(len(frame)) + 2  # the header is line 1
+    line_no = np.arange(len(frame)) + first_line
     bad_time = ~np.isfinite(tt)
     for k in np.flatnonzero(bad_time):
         rep.skip("time cannot be read", int(line_no[k]))
@@ -1067,6 +1089,97 @@ def heading_from_quaternion_deg(x: Any, y: Any, z: Any, w: Any, *, frame: str = 
     x, y, z, w = (np.asarray(a, dtype=float) for a in (x, y, z, w))
     yaw = np.degrees(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
     return ((90.0 - yaw) if frame == "enu" else yaw) % 360.0
+
+
+#: Elements of an array field taken as columns (``data.0`` ...); longer arrays are left out
+MAX_ARRAY_FIELDS = 16
+
+
+def message_fields(msg: Any, prefix: str = "") -> dict[str, float]:
+    """A deserialised ROS message's numeric fields by dotted path, nested messages
+    flattened, short arrays by index (constants and strings left out)."""
+    out: dict[str, float] = {}
+    for name in getattr(msg, "__dataclass_fields__", {}):
+        if name.startswith("__") or name.isupper():
+            continue
+        v = getattr(msg, name)
+        key = prefix + name
+        if isinstance(v, bool | int | float | np.integer | np.floating):
+            out[key] = float(v)
+        elif hasattr(v, "__dataclass_fields__"):
+            out.update(message_fields(v, key + "."))
+        elif isinstance(v, np.ndarray | list | tuple) and 0 < len(v) <= MAX_ARRAY_FIELDS:
+            for i, x in enumerate(v):
+                if isinstance(x, bool | int | float | np.integer | np.floating):
+                    out[f"{key}.{i}"] = float(x)
+    return out
+
+
+def read_rosbag(path: str | Path, mapping: BagMapping) -> tuple[Events, ReadReport]:
+    """A ROS bag through a :class:`BagMapping` (rosbags reads ROS 1 and ROS 2 bags, SQLite
+    and MCAP, with the message definitions the bag carries or the standard ROS 2 ones):
+    each mapped topic's messages become a table of their fields, read as
+    :func:`frame_events` reads a CSV; message k of a topic is its line k + 1."""
+    from rosbags.highlevel import AnyReader
+
+    p = Path(path)
+    rep = ReadReport(str(p))
+    ev = Events()
+    try:
+        reader_cm = AnyReader([p])
+        reader = reader_cm.__enter__()
+    except Exception as e:  # noqa: BLE001 - rosbags raises its own kinds; one line for all
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise LogError(f"log {str(p)!r}: not a readable ROS bag ({first}); expected a ROS 2 "
+                       "bag folder (metadata.yaml) or a ROS 1 .bag") from None
+    try:
+        have = sorted({c.topic for c in reader.connections})
+        missing = [t for t in mapping.topics if t not in have]
+        if missing:
+            raise LogError(f"mapping: topics {missing} are not in {str(p)!r} (it has "
+                           f"{have[:20]}); expected the bag's topic names")
+        rows: dict[str, list[dict[str, float]]] = {t: [] for t in mapping.topics}
+        bad: dict[str, int] = {}
+        conns = [c for c in reader.connections if c.topic in mapping.topics]
+        for conn, stamp_ns, raw in reader.messages(connections=conns):
+            try:
+                d = message_fields(reader.deserialize(raw, conn.msgtype))
+            except Exception:  # noqa: BLE001 - a message that does not decode is counted
+                bad[conn.topic] = bad.get(conn.topic, 0) + 1
+                d = {}
+            d["bag.timestamp_s"] = stamp_ns * 1e-9
+            rows[conn.topic].append(d)
+    finally:
+        reader_cm.__exit__(None, None, None)
+    for topic, m in mapping.topics.items():
+        frame = pd.DataFrame(rows[topic])
+        for c in m.time.columns() + [c.column for c in m.signals.values()] + (
+                m.orientation.columns() if m.orientation is not None else []):
+            if c not in frame.columns and len(frame):
+                raise LogError(f"mapping: topics.{topic!r} has no field {c!r} (its fields: "
+                               f"{[k for k in frame.columns][:20]}); expected a dotted "
+                               "field path such as header.stamp.sec")
+        if len(frame) == 0:
+            rep.notes.append(f"{topic}: no messages")
+            continue
+        e, r = frame_events(frame, m, topic)
+        ev.rows += e.rows
+        rep.lines += r.lines
+        rep.used += r.used
+        for reason, n in r.skipped.items():
+            key = f"{topic}: {reason}"
+            rep.skipped[key] += n
+            rep.examples[key] = r.examples[reason]
+        if topic in bad:
+            rep.notes.append(f"{topic}: {bad[topic]} messages did not decode")
+    return ev, rep
+
+
+def is_rosbag(path: str | Path) -> bool:
+    """A ROS 2 bag folder (``metadata.yaml``) or a ROS 1 ``.bag`` file."""
+    p = Path(path)
+    return (p.is_dir() and (p / "metadata.yaml").is_file()) or \
+        (p.is_file() and p.suffix.lower() == ".bag")
 
 
 def read_folder_mapped(path: str | Path, mapping: FolderMapping) -> tuple[Events, ReadReport]:
@@ -1153,7 +1266,9 @@ def align(ev: Events, rep: ReadReport, *, rate_hz: float = 10.0, max_hold_s: flo
     for sig, g in df.groupby("signal", sort=True):
         g = g.sort_values("t", kind="stable")
         ts, vs = g["t"].to_numpy(), g["value"].to_numpy()
-        k = np.searchsorted(ts, grid + 1e-9, side="right") - 1
+        # within a microsecond is at the same time: Unix seconds near 1.7e9 carry 2.4e-7 s
+        # of rounding, and a stamp in ns turned to seconds lands either side of the grid
+        k = np.searchsorted(ts, grid + 1e-6, side="right") - 1
         ok = k >= 0
         vals = np.full(n, np.nan)
         vals[ok] = vs[k[ok]]
@@ -1292,6 +1407,12 @@ def import_log(path: str | Path, *, mapping: str | Path | None = None,
     if not p.exists():
         raise LogError(f"{str(p)!r}: no such file")
     m = load_mapping(mapping) if mapping is not None else None
+    if isinstance(m, BagMapping) or (m is None and is_rosbag(p)):
+        if m is None:
+            raise LogError(f"log {str(p)!r}: is a ROS bag; expected --mapping FILE naming "
+                           "its topics ([topics.\"/<topic>\"] tables, docs/readers.md)")
+        ev, rep = read_rosbag(p, m)
+        return align(ev, rep, rate_hz=rate_hz), rep
     if p.is_dir():
         if not isinstance(m, FolderMapping):
             raise LogError(f"log {str(p)!r}: is a directory; expected a file, or a folder of "
