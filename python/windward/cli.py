@@ -206,7 +206,7 @@ def estimate(
     mapping: Annotated[Path | None, typer.Option(
         "--mapping", help="CSV mapping file, for a CSV from another source")] = None,
     fmt: Annotated[str, typer.Option(
-        "--format", help="auto, log, nmea0183, nmea2000 or signalk")] = "auto",
+        "--format", help="auto, log, nmea0183, nmea2000, signalk or ardupilot")] = "auto",
     wind_sensor: Annotated[bool, typer.Option(
         "--wind-sensor", help="kalman reads the anemometer's true wind (ref_wind_speed_mps, "
         "ref_wind_from_deg) and estimates only current and waves")] = False,
@@ -256,7 +256,7 @@ def import_(
     mapping: Annotated[Path | None, typer.Option(
         "--mapping", help="CSV mapping file (TOML)")] = None,
     fmt: Annotated[str, typer.Option(
-        "--format", help="auto, nmea0183, nmea2000 or signalk")] = "auto",
+        "--format", help="auto, nmea0183, nmea2000, signalk or ardupilot")] = "auto",
     rate: Annotated[float, typer.Option(help="time base of the log, Hz")] = 10.0,
     thrusters: Annotated[str, typer.Option(
         help="thruster ids for engine/rudder instances 0, 1, ...")] = "port,stbd",

@@ -979,7 +979,7 @@ class BagMapping(_Strict):
     topics: dict[str, CsvMapping] = Field(min_length=1)
 
 
-def load_mapping(path: str | Path) -> CsvMapping | FolderMapping | BagMapping:
+def load_mapping(path: str | Path) -> CsvMapping | FolderMapping | BagMapping | Any:
     """A mapping file (TOML), validated: one CSV's (``time`` and ``[signals]``) or a topic
     folder's (``[files."<name>"]``); raises :class:`LogError` naming the bad field."""
     from windward.config import _format_error
@@ -992,6 +992,13 @@ def load_mapping(path: str | Path) -> CsvMapping | FolderMapping | BagMapping:
             return FolderMapping.model_validate(data)
         if "topics" in data:
             return BagMapping.model_validate(data)
+        if "ardupilot" in data:
+            from windward.readers.ardupilot import ArduPilotMapping
+
+            if set(data) != {"ardupilot"}:
+                raise LogError(f"mapping {str(p)!r}: an [ardupilot] mapping has nothing else "
+                               f"(it has {sorted(set(data) - {'ardupilot'})})")
+            return ArduPilotMapping.model_validate(data["ardupilot"])
         return CsvMapping.model_validate(data)
     except tomllib.TOMLDecodeError as e:
         raise LogError(f"mapping {str(p)!r}: not valid TOML ({e})") from None
@@ -1332,7 +1339,7 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
 
 
 _CANBOAT = re.compile(r"^\d{4}-\d\d-\d\d[T-]\d\d:\d\d:\d\d(\.\d+)?Z?,\d+,\d+,\d+,\d+,\d+,")
-FORMATS = ("nmea0183", "nmea2000", "signalk")
+FORMATS = ("nmea0183", "nmea2000", "signalk", "ardupilot")
 
 
 def _classify(line: str) -> str | None:
@@ -1348,7 +1355,8 @@ def _classify(line: str) -> str | None:
 
 
 def detect(path: str | Path, *, sample_lines: int = 200) -> str:
-    """``nmea0183``, ``nmea2000``, ``signalk`` or ``log`` (our own Parquet/CSV).
+    """``nmea0183``, ``nmea2000``, ``signalk``, ``ardupilot`` (a ``.bin`` or ``.tlog``) or
+    ``log`` (our own Parquet/CSV).
 
     The most common format among the first ``sample_lines`` lines that have one decides, so
     a partial first line, comments, a header or a byte-order mark do not hide the format.
@@ -1356,6 +1364,10 @@ def detect(path: str | Path, *, sample_lines: int = 200) -> str:
     p = Path(path)
     if is_log_file(p, ".parquet"):
         return "log"
+    from windward.readers.ardupilot import is_ardupilot_log
+
+    if is_ardupilot_log(p):
+        return "ardupilot"
     data = read_bytes(p, "log", LogError, limit=256 * 1024)
     votes: Counter = Counter()
     seen = 0
@@ -1375,8 +1387,8 @@ def detect(path: str | Path, *, sample_lines: int = 200) -> str:
     if seen == 0:
         raise LogError(f"{str(p)!r}: empty file")
     raise LogError(f"{str(p)!r}: format not recognised; expected NMEA 0183, NMEA 2000 "
-                   "(canboat plain or analyzer JSON), Signal K (delta or raw log), or a CSV "
-                   "with --mapping")
+                   "(canboat plain or analyzer JSON), Signal K (delta or raw log), an "
+                   "ArduPilot .bin or .tlog, or a CSV with --mapping")
 
 
 def check_thrusters(ids: Iterable[str]) -> tuple[str, ...]:
@@ -1407,6 +1419,15 @@ def import_log(path: str | Path, *, mapping: str | Path | None = None,
     if not p.exists():
         raise LogError(f"{str(p)!r}: no such file")
     m = load_mapping(mapping) if mapping is not None else None
+    from windward.readers.ardupilot import ArduPilotMapping, is_ardupilot_log, read_ardupilot
+
+    if isinstance(m, ArduPilotMapping) or (m is None and (
+            fmt == "ardupilot" or (fmt == "auto" and is_ardupilot_log(p)))):
+        if p.is_dir():
+            raise LogError(f"log {str(p)!r}: is a directory; expected an ArduPilot .bin or "
+                           ".tlog file")
+        ev, rep = read_ardupilot(p, m)
+        return align(ev, rep, rate_hz=rate_hz), rep
     if isinstance(m, BagMapping) or (m is None and is_rosbag(p)):
         if m is None:
             raise LogError(f"log {str(p)!r}: is a ROS bag; expected --mapping FILE naming "
