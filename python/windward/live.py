@@ -41,9 +41,15 @@ from windward.config import Vessel, load_vessel
 from windward.estimate import STATUS, resolve_methods, streaming
 from windward.log import Log
 from windward.readers import SIGNALK_PATHS
+from windward.readers.geo import (
+    body_from_sog_cog_mps,
+    latlon_from_ned_deg,
+    ned_from_latlon_m,
+    sog_cog_from_body,
+    true_heading,
+)
 from windward.signalk import Access, LiveError, stream_url
 
-EARTH_RADIUS_M = 6_371_000.0
 HEADING_PATHS = {"navigation.headingTrue", "navigation.headingMagnetic"}
 OUR_PATHS = {
     "environment.windward.weatherFromTrue": (
@@ -121,25 +127,22 @@ def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
     nan = math.nan
     heading = g("navigation.headingTrue")
     if heading is None and g("navigation.headingMagnetic") is not None:
-        heading = g("navigation.headingMagnetic") + (g("navigation.magneticVariation") or 0.0)
+        heading = float(true_heading(g("navigation.headingMagnetic"),
+                                     g("navigation.magneticVariation") or 0.0))
     pos = g("navigation.position")
     north = east = nan
     if isinstance(pos, dict) and "latitude" in pos and "longitude" in pos:
         if state.origin is None:
             state.origin = (pos["latitude"], pos["longitude"])
         lat0, lon0 = state.origin
-        north = math.radians(pos["latitude"] - lat0) * EARTH_RADIUS_M
-        east = math.radians(pos["longitude"] - lon0) * EARTH_RADIUS_M * math.cos(
-            math.radians(lat0))
+        north, east = (float(x) for x in ned_from_latlon_m(
+            pos["latitude"], pos["longitude"], lat0, lon0))
     sog, cog = g("navigation.speedOverGround"), g("navigation.courseOverGroundTrue")
     u = v = nan
     if sog is not None and heading is not None:
-        # the vector from SOG and COG however slow (its sway is real at DP speeds); no COG
-        # is a known direction only at rest
-        if cog is not None:
-            u, v = sog * math.cos(cog - heading), sog * math.sin(cog - heading)
-        elif sog <= 0.05:
-            u, v = sog, 0.0
+        # the readers' rule: the vector however slow; no COG is a direction only at rest
+        u, v = (float(x) for x in body_from_sog_cog_mps(
+            sog, math.nan if cog is None else cog, heading))
     r = g("navigation.rateOfTurn")
     s: dict[str, Any] = {"time_s": t_s, "north_m": north, "east_m": east,
                          "heading_rad": nan if heading is None else heading,
@@ -440,15 +443,15 @@ def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7,
             vals.append({"path": "navigation.position", "value": {"latitude": r["lat_deg"],
                                                                   "longitude": r["lon_deg"]}})
         elif ok(r, "north_m") and ok(r, "east_m"):
-            lat = lat0 + math.degrees(r["north_m"] / EARTH_RADIUS_M)
-            lon = lon0 + math.degrees(r["east_m"] / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+            lat, lon = (float(x) for x in latlon_from_ned_deg(r["north_m"], r["east_m"],
+                                                               lat0, lon0))
             vals.append({"path": "navigation.position", "value": {"latitude": lat,
                                                                   "longitude": lon}})
         if ok(r, "u_mps") and ok(r, "v_mps") and ok(r, "heading_deg"):
-            sog = math.hypot(r["u_mps"], r["v_mps"])
-            cog = math.radians(r["heading_deg"]) + math.atan2(r["v_mps"], r["u_mps"])
+            sog, cog = (float(x) for x in sog_cog_from_body(r["u_mps"], r["v_mps"],
+                                                            math.radians(r["heading_deg"])))
             vals += [{"path": "navigation.speedOverGround", "value": sog},
-                     {"path": "navigation.courseOverGroundTrue", "value": cog % (2 * math.pi)}]
+                     {"path": "navigation.courseOverGroundTrue", "value": cog}]
         if ok(r, "r_dps"):
             vals.append({"path": "navigation.rateOfTurn", "value": math.radians(r["r_dps"])})
         for t in vessel.thrusters:

@@ -37,10 +37,18 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from windward.errors import LogError
 from windward.log import Log, is_log_file
+from windward.readers.geo import (
+    EARTH_RADIUS_M as EARTH_RADIUS_M,  # re-exported: the readers' constant
+)
+from windward.readers.geo import (
+    body_from_ned_mps,
+    body_from_sog_cog_mps,
+    ned_from_latlon_m,
+    true_heading,
+)
 from windward.textfile import decode, read_bytes, read_text
 
 KNOT_MPS = 1852.0 / 3600.0
-EARTH_RADIUS_M = 6_371_000.0
 
 #: A stamp this far (s) out of line with its neighbours is a corrupt stamp, not a gap.
 TIME_TOLERANCE_S = 1.0
@@ -1294,12 +1302,11 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
     if "heading_true_deg" in out:
         hd = col("heading_true_deg")
     elif "heading_mag_deg" in out:
-        hd = col("heading_mag_deg") + col("deviation_deg").fillna(0.0)
         var = col("variation_deg")
-        if var.notna().any():
-            hd = hd + var.ffill().bfill()
-        else:
+        if not var.notna().any():
             rep.notes.append("magnetic heading without variation: heading_deg is magnetic")
+        hd = true_heading(col("heading_mag_deg"), var.ffill().bfill().fillna(0.0),
+                          col("deviation_deg").fillna(0.0))
     elif "heading_deg" in out:  # given as such (a mapped CSV): wrapped like the others
         hd = col("heading_deg")
     else:
@@ -1311,24 +1318,15 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
         first = lat.first_valid_index()
         if first is not None:
             lat0, lon0 = lat[first], lon[first]
-            out["north_m"] = np.radians(lat - lat0) * EARTH_RADIUS_M
-            out["east_m"] = np.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(
-                math.radians(lat0))
+            out["north_m"], out["east_m"] = ned_from_latlon_m(lat, lon, lat0, lon0)
     if "u_mps" not in out and "velocity_north_mps" in out and "heading_deg" in out:
         # the velocity over ground as NED components (a GNSS receiver's), into the body
-        psi = np.radians(out["heading_deg"])
-        vn, ve = col("velocity_north_mps"), col("velocity_east_mps")
-        out["u_mps"] = vn * np.cos(psi) + ve * np.sin(psi)
-        out["v_mps"] = -vn * np.sin(psi) + ve * np.cos(psi)
+        out["u_mps"], out["v_mps"] = body_from_ned_mps(
+            col("velocity_north_mps"), col("velocity_east_mps"), np.radians(out["heading_deg"]))
     if "u_mps" not in out and "sog_mps" in out and "heading_deg" in out:
-        beta = np.radians(col("cog_deg") - out["heading_deg"])
-        sog = col("sog_mps")
-        # the vector from SOG and COG is the velocity however slow (at DP speeds, 0.02-0.08
-        # m/s, its course is noisy but its sway is real); only a missing COG with the speed
-        # at rest is taken as zero velocity
-        beta = beta.where(beta.notna() | ~(sog <= 0.05), 0.0)
-        out["u_mps"] = sog * np.cos(beta)
-        out["v_mps"] = sog * np.sin(beta)
+        out["u_mps"], out["v_mps"] = body_from_sog_cog_mps(
+            col("sog_mps").to_numpy(), np.radians(col("cog_deg").to_numpy()),
+            np.radians(out["heading_deg"].to_numpy()))
     for c in list(out.columns):
         if c.endswith("_engine_rpm"):
             out[c.replace("_engine_rpm", "_shaft_rpm")] = out[c]
