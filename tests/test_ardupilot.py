@@ -39,15 +39,16 @@ FORMATS = [
     ("XKF1", 132, "QBccCffffffffff", "TimeUS,C,Roll,Pitch,Yaw,VN,VE,VD,dPD,PN,PE,PD,GX,GY,GZ"),
     ("IMU", 133, "QBffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
     ("RCOU", 134, "Q" + "H" * 14, "TimeUS," + ",".join(f"C{i}" for i in range(1, 15))),
+    ("MODE", 135, "QMBB", "TimeUS,Mode,ModeNum,Rsn"),
 ]
-_STRUCT = {"Q": "Q", "B": "B", "I": "I", "H": "H", "c": "h", "C": "H", "L": "i", "e": "i",
+_STRUCT = {"Q": "Q", "B": "B", "M": "B", "I": "I", "H": "H", "c": "h", "C": "H", "L": "i", "e": "i",
            "n": "4s", "N": "16s", "Z": "64s",
            "f": "f"}
 _SCALE = {"c": 100.0, "C": 100.0, "L": 1e7, "e": 100.0}
 
 
 def _pack(type_id: int, fmt: str, values: list[float]) -> bytes:
-    vals = [int(round(v * _SCALE[f])) if f in _SCALE else (int(v) if f in "QBIH" else v)
+    vals = [int(round(v * _SCALE[f])) if f in _SCALE else (int(v) if f in "QBIHM" else v)
             for f, v in zip(fmt, values, strict=True)]
     return bytes([0xA3, 0x95, type_id]) + struct.pack("<" + "".join(_STRUCT[f] for f in fmt),
                                                       *vals)
@@ -92,6 +93,8 @@ def write_dataflash(log: ww.Log, path: Path) -> None:
         t = float(f["time_s"].iat[k])
         us = int(round(1e6 * (10.0 + t)))  # since boot
         lat, lon, vn, ve, psi = _nav(f, k)
+        if k in (0, len(f) // 2):  # manual, then loiter half way
+            out += _pack(135, "QMBB", [us, 0 if k == 0 else 5, 0 if k == 0 else 5, 1])
         if k % 2 == 0:  # 5 Hz GPS
             gps_s = START_UNIX_S + t - GPS_EPOCH_UNIX_S + LEAP_S
             week = int(gps_s // 604800)
@@ -122,6 +125,10 @@ def write_tlog(log: ww.Log, path: Path) -> None:
         for k in range(len(f)):
             t = START_UNIX_S + float(f["time_s"].iat[k])
             ms = int(round(1000.0 * f["time_s"].iat[k]))
+            if k % 10 == 0:  # 1 Hz heartbeats: the vehicle's (manual, then loiter), and a GCS
+                put(t, mavlink.MAVLink_heartbeat_message(
+                    10, 3, 0, 0 if k < len(f) // 2 else 5, 4, 3))
+                put(t, mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
             lat, lon, vn, ve, psi = _nav(f, k)
             put(t, mavlink.MAVLink_global_position_int_message(
                 ms, int(round(lat * 1e7)), int(round(lon * 1e7)), 0, 0,
@@ -166,6 +173,12 @@ def test_an_ardupilot_log_reads_back_and_estimates_as_the_log(simulated, tmp_pat
                                    atol=0.13)
     np.testing.assert_allclose(g["port_steering_deg"][sl], f["port_steering_deg"][sl],
                                atol=0.04)
+    # the mode holds until it changes: manual, then loiter from half way
+    mode = g["aux_mode"].to_numpy()
+    half = g["time_s"].to_numpy() >= f["time_s"].iat[len(f) // 2] - 1e-6
+    assert set(mode[half & np.isfinite(mode)]) == {5.0}
+    assert set(mode[~half & np.isfinite(mode)]) == {0.0}
+    assert np.isfinite(mode[10:]).mean() > 0.99
     a = ww.estimate(simulated.without_truth(), "thesis-30ft", methods=["kalman"])["kalman"]
     b = ww.estimate(got, "thesis-30ft", methods=["kalman"])["kalman"]
     da = np.nanmedian(a.weather_from_deg[a.time_s > 100.0])

@@ -415,9 +415,14 @@ def identify(
     method: Annotated[str, typer.Option(help="joint (default) or stepwise")] = "joint",
     arx_out: Annotated[Path | None, typer.Option(
         "--arx", help="also fit the 2x2 ARX model and write it here (.toml)")] = None,
+    segment_from: Annotated[str | None, typer.Option(
+        "--segment-from", help="cut the segments from this column's runs of one value "
+        "(a mode or joystick signal, e.g. aux_mode) instead of the segment column")] = None,
+    segment_min_s: Annotated[float, typer.Option(
+        "--segment-min-s", help="shortest run that makes a segment, s")] = 5.0,
 ) -> None:
-    """Identify a vessel from sea-trial logs (with a segment column)."""
-    from windward.identify import fit_arx
+    """Identify a vessel from sea-trial logs (with a segment column, or --segment-from)."""
+    from windward.identify import fit_arx, segments_from
     from windward.identify import identify as run
     from windward.log import Log
 
@@ -425,6 +430,9 @@ def identify(
         if output.suffix.lower() != ".toml" or output.is_dir():
             raise WindwardError(f"--output {str(output)!r}: expected a .toml file path")
         logs = [Log.read(p) for p in trial_logs]
+        if segment_from is not None:
+            logs = [segments_from(lg, segment_from, min_duration_s=segment_min_s)
+                    for lg in logs]
         with out.status("identifying"):
             res = run(logs, base, method=method, name=output.stem)
         res.write_vessel(output)

@@ -45,10 +45,17 @@ from windward.identify.parameters import (
                                           with_uncertainty,
                                           with_values,
 )
-from windward.identify.trials import Manoeuvre, TrialsProgram, simulate_trials, trials_program
+from windward.identify.trials import (
+    Manoeuvre,
+    TrialsProgram,
+    segments_from,
+    simulate_trials,
+    trials_program,
+)
 
 __all__ = ["ArxFit", "CalibrationError", "CalibrationResult", "IdentificationError",
            "IdentificationResult", "Manoeuvre", "Parameter", "SegmentFit", "TrialsProgram",
            "arx_predict", "arx_regress", "calibrate", "damping_forces", "fit_arx", "identify",
-           "parameter", "perturbed", "simulate_trials", "trials_program", "vessel_parameters",
+           "parameter", "perturbed", "segments_from", "simulate_trials", "trials_program",
+           "vessel_parameters",
            "with_uncertainty", "with_values"]

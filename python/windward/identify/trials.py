@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from windward import _core
 from windward.config import Scenario, Vessel, load_scenario, load_vessel
@@ -245,3 +246,45 @@ def trial_columns(logs: list[Log], vessel: Vessel
         else:
             out[k] = np.concatenate([c[k] for c in cols_all])
     return out, np.concatenate(segs).astype(np.int64), labels
+
+
+#: Shortest run of one value that :func:`segments_from` makes a segment, s
+MIN_SEGMENT_S = 5.0
+
+
+def segments_from(log: Log, column: str, *, min_duration_s: float = MIN_SEGMENT_S,
+                  values: list[float] | None = None) -> Log:
+    """The log with a ``segment`` column cut from another column: each run of one value (a
+    DP or autopilot mode, a joystick's state, a step number) is a segment, numbered in
+    order. Runs shorter than ``min_duration_s``, NaN, and values not in ``values`` (when
+    given) are no segment (-1). The segment names, ``<column>=<value>`` and the run's
+    number, go into the metadata as the trial programme's do. A log without the column, or
+    without one run long enough, raises :class:`IdentificationError` in one line."""
+    _IdError = IdentificationError
+
+    if column not in log.columns:
+        raise _IdError(f"--segment-from {column!r}: not a column of the log (it has "
+                       f"{', '.join(list(log.columns)[:12])}, ...); expected e.g. aux_mode, "
+                       "read through a mapping (docs/readers.md)")
+    f = log.frame
+    x = pd.to_numeric(f[column], errors="coerce").to_numpy(dtype=float)
+    t = f["time_s"].to_numpy(dtype=float)
+    seg = np.full(len(x), -1, dtype=np.int64)
+    names: list[str] = []
+    change = np.r_[True, ~((x[1:] == x[:-1]) | (np.isnan(x[1:]) & np.isnan(x[:-1])))]
+    starts = np.flatnonzero(change)
+    ends = np.r_[starts[1:], len(x)]
+    for a, b in zip(starts, ends, strict=True):
+        v = x[a]
+        if np.isnan(v) or (values is not None and v not in values):
+            continue
+        if t[b - 1] - t[a] < min_duration_s:
+            continue
+        seg[a:b] = len(names)
+        names.append(f"{column}={v:g}#{len(names) + 1}")
+    if not names:
+        raise _IdError(f"--segment-from {column!r}: no run of one value lasts "
+                       f"{min_duration_s:g} s; expected the column to mark segments")
+    out = Log(f.assign(segment=seg), dict(log.metadata))
+    out.metadata["segments"] = names
+    return out

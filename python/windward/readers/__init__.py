@@ -948,7 +948,7 @@ class CsvMapping(_Strict):
     def _known_signals(self) -> CsvMapping:
         for name in self.signals:
             if name not in MAPPED_SIGNALS and not _THRUSTER_SIGNAL.match(name) \
-                    and not name.startswith("ref_"):
+                    and not name.startswith(("ref_", "aux_")):
                 import difflib
 
                 near = difflib.get_close_matches(name, sorted(MAPPED_SIGNALS), n=1)
@@ -957,7 +957,7 @@ class CsvMapping(_Strict):
                     + (f" (did you mean {near[0]}?)" if near else "")
                     + "; expected one of " + ", ".join(sorted(MAPPED_SIGNALS))
                     + ", <thruster>_throttle_pct/_gear/_shaft_rpm/_steering_deg/_azimuth_deg"
-                    " or ref_*")
+                    ", ref_* or aux_* (kept as it is: a mode, a joystick's state)")
         return self
 
 

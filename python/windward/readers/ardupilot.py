@@ -7,7 +7,11 @@ What is read, per message:
   the EKF's velocity over ground in NED), ``IMU`` (GyrZ: the body z axis points down, so it
   is the compass rate), ``RCOU`` (servo outputs C1..C14, PWM in microseconds);
 * telemetry: ``GLOBAL_POSITION_INT`` (lat, lon, vx, vy: NED, cm/s), ``ATTITUDE`` (yaw,
-  yawspeed), ``SERVO_OUTPUT_RAW`` (servo1_raw...).
+  yawspeed), ``SERVO_OUTPUT_RAW`` (servo1_raw...);
+* the mode (dataflash ``MODE.ModeNum``, the vehicle's ``HEARTBEAT.custom_mode``) as
+  ``aux_mode``, repeated with every attitude message so that it holds until it changes
+  (Rover: 0 manual, 4 hold, 5 loiter, 10 auto, ...): ``windward identify --segment-from
+  aux_mode`` cuts segments from it.
 
 Times are pymavlink's message timestamps: Unix seconds (a dataflash log's from its GPS
 clock, a telemetry log's as recorded).
@@ -32,8 +36,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from windward.errors import LogError
 
 #: message types read from a dataflash log, and from a telemetry log
-DATAFLASH_TYPES = ["GPS", "ATT", "XKF1", "NKF1", "IMU", "RCOU"]
-TLOG_TYPES = ["GLOBAL_POSITION_INT", "ATTITUDE", "SERVO_OUTPUT_RAW"]
+DATAFLASH_TYPES = ["GPS", "ATT", "XKF1", "NKF1", "IMU", "RCOU", "MODE"]
+TLOG_TYPES = ["GLOBAL_POSITION_INT", "ATTITUDE", "SERVO_OUTPUT_RAW", "HEARTBEAT"]
+#: MAV_TYPE_GCS: a ground station's heartbeat carries no vehicle mode
+_GCS = 6
 #: recognised by their suffix (a text dataflash ``.log`` only with ``--format ardupilot``:
 #: NMEA logs end in .log too)
 SUFFIXES = (".bin", ".tlog")
@@ -124,6 +130,7 @@ def read_ardupilot(path: str | Path, mapping: ArduPilotMapping | None = None) ->
     ev, rep = Events(), ReadReport(str(p))
     types = TLOG_TYPES if tlog else DATAFLASH_TYPES
     k = 0
+    mode = [math.nan]  # the latest mode, repeated with each attitude message
     while True:
         try:
             msg = conn.recv_match(type=types, blocking=False)
@@ -144,7 +151,7 @@ def read_ardupilot(path: str | Path, mapping: ArduPilotMapping | None = None) ->
             rep.skip("no time", k)
             continue
         try:
-            (_tlog_events if tlog else _dataflash_events)(msg, t, k, ev, m)
+            (_tlog_events if tlog else _dataflash_events)(msg, t, k, ev, m, mode)
         except (TypeError, ValueError, AttributeError) as e:
             rep.skip(f"unreadable {msg.get_type()} ({type(e).__name__})", k)
             continue
@@ -155,8 +162,12 @@ def read_ardupilot(path: str | Path, mapping: ArduPilotMapping | None = None) ->
     return ev, rep
 
 
-def _dataflash_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping) -> None:
+def _dataflash_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping,
+                      mode: list[float]) -> None:
     kind = msg.get_type()
+    if kind == "MODE":
+        mode[0] = float(msg.ModeNum)
+        ev.add(t, "aux_mode", mode[0], k)
     if kind == "GPS":
         if getattr(msg, "Status", 3) >= 3:  # a 3D fix
             ev.add(t, "lat_deg", float(msg.Lat), k)
@@ -165,6 +176,7 @@ def _dataflash_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping) 
             ev.add(t, "cog_deg", float(msg.GCrs), k)
     elif kind == "ATT":
         ev.add(t, "heading_true_deg", float(msg.Yaw) % 360.0, k)
+        ev.add(t, "aux_mode", mode[0], k)
     elif kind in ("XKF1", "NKF1"):
         if getattr(msg, "C", 0) == 0:  # the primary core
             ev.add(t, "velocity_north_mps", float(msg.VN), k)
@@ -177,8 +189,13 @@ def _dataflash_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping) 
         _helm(ev, m, t, pwm, k)
 
 
-def _tlog_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping) -> None:
+def _tlog_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping,
+                 mode: list[float]) -> None:
     kind = msg.get_type()
+    if kind == "HEARTBEAT":
+        if msg.type != _GCS:
+            mode[0] = float(msg.custom_mode)
+            ev.add(t, "aux_mode", mode[0], k)
     if kind == "GLOBAL_POSITION_INT":
         ev.add(t, "lat_deg", msg.lat * 1e-7, k)
         ev.add(t, "lon_deg", msg.lon * 1e-7, k)
@@ -187,6 +204,7 @@ def _tlog_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping) -> No
     elif kind == "ATTITUDE":
         ev.add(t, "heading_true_deg", math.degrees(msg.yaw) % 360.0, k)
         ev.add(t, "r_dps", math.degrees(msg.yawspeed), k)
+        ev.add(t, "aux_mode", mode[0], k)
     elif kind == "SERVO_OUTPUT_RAW":
         pwm = {c: float(getattr(msg, f"servo{c}_raw")) for c in range(1, 17)
                if hasattr(msg, f"servo{c}_raw")}
