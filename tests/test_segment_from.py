@@ -59,3 +59,21 @@ def test_identification_from_a_step_signal_equals_identification_from_the_segmen
                                  "--segment-from", "aux_step", "--segment-min-s", "0",
                                  "-o", str(tmp_path / "boat.toml")])
     assert r.exit_code == 0, r.output
+
+
+def test_a_mode_published_on_change_holds_until_it_changes(tmp_path):
+    from windward.readers import import_log
+
+    rows = ["t,hdg,mode"] + [f"{0.1 * k:.1f},{10.0},{'' if k not in (0, 300) else (3 if k else 1)}"
+                             for k in range(600)]
+    p = tmp_path / "log.csv"
+    p.write_text("\n".join(rows) + "\n")
+    m = tmp_path / "m.toml"
+    m.write_text('time = { column = "t", unit = "s" }\n[signals]\n'
+                 'heading_deg = { column = "hdg", unit = "deg" }\n'
+                 'aux_mode = { column = "mode" }\n')
+    log, _ = import_log(p, mapping=m)
+    mode = log.frame["aux_mode"].to_numpy()
+    assert (mode[:300] == 1.0).all() and (mode[300:] == 3.0).all()
+    segs = segments_from(log, "aux_mode")
+    assert segs.metadata["segments"] == ["aux_mode=1#1", "aux_mode=3#2"]

@@ -1257,7 +1257,8 @@ def align(ev: Events, rep: ReadReport, *, rate_hz: float = 10.0, max_hold_s: flo
           ) -> Log:
     """Puts the events on one time base (``rate_hz``) in the log schema.
 
-    Each signal holds its last value for up to ``max_hold_s`` (a slower sensor), then is NaN.
+    Each signal holds its last value for up to ``max_hold_s`` (a slower sensor), then is NaN;
+    an ``aux_*`` signal (a mode, a joystick's state) holds until its next value.
     Stretches of more than ``GRID_GAP_S`` without any data are left out: ``time_s`` jumps
     over them (the estimators restart their motion states after a gap). Heading is the true
     heading, or the magnetic heading plus deviation and variation; surge and sway come from
@@ -1288,7 +1289,8 @@ def align(ev: Events, rep: ReadReport, *, rate_hz: float = 10.0, max_hold_s: flo
         vals = np.full(n, np.nan)
         vals[ok] = vs[k[ok]]
         age = np.where(ok, grid - ts[np.clip(k, 0, None)], np.inf)
-        vals[age > max_hold_s] = np.nan
+        if not str(sig).startswith("aux_"):  # a mode is a state: it holds until it changes
+            vals[age > max_hold_s] = np.nan
         out[sig] = vals
     _derive(out, rep)
     meta = {"source": rep.source, "start_unix_s": t0, "read_report": rep.summary()}
