@@ -201,3 +201,18 @@ def test_estimate_reads_the_folder_too(exported):
                                  "--vessel", "thesis-30ft", "--method", "kalman"])
     assert r.exit_code == 0, r.output
     assert "kalman" in r.output
+
+
+def test_one_read_entry_over_every_format_module(exported):
+    from windward import readers
+
+    _, folder, mapping = exported
+    log = readers.read(folder, mapping)
+    same, _ = import_log(folder, mapping=mapping)
+    pd.testing.assert_frame_equal(log.frame, same.frame)
+    assert "used" in log.metadata["read_report"]
+    import importlib
+
+    for module in ("base", "geo", "nmea0183", "nmea2000", "signalk", "mapping", "rosbag",
+                   "ardupilot"):
+        importlib.import_module(f"windward.readers.{module}")

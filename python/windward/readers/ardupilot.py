@@ -116,7 +116,7 @@ def read_ardupilot(path: str | Path, mapping: ArduPilotMapping | None = None) ->
     """A dataflash or telemetry log as events and a read report (one "line" per message)."""
     from pymavlink import mavutil
 
-    from windward.readers import Events, ReadReport
+    from windward.readers.base import Events, ReadReport
 
     m = mapping or ArduPilotMapping()
     p = Path(path)
