@@ -142,3 +142,44 @@ def test_the_live_bridge_has_no_path_that_commands_the_boat():
     # requestId; the helm's paths (propulsion.*) are only subscribed to
     for command in ('"put"', "'put'", "requestId", "steering.autopilot"):
         assert command not in source, command
+
+
+def _with(seed: int, controller: dict | None = None, quiet: bool = False) -> ww.Log:
+    d = scenario(seed, None).model_dump(mode="python")
+    d["controller"].update(controller or {})
+    if quiet:
+        d["sensors"] = {"gnss_position": {"noise_std_m": 0.0},
+                        "velocity": {"noise_std_mps": 0.0}, "heading": {"noise_std_deg": 0.0},
+                        "yaw_rate": {"noise_std_dps": 0.0}}
+    return ww.simulate(ww.load_scenario(d))
+
+
+EXACT = {"feed_forward": "kalman", "feed_forward_exact": True}
+
+
+def test_feed_forward_of_the_exact_disturbance_cancels_it_down_to_the_sensor_noise():
+    """Five seeds of gusty weather that turns by 90 deg: fed the simulator's own
+    environmental force, the hold's p95 radius is the GNSS error's own p95 (the controller
+    follows the position it measures), and with perfect sensors the weather moves the boat
+    by a few centimetres where the plain station keeper is half a metre off."""
+    noisy, quiet = [], []
+    for seed in (1, 2, 3, 4, 5):
+        log = _with(seed, EXACT)
+        f = log.frame
+        late = (f["time_s"] >= 60.0).to_numpy()
+        gnss = np.hypot(f["north_m"] - f["true_north_m"], f["east_m"] - f["true_east_m"])
+        noisy.append(np.percentile(position_error_m(log, 60.0), 95)
+                     / np.nanpercentile(gnss[late], 95))
+        exact = np.percentile(position_error_m(_with(seed, EXACT, quiet=True), 60.0), 95)
+        plain = np.percentile(position_error_m(_with(seed, quiet=True), 60.0), 95)
+        assert exact < 0.3 * plain, (seed, exact, plain)
+        quiet.append(exact)
+    assert np.median(noisy) < 1.15, noisy
+    assert np.median(quiet) < 0.15, quiet
+
+
+def test_the_exact_reference_needs_a_method_beside_it():
+    with pytest.raises(ConfigError, match="feed_forward_exact"):
+        d = scenario(1, None).model_dump(mode="python")
+        d["controller"]["feed_forward_exact"] = True
+        ww.load_scenario(d)

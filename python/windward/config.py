@@ -453,6 +453,9 @@ class ControllerConfig(_Strict):
     feed_forward_gain_rate_per_s: PositiveFloat = 0.1
     #: fault injection (tests, demonstrations): the fed-forward force turned by this, deg
     feed_forward_error_deg: float = 0.0
+    #: a reference for the simulator only: feed forward the simulator's own environmental
+    #: force (the truth, X, Y and N) instead of the estimate, at full gain
+    feed_forward_exact: bool = False
     #: "fixed" (the setpoints' heading) or "weather-optimal": the heading setpoint follows
     #: the in-loop estimate (the feed_forward method, or kalman) bow into the weather
     heading_mode: Literal["fixed", "weather-optimal"] = "fixed"
@@ -476,6 +479,9 @@ class ControllerConfig(_Strict):
         if self.feed_forward is not None and self.feed_forward not in usable:
             raise ValueError(f"feed_forward = {self.feed_forward!r}: expected one of "
                              f"{', '.join(usable)} (a method that estimates a force)")
+        if self.feed_forward_exact and self.feed_forward is None:
+            raise ValueError("feed_forward_exact = true: expected feed_forward = <method> as "
+                             "well (its estimate is still run and logged beside the truth)")
         if self.feed_forward_none_above_deg <= self.feed_forward_full_below_deg:
             raise ValueError(f"feed_forward_none_above_deg = {self.feed_forward_none_above_deg}"
                              ": expected a sigma above feed_forward_full_below_deg's "
@@ -495,6 +501,7 @@ class ControllerConfig(_Strict):
                 "none_above_rad": math.radians(self.feed_forward_none_above_deg),
                 "gain_rate_per_s": self.feed_forward_gain_rate_per_s,
                 "error_rad": math.radians(self.feed_forward_error_deg),
+                "exact_disturbance": self.feed_forward_exact,
                 "heading": {"offset_rad": math.radians(self.heading_offset_deg),
                             "dead_band_rad": math.radians(self.heading_dead_band_deg),
                             "rate_radps": math.radians(rate_dps),

@@ -133,6 +133,12 @@ pub struct InLoop {
     /// weather-optimal heading: the heading setpoint follows the estimate; none = fixed
     #[serde(default)]
     pub heading: Option<WeatherHeading>,
+    /// a reference, not an estimator: feed forward the simulator's own environmental force
+    /// (X, Y and N, at each control step, gusts and wave oscillation included) in place of
+    /// the estimate, at full gain; what perfect knowledge of the weather would give. The
+    /// estimate is still run and logged. Never available on a boat.
+    #[serde(default)]
+    pub exact_disturbance: bool,
 }
 
 /// Weather-optimal heading (issue 12, after Fossen & Strand 2001): the heading setpoint turns
@@ -686,7 +692,14 @@ pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
                 let (next, mut tau) =
                     controller::step(params, &cstate, &meas, &setpoint, saturated, dt_c);
                 cstate = next;
-                if ff.is_some() {
+                if matches!(&ff, Some((cfg, _, _)) if cfg.exact_disturbance) {
+                    // the reference: the true environmental force, cancelled in full
+                    let (s, co) = x.eta[2].sin_cos();
+                    let env = model.env_forces(co, s, &x.nu, &w.input);
+                    for (j, t) in tau.iter_mut().enumerate() {
+                        *t -= env.wind[j] + env.wave[j] + env.current[j];
+                    }
+                } else if ff.is_some() {
                     // the weather's force counteracted: minus its body-frame components
                     let (sp, cp) = meas.eta[2].sin_cos();
                     let (fx, fy) = (
