@@ -675,6 +675,7 @@ impl Estimator {
         d.set_item("sigma_rad", e.sigma_rad)?;
         d.set_item("status", e.status as u8)?;
         d.set_item("skipped", e.skipped)?;
+        d.set_item("misfit", e.misfit)?;
         Ok(d)
     }
 
