@@ -214,3 +214,43 @@ def test_unrecognised_and_empty_files_are_named(tmp_path):
     e.write_text("")
     with pytest.raises(LogError, match="empty"):
         import_log(e)
+
+
+def test_nmea0183_vbw_gives_the_body_velocity_over_ground_before_sog_and_cog(tmp_path):
+    """VBW's ground-referenced components are surge and sway (knots; transverse positive
+    to starboard); an invalid one is counted, and SOG/COG are not needed beside it."""
+    lines = []
+    for k in range(10):
+        lines.append(_render("GP", "RMC", [f"1200{k:02d}.00", "A", "5733.000", "N",
+                                           "01150.000", "E", "", "", "130626", "", ""]))
+        lines.append(_render("HE", "HDT", ["80.0", "T"]))
+        lines.append(_render("VD", "VBW", ["", "", "V", "0.10", "-0.04", "A" if k else "V",
+                                           "", "V", "", "V"]))
+    p = tmp_path / "vbw.nmea"
+    p.write_text("\n".join(lines) + "\n")
+    log, rep = import_log(p)
+    f = log.frame
+    assert rep.skipped["VBW ground speed not valid (status V)"] == 1
+    assert f["u_mps"].dropna().to_numpy() == pytest.approx(0.10 * 1852 / 3600)
+    assert f["v_mps"].dropna().to_numpy() == pytest.approx(-0.04 * 1852 / 3600)
+
+
+def test_nmea2000_speed_components_give_surge_and_sway(tmp_path):
+    """PGN 130578's ground-referenced components (int16, 1 mm/s) are surge and sway."""
+    import struct
+
+    lines = []
+    for k in range(20):
+        t = f"2023-11-14T22:13:{20 + k // 10:02d}.{(k % 10) * 100:03d}Z"
+        payload = struct.pack("<hhhhhh", 500, -100, 510, -120, 0, 0)
+        lines.append(f"{t},2,130578,1,255,{len(payload)},"
+                     + ",".join(f"{b:02x}" for b in payload))
+        hdg = struct.pack("<BHhhB", 0, round(1.0 / 1e-4), 0x7FFF, 0x7FFF, 0xFC)
+        lines.append(f"{t},2,127250,1,255,{len(hdg)}," + ",".join(f"{b:02x}" for b in hdg))
+    p = tmp_path / "n2k.log"
+    p.write_text("\n".join(lines) + "\n")
+    log, rep = import_log(p)
+    f = log.frame
+    assert rep.used == 40, rep.summary()
+    assert f["u_mps"].dropna().to_numpy() == pytest.approx(0.51)
+    assert f["v_mps"].dropna().to_numpy() == pytest.approx(-0.12)

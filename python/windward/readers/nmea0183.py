@@ -79,7 +79,7 @@ def read_nmea0183(path: str | Path, *, line_interval_s: float = 0.1,
                   lines: list[Line] | None = None, times: list[float] | None = None,
                   thrusters: tuple[str, ...] = ("port", "stbd")
                   ) -> tuple[Events, ReadReport]:
-    """NMEA 0183 sentences (HDT, HDG, HDM, RMC, GGA, VTG, VHW, RSA, RPM, ROT, MWV, MWD, ZDA).
+    """NMEA 0183 sentences (HDT, HDG, HDM, RMC, GGA, VTG, VHW, VBW, RSA, RPM, ROT, MWV, MWD, ZDA).
 
     Time comes from RMC, GGA and ZDA (dates from RMC and ZDA, see :func:`_absolute_times`);
     the sentences between take their time from their neighbours (linear in line order). A
@@ -225,6 +225,14 @@ def _nmea_events(msg: Any, t: float, i: int, ev: Events,
     elif k == "VHW":
         kts = _f(msg.water_speed_knots)
         ev.add(t, "stw_mps", None if kts is None else kts * KNOT_MPS, i)
+    elif k == "VBW":
+        # dual ground/water speed: the ground-referenced body components (longitudinal
+        # ahead, transverse to starboard), the velocity over ground without SOG/COG
+        if getattr(msg, "data_validity_grnd_spd", "V") != "A":
+            return "VBW ground speed not valid (status V)"
+        lon, tr = _f(msg.lon_grnd_spd), _f(msg.trans_grnd_spd)
+        ev.add(t, "u_mps", None if lon is None else lon * KNOT_MPS, i)
+        ev.add(t, "v_mps", None if tr is None else tr * KNOT_MPS, i)
     elif k == "RSA":
         stb, port = _f(msg.rsa_starboard), _f(msg.rsa_port)
         if stb is not None:

@@ -113,7 +113,8 @@ def read_nmea2000(path: str | Path, *, thrusters: tuple[str, ...] = ("port", "st
 
 #: The PGNs windward reads: heading, rate of turn, rudder, engine, transmission, position,
 #: COG/SOG, wind, current.
-N2K_PGNS = frozenset({127250, 127251, 127245, 127488, 127493, 129025, 129026, 130306, 130577})
+N2K_PGNS = frozenset({127250, 127251, 127245, 127488, 127493, 129025, 129026, 130306, 130577,
+                      130578})
 
 
 _ANALYZER = {  # canboat analyzer JSON names -> decoder ids; its angles are in degrees
@@ -122,6 +123,8 @@ _ANALYZER = {  # canboat analyzer JSON names -> decoder ids; its angles are in d
     "Speed": "speed", "Latitude": "latitude", "Longitude": "longitude", "COG": "cog",
     "SOG": "sog", "COG Reference": "cogReference", "Wind Speed": "windSpeed",
     "Wind Angle": "windAngle", "Transmission Gear": "transmissionGear",
+    "Longitudinal Speed, Ground-referenced": "longitudinalSpeedGroundReferenced",
+    "Transverse Speed, Ground-referenced": "transverseSpeedGroundReferenced",
 }
 _ANALYZER_DEG = {"heading", "deviation", "variation", "position", "cog", "windAngle", "rate"}
 
@@ -184,6 +187,10 @@ def _n2k_events(pgn: int, f: dict[str, tuple[Any, str | None]], t: float, i: int
         else:
             ev.add(t, f"ref_wind_{kind}_angle_deg", a, i)
             ev.add(t, f"ref_wind_{kind}_speed_mps", _f(val("windSpeed")), i)
+    elif pgn == 130578:
+        # vessel speed components: the ground-referenced ones are surge and sway over ground
+        ev.add(t, "u_mps", _f(val("longitudinalSpeedGroundReferenced")), i)
+        ev.add(t, "v_mps", _f(val("transverseSpeedGroundReferenced")), i)
     elif pgn == 130577:
         ev.add(t, "ref_current_set_deg", deg(val("set")), i)
         ev.add(t, "ref_current_drift_mps", _f(val("drift")), i)
