@@ -17,10 +17,12 @@ from windward.errors import LogError
 from windward.readers import import_log
 
 rosbags = pytest.importorskip("rosbags")
+from rosbags.rosbag1 import Writer as Ros1Writer  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_HUMBLE)
+ROS1_STORE = get_typestore(Stores.ROS1_NOETIC)
 T = STORE.types
 
 MAPPING = """
@@ -31,13 +33,11 @@ signals.lon_deg = { column = "longitude", unit = "deg" }
 
 [topics."/gnss/vel"]
 time = { sec = "header.stamp.sec", nanosec = "header.stamp.nanosec" }
-signals.velocity_north_mps = { column = "twist.linear.y", unit = "mps" }
-signals.velocity_east_mps = { column = "twist.linear.x", unit = "mps" }
+velocity = { field = "twist.linear", frame = "enu" }
 
 [topics."/imu"]
 time = { sec = "header.stamp.sec", nanosec = "header.stamp.nanosec" }
-orientation = { x = "orientation.x", y = "orientation.y", z = "orientation.z", \
-                w = "orientation.w", frame = "enu" }
+orientation = { field = "orientation", frame = "enu" }
 signals.r_dps = { column = "angular_velocity.z", unit = "radps", sign = -1 }
 """
 for d in ("port", "stbd"):
@@ -46,14 +46,22 @@ for d in ("port", "stbd"):
                     f'unit = "s" }}\nsignals.{d}_{sig} = {{ column = "data", unit = "{unit}" }}\n')
 
 
-def _header(t_unix: float):
-    sec = math.floor(t_unix)
-    return T["std_msgs/msg/Header"](
-        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t_unix - sec) * 1e9)),
-        frame_id="base_link")
+def write_bag(log: ww.Log, path: Path, storage: StoragePlugin | None) -> None:
+    """A ROS 2 bag in ``storage``, or a ROS 1 bag when None."""
+    store = STORE if storage is not None else ROS1_STORE
+    T = store.types  # noqa: N806 - the message classes, as rosbags names them
 
+    def _header(t_unix: float):
+        sec = math.floor(t_unix)
+        stamp = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t_unix - sec) * 1e9))
+        if storage is None:
+            return T["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id="base_link")
+        return T["std_msgs/msg/Header"](stamp=stamp, frame_id="base_link")
 
-def write_bag(log: ww.Log, path: Path, storage: StoragePlugin) -> None:
+    def ser(msg) -> bytes:
+        return (store.serialize_cdr(msg, msg.__msgtype__) if storage is not None
+                else store.serialize_ros1(msg, msg.__msgtype__))
+
     f = log.frame
     t = f["time_s"].to_numpy()
     psi = np.radians(f["heading_deg"].to_numpy())
@@ -61,8 +69,10 @@ def write_bag(log: ww.Log, path: Path, storage: StoragePlugin) -> None:
     vn, ve = u * np.cos(psi) - v * np.sin(psi), u * np.sin(psi) + v * np.cos(psi)
     yaw = np.pi / 2 - psi
     vec = T["geometry_msgs/msg/Vector3"]
-    with Writer(path, version=9, storage_plugin=storage) as w:
-        c = {name: w.add_connection(name, typ, typestore=STORE) for name, typ in (
+    writer = (Writer(path, version=9, storage_plugin=storage) if storage is not None
+              else Ros1Writer(path))
+    with writer as w:
+        c = {name: w.add_connection(name, typ, typestore=store) for name, typ in (
             ("/gnss/fix", "sensor_msgs/msg/NavSatFix"),
             ("/gnss/vel", "geometry_msgs/msg/TwistStamped"),
             ("/imu", "sensor_msgs/msg/Imu"),
@@ -80,11 +90,11 @@ def write_bag(log: ww.Log, path: Path, storage: StoragePlugin) -> None:
                         f["east_m"].iat[k] / (R_EARTH * math.cos(math.radians(LAT0)))),
                     altitude=0.0, position_covariance=np.zeros(9),
                     position_covariance_type=0)
-                w.write(c["/gnss/fix"], ns, STORE.serialize_cdr(fix, fix.__msgtype__))
+                w.write(c["/gnss/fix"], ns, ser(fix))
             tw = T["geometry_msgs/msg/TwistStamped"](
                 header=_header(tu), twist=T["geometry_msgs/msg/Twist"](
                     linear=vec(x=ve[k], y=vn[k], z=0.0), angular=vec(x=0.0, y=0.0, z=0.0)))
-            w.write(c["/gnss/vel"], ns, STORE.serialize_cdr(tw, tw.__msgtype__))
+            w.write(c["/gnss/vel"], ns, ser(tw))
             imu = T["sensor_msgs/msg/Imu"](
                 header=_header(tu), orientation=T["geometry_msgs/msg/Quaternion"](
                     x=0.0, y=0.0, z=math.sin(yaw[k] / 2), w=math.cos(yaw[k] / 2)),
@@ -93,13 +103,13 @@ def write_bag(log: ww.Log, path: Path, storage: StoragePlugin) -> None:
                 angular_velocity_covariance=np.zeros(9),
                 linear_acceleration=vec(x=0.0, y=0.0, z=0.0),
                 linear_acceleration_covariance=np.zeros(9))
-            w.write(c["/imu"], ns, STORE.serialize_cdr(imu, imu.__msgtype__))
+            w.write(c["/imu"], ns, ser(imu))
             for d in ("port", "stbd"):
                 for s, x in (("throttle_pct", f[f"{d}_throttle_pct"].iat[k] / 100.0),
                              ("gear", f[f"{d}_gear"].iat[k]),
                              ("steering_deg", math.radians(f[f"{d}_steering_deg"].iat[k]))):
                     m = T["std_msgs/msg/Float64"](data=float(x))
-                    w.write(c[f"/{d}/{s}"], ns, STORE.serialize_cdr(m, m.__msgtype__))
+                    w.write(c[f"/{d}/{s}"], ns, ser(m))
 
 
 @pytest.fixture(scope="module")
@@ -107,10 +117,10 @@ def simulated():
     return ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=200.0))
 
 
-@pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP],
-                         ids=["sqlite3", "mcap"])
-def test_a_ros2_bag_round_trip_estimates_as_the_log(simulated, tmp_path, storage):
-    bag = tmp_path / "bag"
+@pytest.mark.parametrize("storage", [StoragePlugin.SQLITE3, StoragePlugin.MCAP, None],
+                         ids=["ros2-sqlite3", "ros2-mcap", "ros1"])
+def test_a_bag_round_trip_estimates_as_the_log(simulated, tmp_path, storage):
+    bag = tmp_path / ("bag" if storage is not None else "run.bag")
     write_bag(simulated, bag, storage)
     mapping = tmp_path / "bag.toml"
     mapping.write_text(MAPPING)

@@ -216,3 +216,34 @@ def test_one_read_entry_over_every_format_module(exported):
     for module in ("base", "geo", "nmea0183", "nmea2000", "signalk", "mapping", "rosbag",
                    "ardupilot"):
         importlib.import_module(f"windward.readers.{module}")
+
+
+@pytest.mark.parametrize("frame, x, y, want", [
+    ("enu", 0.3, 0.4, {"velocity_north_mps": 0.4, "velocity_east_mps": 0.3}),
+    ("ned", 0.3, 0.4, {"velocity_north_mps": 0.3, "velocity_east_mps": 0.4}),
+    ("flu", 0.3, 0.4, {"u_mps": 0.3, "v_mps": -0.4}),   # ROS body: y to port
+    ("frd", 0.3, 0.4, {"u_mps": 0.3, "v_mps": 0.4}),
+])
+def test_a_velocity_is_read_in_its_frame(tmp_path, frame, x, y, want):
+    from windward.readers import read_csv_mapped
+
+    p = tmp_path / "v.csv"
+    p.write_text("t,vx,vy\n0,%g,%g\n0.1,%g,%g\n" % (x, y, x, y))
+    m = tmp_path / "m.toml"
+    m.write_text(f'time = {{ column = "t", unit = "s" }}\n'
+                 f'velocity = {{ x = "vx", y = "vy", frame = "{frame}" }}\n')
+    ev, _ = read_csv_mapped(p, load_mapping(m))
+    got = {sig: v for (_, sig, v, _) in ev.rows}
+    assert got == pytest.approx(want)
+
+
+def test_a_half_given_quaternion_or_velocity_is_refused_naming_it(tmp_path):
+    m = tmp_path / "m.toml"
+    m.write_text('time = { column = "t", unit = "s" }\n'
+                 'orientation = { x = "qx", y = "qy", z = "qz" }\n')
+    with pytest.raises(LogError, match="orientation"):
+        load_mapping(m)
+    m.write_text('time = { column = "t", unit = "s" }\n'
+                 'velocity = { field = "twist.linear", x = "vx", frame = "enu" }\n')
+    with pytest.raises(LogError, match="velocity"):
+        load_mapping(m)

@@ -48,6 +48,7 @@ from windward.readers.mapping import (
     FolderMapping,
     QuaternionMap,
     TimeMap,
+    VelocityMap,
     frame_events,
     heading_from_quaternion_deg,
     load_mapping,
@@ -63,7 +64,7 @@ from windward.textfile import decode, read_bytes
 __all__ = [
     "EARTH_RADIUS_M", "FORMATS", "GRID_GAP_S", "KNOT_MPS", "MAPPED_SIGNALS", "MAX_RATE_HZ",
     "SIGNALK_PATHS", "TIME_TOLERANCE_S", "BagMapping", "ColumnMap", "CsvMapping", "Events",
-    "FolderMapping", "QuaternionMap", "ReadReport", "TimeMap", "_heaviest_chain",
+    "FolderMapping", "QuaternionMap", "ReadReport", "TimeMap", "VelocityMap", "_heaviest_chain",
     "_heaviest_chain_fast", "align", "check_rate", "check_thrusters", "detect", "frame_events",
     "heading_from_quaternion_deg", "import_log", "is_rosbag", "load_mapping", "message_fields",
     "read", "read_csv_mapped", "read_folder_mapped", "read_nmea0183", "read_nmea2000",

@@ -74,19 +74,64 @@ class TimeMap(_Strict):
 
 
 class QuaternionMap(_Strict):
-    """The heading from an orientation quaternion's columns. ``frame = "enu"``: ROS's
+    """The heading from an orientation quaternion's columns (``x``, ``y``, ``z``, ``w``, or
+    ``field = "pose.orientation"`` for its four sub-fields). ``frame = "enu"``: ROS's
     convention (REP 103: x east, y north, z up; body x forward, y left), the yaw counted
     anticlockwise from east; ``"ned"``: x north, y east, z down (body forward, starboard,
     down), the yaw is the heading."""
 
-    x: str
-    y: str
-    z: str
-    w: str
+    field: str | None = None
+    x: str | None = None
+    y: str | None = None
+    z: str | None = None
+    w: str | None = None
     frame: Literal["enu", "ned"] = "enu"
 
+    @model_validator(mode="after")
+    def _parts(self) -> QuaternionMap:
+        parts = (self.x, self.y, self.z, self.w)
+        if self.field is not None and any(p is not None for p in parts):
+            raise ValueError("give field, or x, y, z and w, not both")
+        if self.field is None and any(p is None for p in parts):
+            raise ValueError("give field (e.g. pose.orientation) or all of x, y, z, w")
+        return self
+
     def columns(self) -> list[str]:
-        return [self.x, self.y, self.z, self.w]
+        if self.field is not None:
+            return [f"{self.field}.{c}" for c in "xyzw"]
+        return [self.x, self.y, self.z, self.w]  # type: ignore[list-item]
+
+
+class VelocityMap(_Strict):
+    """A velocity given as two components in a frame: ``enu`` (x east, y north: ROS's world
+    frame), ``ned`` (x north, y east), ``flu`` (ROS's body: x forward, y to port) or ``frd``
+    (body: x forward, y to starboard). Columns ``x`` and ``y``, or ``field =
+    "twist.linear"`` for its ``.x`` and ``.y``; metres per second."""
+
+    field: str | None = None
+    x: str | None = None
+    y: str | None = None
+    frame: Literal["enu", "ned", "flu", "frd"]
+
+    @model_validator(mode="after")
+    def _parts(self) -> VelocityMap:
+        both = self.x is not None and self.y is not None
+        partial = (self.x is None) != (self.y is None)
+        if partial or (self.field is not None) == both:
+            raise ValueError("give field (e.g. twist.linear), or both x and y, not both")
+        return self
+
+    def columns(self) -> list[str]:
+        if self.field is not None:
+            return [f"{self.field}.x", f"{self.field}.y"]
+        return [self.x, self.y]  # type: ignore[list-item]
+
+    def signals(self) -> tuple[tuple[str, int, float], tuple[str, int, float]]:
+        """(signal, component index, sign) of each log signal the components give."""
+        return {"enu": (("velocity_north_mps", 1, 1.0), ("velocity_east_mps", 0, 1.0)),
+                "ned": (("velocity_north_mps", 0, 1.0), ("velocity_east_mps", 1, 1.0)),
+                "flu": (("u_mps", 0, 1.0), ("v_mps", 1, -1.0)),
+                "frd": (("u_mps", 0, 1.0), ("v_mps", 1, 1.0))}[self.frame]
 
 
 #: The signals a CSV mapping may name (besides a thruster's helm signals and ref_* columns).
@@ -112,6 +157,13 @@ class CsvMapping(_Strict):
     time: TimeMap
     signals: dict[str, ColumnMap] = Field(default_factory=dict)
     orientation: QuaternionMap | None = None
+    velocity: VelocityMap | None = None
+
+    def columns(self) -> list[str]:
+        """Every column (field path) the mapping reads."""
+        return self.time.columns() + [c.column for c in self.signals.values()] + (
+            self.orientation.columns() if self.orientation is not None else []) + (
+            self.velocity.columns() if self.velocity is not None else [])
 
     @model_validator(mode="after")
     def _known_signals(self) -> CsvMapping:
@@ -210,9 +262,7 @@ def frame_events(frame: pd.DataFrame, m: CsvMapping, source: str, first_line: in
     row k is line ``first_line + k`` of ``source``."""
     path = source
     rep = ReadReport(source, lines=len(frame))
-    wanted = m.time.columns() + [c.column for c in m.signals.values()] + (
-        m.orientation.columns() if m.orientation is not None else [])
-    missing = [c for c in wanted if c not in frame.columns]
+    missing = [c for c in m.columns() if c not in frame.columns]
     if missing:
         raise LogError(f"mapping: columns {missing} are not in {str(path)!r} (it has "
                        f"{list(frame.columns)[:20]}); expected the CSV's own column names")
@@ -243,6 +293,13 @@ def frame_events(frame: pd.DataFrame, m: CsvMapping, source: str, first_line: in
         hd = heading_from_quaternion_deg(*q, frame=m.orientation.frame)
         for k in np.flatnonzero(np.isfinite(hd) & ~bad_time):
             ev.rows.append((float(tt[k]), "heading_deg", float(hd[k]), int(line_no[k])))
+    if m.velocity is not None:
+        comp = [pd.to_numeric(frame[c], errors="coerce").to_numpy(dtype=float)
+                for c in m.velocity.columns()]
+        for name, j, sign in m.velocity.signals():
+            vals = sign * comp[j]
+            for k in np.flatnonzero(np.isfinite(vals) & ~bad_time):
+                ev.rows.append((float(tt[k]), name, float(vals[k]), int(line_no[k])))
     rep.used = int((~bad_time).sum())
     return ev, rep
 

@@ -81,8 +81,7 @@ def read_rosbag(path: str | Path, mapping: BagMapping) -> tuple[Events, ReadRepo
         reader_cm.__exit__(None, None, None)
     for topic, m in mapping.topics.items():
         frame = pd.DataFrame(rows[topic])
-        for c in m.time.columns() + [c.column for c in m.signals.values()] + (
-                m.orientation.columns() if m.orientation is not None else []):
+        for c in m.columns():
             if c not in frame.columns and len(frame):
                 raise LogError(f"mapping: topics.{topic!r} has no field {c!r} (its fields: "
                                f"{[k for k in frame.columns][:20]}); expected a dotted "
