@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import windward as ww
+from windward.angles import signed_deg
 
 ROOT = Path(__file__).resolve().parent.parent
 SETUP = "scripts/install-test-deps (the README's test command runs it)"
@@ -47,7 +48,7 @@ def quiet_sensors() -> dict:
 
 def circular_diff_deg(a, b):
     """Smallest signed difference a - b in degrees."""
-    return (np.asarray(a) - np.asarray(b) + 180.0) % 360.0 - 180.0
+    return signed_deg(np.asarray(a) - np.asarray(b))
 
 
 @pytest.fixture(scope="session")

@@ -1,17 +1,25 @@
-"""The examples in the public docstrings run (doctests), so they cannot rot."""
+"""The examples in the docstrings run (doctests), so they cannot rot: every module of the
+package is searched, and the modules known to carry examples must run some."""
 
 from __future__ import annotations
 
 import doctest
+import importlib
+import pkgutil
 
 import pytest
 
-import windward.config
-import windward.log
-import windward.sim
+import windward
+
+MODULES = sorted(m.name for m in pkgutil.walk_packages(windward.__path__, "windward.")
+                 if not m.name.startswith("windward._core"))
+WITH_EXAMPLES = {"windward.estimate", "windward.sim"}
 
 
-@pytest.mark.parametrize("module", [windward.sim, windward.config, windward.log])
-def test_docstring_examples_run(module):
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples_run(name):
+    module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
+    if name in WITH_EXAMPLES:
+        assert result.attempted > 0, f"{name}'s examples were not found"

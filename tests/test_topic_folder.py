@@ -228,7 +228,7 @@ def test_a_velocity_is_read_in_its_frame(tmp_path, frame, x, y, want):
     from windward.readers import read_csv_mapped
 
     p = tmp_path / "v.csv"
-    p.write_text("t,vx,vy\n0,%g,%g\n0.1,%g,%g\n" % (x, y, x, y))
+    p.write_text(f"t,vx,vy\n0,{x:g},{y:g}\n0.1,{x:g},{y:g}\n")
     m = tmp_path / "m.toml"
     m.write_text(f'time = {{ column = "t", unit = "s" }}\n'
                  f'velocity = {{ x = "vx", y = "vy", frame = "{frame}" }}\n')

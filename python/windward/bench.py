@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from windward import _core
+from windward.angles import compass_deg
 from windward.config import Vessel, load_scenario, load_vessel
 from windward.estimate import EstimateResult, circular_error_deg, estimate
 from windward.log import Log
@@ -101,7 +102,7 @@ def scenario_of(cell: Cell, base_seed: int) -> dict[str, Any]:
     """The scenario (a dict in the scenario schema) of a cell."""
     rng = np.random.default_rng([base_seed, cell.seed, zlib.crc32(cell.vessel.encode())])
     weather_from = float(rng.uniform(0.0, 360.0))
-    heading = (weather_from - cell.relative_deg) % 360.0
+    heading = compass_deg(weather_from - cell.relative_deg)
     cur, wind, wave = NOMINAL[cell.vessel]
     k = cell.weather
     if k == "light":
@@ -115,10 +116,10 @@ def scenario_of(cell: Cell, base_seed: int) -> dict[str, Any]:
         "initial": {"heading_deg": heading}, "controller": {},
         "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": heading}],
         "current": {"speed_mps": cur if k != "gusty-waves" else 0.0,
-                    "to_deg": (weather_from + 180.0) % 360.0, "speed_std_mps": 0.05 * cur,
+                    "to_deg": compass_deg(weather_from + 180.0), "speed_std_mps": 0.05 * cur,
                     "direction_std_deg": 3.0},
         "wind": {"speed_mps": 0.0 if k == "current" else wind,
-                 "from_deg": (weather_from + (90.0 if k == "crossed" else 0.0)) % 360.0,
+                 "from_deg": compass_deg(weather_from + (90.0 if k == "crossed" else 0.0)),
                  "gust_std_mps": (0.3 if k == "gusty-waves" else 0.15) * wind,
                  "direction_std_deg": 5.0},
         "waves": {"mean_force_n": wave if k in ("gusty-waves", "aligned") else 0.0,

@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from windward import _core
+from windward.angles import compass_deg, signed_deg
 from windward.config import Vessel, load_vessel
 from windward.errors import ConfigError, LogError, LogWarning
 from windward.log import Log
@@ -43,8 +44,8 @@ _REQUIRED = ("time_s", "north_m", "east_m", "heading_deg", "u_mps", "v_mps")
 
 def circular_error_deg(estimate_deg: Any, truth_deg: Any) -> np.ndarray:
     """Smallest signed difference estimate - truth, degrees in [-180, 180)."""
-    d = np.asarray(estimate_deg, dtype=float) - np.asarray(truth_deg, dtype=float)
-    return (d + 180.0) % 360.0 - 180.0
+    return np.asarray(signed_deg(np.asarray(estimate_deg, dtype=float)
+                                 - np.asarray(truth_deg, dtype=float)))
 
 
 def thruster_signals(vessel: Vessel) -> dict[str, list[str]]:
@@ -662,7 +663,7 @@ def demand_from_deg(time_s: np.ndarray, heading_rad: np.ndarray, demand_x_n: np.
     ok = np.isfinite(d_n) & np.isfinite(d_e)
     m_n = rolling_mean(time_s, np.where(ok, d_n, np.nan), window_s)
     m_e = rolling_mean(time_s, np.where(ok, d_e, np.nan), window_s)
-    out = np.degrees(np.arctan2(m_e, m_n)) % 360.0
+    out = compass_deg(np.degrees(np.arctan2(m_e, m_n)))
     out[~((np.abs(m_n) + np.abs(m_e)) > 0.0)] = np.nan
     return out
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import Any
 
+from windward.angles import compass_deg, signed_deg
 from windward.config import Vessel, load_vessel
 from windward.estimate import STATUS, resolve_methods, streaming
 from windward.log import Log
@@ -259,7 +260,7 @@ def _rejected(e: BaseException) -> bool:
 
 
 def _deg(x: float | None) -> float | None:
-    return math.degrees(x) % 360.0 if x is not None and math.isfinite(x) else None
+    return compass_deg(math.degrees(x)) if x is not None and math.isfinite(x) else None
 
 
 def saving_of(vessel_json: str, est: dict[str, Any], heading_rad: float) -> float:
@@ -472,7 +473,7 @@ def deltas_of_log(log: Log, vessel: Vessel, origin: tuple[float, float] = (57.7,
             if ok(r, col):
                 value = r[col] / factor
                 if path.endswith("angleApparent"):  # relative to the bow: -pi..pi
-                    value = (value + math.pi) % (2 * math.pi) - math.pi
+                    value = math.radians(signed_deg(math.degrees(value)))
                 vals.append({"path": path, "value": value})
         if not vals:
             continue

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from windward.angles import circular_mean_deg
 from windward.errors import LogError
 
 _META_KEY = b"windward"
@@ -115,15 +116,12 @@ class Log:
             late = f["time_s"] >= f["time_s"].iloc[0] + 0.2 * out["duration_s"]
             out["hold_radius_p95_m"] = float(np.percentile(dist[late], 95))
             out["hold_radius_max_m"] = float(dist[late].max())
-            out["weather_from_deg"] = float(_circular_mean_deg(f["true_weather_from_deg"]))
+            out["weather_from_deg"] = circular_mean_deg(f["true_weather_from_deg"])
             out["weather_force_n"] = float(f["true_weather_force_n"].mean())
             out["saturated_share"] = float(f["alloc_saturated"].mean())
         return out
 
 
-def _circular_mean_deg(angles_deg: pd.Series) -> float:
-    a = np.radians(np.asarray(angles_deg, dtype=float))
-    return float(np.degrees(np.arctan2(np.sin(a).mean(), np.cos(a).mean())) % 360.0)
 
 
 def _umask() -> int:

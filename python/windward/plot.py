@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from windward.angles import circular_mean_deg, compass_deg, signed_deg
 from windward.log import Log  # noqa: E402
 
 
@@ -56,7 +57,7 @@ def plot_log(log: Log, path: str | Path, title: str | None = None) -> Path:
     a = ax[1, 1]
     a.plot(t, f["true_weather_from_deg"], lw=1.2, label="lumped force from (60 s mean)")
     a.plot(t, f["true_wind_from_deg"], lw=0.6, alpha=0.6, label="wind from")
-    a.plot(t, (f["true_current_to_deg"] + 180.0) % 360.0, lw=0.6, alpha=0.6,
+    a.plot(t, compass_deg(f["true_current_to_deg"] + 180.0), lw=0.6, alpha=0.6,
            label="current from")
     a.set_ylim(0, 360)
     a.set_yticks(range(0, 361, 45))
@@ -69,7 +70,7 @@ def plot_log(log: Log, path: str | Path, title: str | None = None) -> Path:
 
 def _unwrap_near(deg: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """deg moved by whole turns to lie within 180 of ref, so lines do not jump at 0/360."""
-    return ref + ((deg - ref + 180.0) % 360.0 - 180.0)
+    return ref + signed_deg(deg - ref)
 
 
 def plot_estimate(result, ax=None):
@@ -82,10 +83,8 @@ def plot_estimate(result, ax=None):
         ref = np.asarray(result.truth_from_deg, dtype=float)
         ref = np.where(np.isfinite(ref), ref, np.nanmedian(ref))
     else:  # the estimates' circular mean: a median of angles near 0/360 lands across the rose
-        a = np.radians(est[np.isfinite(est)])
-        mean = float(np.degrees(np.arctan2(np.sin(a).mean(), np.cos(a).mean()))) if len(a) \
-            else 0.0
-        ref = np.full_like(est, mean)
+        mean = circular_mean_deg(est)
+        ref = np.full_like(est, 0.0 if np.isnan(mean) else signed_deg(mean))
     e = _unwrap_near(est, ref)
     s = np.minimum(np.asarray(result.sigma_deg, dtype=float), 90.0)
     ax.fill_between(t, e - s, e + s, alpha=0.25, lw=0, label="±1σ")

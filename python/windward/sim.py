@@ -12,6 +12,7 @@ from typing import Any
 import pandas as pd
 
 from windward import _core
+from windward.angles import compass_deg
 from windward.config import Scenario, load_scenario
 from windward.errors import ConfigError
 from windward.log import Log
@@ -67,6 +68,6 @@ def with_anemometer(log: Log, *, seed: int = 0, speed_std_mps: float = 0.3,
     n = len(f)
     f["ref_wind_speed_mps"] = np.maximum(
         f["true_wind_speed_mps"].to_numpy() + rng.normal(0.0, speed_std_mps, n), 0.0)
-    f["ref_wind_from_deg"] = (f["true_wind_from_deg"].to_numpy()
-                              + rng.normal(0.0, direction_std_deg, n)) % 360.0
+    f["ref_wind_from_deg"] = compass_deg(f["true_wind_from_deg"].to_numpy()
+                                         + rng.normal(0.0, direction_std_deg, n))
     return Log(f, dict(log.metadata))

@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from windward import _core
+from windward.angles import signed_deg
 from windward.config import Vessel, load_vessel
 from windward.errors import WindwardError
 from windward.estimate import check_columns, core_columns
@@ -244,7 +245,7 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
                                "heading and velocity; expected at least 3 minutes of station "
                                "keeping")
     ref = math.atan2(np.sin(np.radians(headings)).mean(), np.cos(np.radians(headings)).mean())
-    rel = (headings - math.degrees(ref) + 180.0) % 360.0 - 180.0
+    rel = signed_deg(headings - math.degrees(ref))
     span = float(rel.max() - rel.min())
     if span < MIN_SPAN_DEG:
         raise CalibrationError(

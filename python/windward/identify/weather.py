@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from windward.angles import compass_deg
+
 
 def describe_weather(current_ne_mps: Sequence[float], wind_ne_mps: Sequence[float]
                      ) -> dict[str, float]:
@@ -16,9 +18,9 @@ def describe_weather(current_ne_mps: Sequence[float], wind_ne_mps: Sequence[floa
     cn, ce = (float(x) for x in current_ne_mps)
     wn, we = (float(x) for x in wind_ne_mps)
     return {"current_mps": math.hypot(cn, ce),
-            "current_to_deg": math.degrees(math.atan2(ce, cn)) % 360.0,
+            "current_to_deg": compass_deg(math.degrees(math.atan2(ce, cn))),
             "wind_mps": math.hypot(wn, we),
-            "wind_from_deg": (math.degrees(math.atan2(we, wn)) + 180.0) % 360.0}
+            "wind_from_deg": compass_deg(math.degrees(math.atan2(we, wn)) + 180.0)}
 
 
 def weather_line(current_ne_mps: Sequence[float], wind_ne_mps: Sequence[float]) -> str:

@@ -33,6 +33,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from windward.angles import compass_deg
 from windward.errors import LogError
 
 #: message types read from a dataflash log, and from a telemetry log
@@ -175,7 +176,7 @@ def _dataflash_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping,
             ev.add(t, "sog_mps", float(msg.Spd), k)
             ev.add(t, "cog_deg", float(msg.GCrs), k)
     elif kind == "ATT":
-        ev.add(t, "heading_true_deg", float(msg.Yaw) % 360.0, k)
+        ev.add(t, "heading_true_deg", compass_deg(float(msg.Yaw)), k)
         ev.add(t, "aux_mode", mode[0], k)
     elif kind in ("XKF1", "NKF1"):
         if getattr(msg, "C", 0) == 0:  # the primary core
@@ -202,7 +203,7 @@ def _tlog_events(msg: Any, t: float, k: int, ev: Any, m: ArduPilotMapping,
         ev.add(t, "velocity_north_mps", msg.vx * 0.01, k)
         ev.add(t, "velocity_east_mps", msg.vy * 0.01, k)
     elif kind == "ATTITUDE":
-        ev.add(t, "heading_true_deg", math.degrees(msg.yaw) % 360.0, k)
+        ev.add(t, "heading_true_deg", compass_deg(math.degrees(msg.yaw)), k)
         ev.add(t, "r_dps", math.degrees(msg.yawspeed), k)
         ev.add(t, "aux_mode", mode[0], k)
     elif kind == "SERVO_OUTPUT_RAW":

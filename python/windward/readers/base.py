@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from windward.angles import compass_deg
 from windward.errors import LogError
 from windward.log import Log
 from windward.readers.geo import (
@@ -351,7 +352,7 @@ def _derive(out: pd.DataFrame, rep: ReadReport) -> None:
     else:
         hd = None
     if hd is not None:
-        out["heading_deg"] = hd % 360.0
+        out["heading_deg"] = compass_deg(hd)
     if "lat_deg" in out:
         lat, lon = col("lat_deg"), col("lon_deg")
         first = lat.first_valid_index()

@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from windward.angles import compass_deg
 from windward.errors import LogError
 from windward.readers.base import (
     KNOT_MPS,
@@ -329,7 +330,7 @@ def heading_from_quaternion_deg(x: Any, y: Any, z: Any, w: Any, *, frame: str = 
     ENU (ROS, REP 103) is counted anticlockwise from east, so the heading is 90 deg - yaw."""
     x, y, z, w = (np.asarray(a, dtype=float) for a in (x, y, z, w))
     yaw = np.degrees(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
-    return ((90.0 - yaw) if frame == "enu" else yaw) % 360.0
+    return compass_deg((90.0 - yaw) if frame == "enu" else yaw)
 
 
 def read_folder_mapped(path: str | Path, mapping: FolderMapping) -> tuple[Events, ReadReport]:
