@@ -304,3 +304,21 @@ def test_results_are_objects_with_a_table_and_a_picture(results, tmp_path):
                             + ww.simulate("thesis-facing")["heading_deg"].to_numpy())
     ok = np.isfinite(df["relative_deg"])
     assert np.abs(circular_diff_deg(df["relative_deg"][ok], rel[ok])).max() < 2.0
+
+
+@pytest.mark.parametrize("method", ["kalman", "baseline", "passive-observer"])
+def test_streaming_in_log_units_equals_the_batch_estimate(logs, method):
+    """ww.streaming(vessel, method=...).update(row) over a damaged log's rows, in the log's
+    columns and units, gives what ww.estimate gives over the log."""
+    log = _damaged(logs["thesis-quarter-turn"]).without_truth()
+    batch = ww.estimate(log, VESSEL, methods=[method])[method]
+    est = ww.streaming(VESSEL, method=method)
+    cols = [c for c in log.columns if c in est.columns]
+    for k, row in enumerate(log.frame[cols].head(2500).to_dict("records")):
+        e = est.update(row)
+        for key, want in (("weather_from_deg", batch.weather_from_deg[k]),
+                          ("sigma_deg", batch.sigma_deg[k]), ("force_n", batch.force_n[k])):
+            a = e[key]
+            assert (math.isnan(a) and math.isnan(want)) or abs(a - want) <= 1e-9 * (
+                1 + abs(want)), (method, k, key, a, want)
+        assert e["status"] == batch.status[k] and e["skipped"] == batch.skipped[k]

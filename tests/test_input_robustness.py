@@ -270,8 +270,15 @@ def test_replay_backs_off_like_live():
 
 
 def test_a_streaming_sample_with_a_misspelt_key_is_refused_by_name():
-    est = ww.streaming("kalman", "thesis-30ft")
-    with pytest.raises(ValueError, match="unknown key \"heading\"") as e:
-        est.update({"heading": 0.5, "time_s": 0.0})
-    assert "heading_rad" in str(e.value) and "\n" not in str(e.value)
-    assert est.update({"heading_rad": 0.5, "time_s": 0.0})["skipped"]  # known keys: fine
+    est = ww.streaming("thesis-30ft", method="kalman")
+    with pytest.raises(ValueError, match="unknown column 'heading' \\(did you mean heading_deg") \
+            as e:
+        est.update({"heading": 30.0, "time_s": 0.0})
+    assert "\n" not in str(e.value)
+    assert est.update({"heading_deg": 30.0, "time_s": 0.0})["skipped"]  # known keys: fine
+    # the core's own form, as the live bridge sends it, is checked by the core
+    with pytest.raises(ValueError, match="unknown key \"heading\""):
+        est.update_core({"heading": 0.5, "time_s": 0.0})
+    # the old argument order says what changed
+    with pytest.raises(ww.ConfigError, match="vessel first"):
+        ww.streaming("kalman", method="kalman")

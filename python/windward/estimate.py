@@ -691,14 +691,88 @@ def rolling_mean(time_s: np.ndarray, x: np.ndarray, window_s: float,
     return out
 
 
-def streaming(method: str, vessel: str | Path | Vessel, rls_lambda_per_s: float | None = None,
-              arx: str | Path | dict | None = None) -> Any:
-    """A streaming estimator (``windward._core.Estimator``): ``update(sample) -> estimate``.
+class StreamingEstimator:
+    """One method, one sample at a time, in the log's columns and units
+    (docs/log-format.md): ``update(row) -> estimate``, the row a mapping of the columns a
+    log carries (``time_s``, ``north_m``, ``east_m``, ``heading_deg``, ``u_mps``,
+    ``v_mps``, ``r_dps`` and each thruster's helm columns, e.g. ``port_throttle_pct``,
+    ``port_gear``, ``port_steering_deg``), the estimate a dict in the same units
+    (``weather_from_deg``, ``relative_deg``, ``force_n``, ``sigma_deg``, ``status`` by
+    name, ``skipped``, ``misfit``). Missing columns are missing measurements; an unknown
+    column is refused by name. Equal to :func:`estimate` over the same rows (tested).
+    ``update_core`` takes the core's own form (radians, per-thruster lists), as the live
+    bridge does."""
 
-    A sample is a dict in the core's form: ``time_s``, ``north_m``, ``east_m``,
-    ``heading_rad``, ``u_mps``, ``v_mps``, ``r_radps`` and per-thruster lists ``throttle``
-    (0..1), ``gear``, ``shaft_rpm``, ``angle_rad``.
-    """
+    def __init__(self, vessel: Vessel, method: str, rls_lambda_per_s: float | None,
+                 arx: str | Path | dict | None) -> None:
+        self.vessel, self.method = vessel, method
+        cfg = _method_config(method, vessel, rls_lambda_per_s, arx)
+        self._core = _core.Estimator(json.dumps(cfg), vessel.to_core_json())
+        self._drives = [(t, thruster_signals(vessel)[t.id]) for t in vessel.thrusters]
+        self.columns = frozenset(
+            ("time_s", "north_m", "east_m", "heading_deg", "u_mps", "v_mps", "r_dps")
+            + tuple(c for _, cols in self._drives for c in cols))
+
+    def update_core(self, sample: dict[str, Any]) -> dict[str, Any]:
+        """One sample in the core's form (radians, per-thruster lists); the core's result."""
+        return self._core.update(sample)
+
+    def update(self, row: Any) -> dict[str, Any]:
+        unknown = [k for k in row if k not in self.columns]
+        if unknown:
+            import difflib
+
+            near = difflib.get_close_matches(str(unknown[0]), sorted(self.columns), n=1)
+            raise ValueError(f"row: unknown column {unknown[0]!r}"
+                             + (f" (did you mean {near[0]}?)" if near else "")
+                             + f"; expected some of {', '.join(sorted(self.columns))}")
+
+        def num(key: str) -> float:
+            try:
+                x = float(row.get(key, math.nan))
+            except (TypeError, ValueError):
+                return math.nan
+            return x if math.isfinite(x) else math.nan
+
+        sample: dict[str, Any] = {
+            "time_s": num("time_s"), "north_m": num("north_m"), "east_m": num("east_m"),
+            "heading_rad": math.radians(num("heading_deg")), "u_mps": num("u_mps"),
+            "v_mps": num("v_mps"), "r_radps": math.radians(num("r_dps")),
+            "throttle": [], "gear": [], "shaft_rpm": [], "angle_rad": []}
+        for t, _ in self._drives:
+            if t.uses_throttle:  # as core_columns: out-of-range helm values are missing
+                thr, gear = num(f"{t.id}_throttle_pct"), num(f"{t.id}_gear")
+                sample["throttle"].append(thr / 100.0 if 0.0 <= thr <= 100.0 else math.nan)
+                sample["gear"].append(gear if gear in (-1.0, 0.0, 1.0) else math.nan)
+                sample["shaft_rpm"].append(0.0)
+            else:
+                sample["throttle"].append(0.0)
+                sample["gear"].append(0.0)
+                sample["shaft_rpm"].append(num(f"{t.id}_shaft_rpm"))
+            kind = t.mount.kind
+            sample["angle_rad"].append(
+                math.radians(num(f"{t.id}_steering_deg")) if kind == "steerable" else
+                math.radians(num(f"{t.id}_azimuth_deg")) if kind == "azimuth" else 0.0)
+        if not math.isfinite(sample["time_s"]):  # no usable time: every signal missing
+            for key in ("north_m", "east_m", "heading_rad", "u_mps", "v_mps", "r_radps"):
+                sample[key] = math.nan
+        e = self._core.update(sample)
+        deg = lambda x: math.degrees(x)  # noqa: E731
+        return {"weather_from_deg": deg(e["weather_from_rad"]),
+                "relative_deg": deg(e["relative_rad"]), "force_n": e["force_n"],
+                "sigma_deg": deg(e["sigma_rad"]), "status": STATUS[int(e["status"])],
+                "skipped": bool(e["skipped"]), "misfit": e["misfit"]}
+
+
+def streaming(vessel: str | Path | Vessel, *, method: str = "kalman",
+              rls_lambda_per_s: float | None = None,
+              arx: str | Path | dict | None = None) -> StreamingEstimator:
+    """A streaming estimator for a vessel, speaking the log's columns and units:
+    ``ww.streaming("thesis-30ft", method="kalman").update(row)``; the arguments in
+    :func:`estimate`'s order (the vessel, then the method by keyword). See
+    :class:`StreamingEstimator`."""
+    if isinstance(vessel, str) and vessel in METHODS and not Path(vessel).exists():
+        raise ConfigError(f"streaming: {vessel!r} is a method; expected the vessel first and "
+                          f"the method by keyword: streaming(vessel, method={vessel!r})")
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
-    cfg = _method_config(method, v, rls_lambda_per_s, arx)
-    return _core.Estimator(json.dumps(cfg), v.to_core_json())
+    return StreamingEstimator(v, method, rls_lambda_per_s, arx)

@@ -333,7 +333,7 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
     names = resolve_methods(method, v)
     if not names:
         raise LiveError(f"method: {method!r} names no estimator; expected e.g. kalman")
-    estimators = {m: streaming(m, v) for m in names}
+    estimators = {m: streaming(v, method=m) for m in names}
     vjson = v.to_core_json()
     primary = names[0]
     state = SignalState()
@@ -377,7 +377,7 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                             first_stamp = stamp
                         t_data = stamp - first_stamp
                         sample, stale = sample_of(state, v, t_data, now)
-                        ests = {m: e.update(sample) for m, e in estimators.items()}
+                        ests = {m: e.update_core(sample) for m, e in estimators.items()}
                         last = (ests, stale, t_data, sample["heading_rad"], stamp)
                     elif last is not None:
                         # no data: say so (stale) without feeding the estimator
