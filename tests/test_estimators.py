@@ -46,21 +46,41 @@ def test_baseline_and_kalman_within_5_deg_median_with_the_exact_model(results, s
     assert m["median_error_deg"] <= 5.0, m
 
 
+SEEDS = range(1, 21)
+
+
+@pytest.fixture(scope="module")
+def seeded(logs):
+    """Each scenario on 20 seeds, every model-based method's result with its truth (the
+    60 s one) and kalman's metrics against the sharp truth: the claims below are statements
+    about many runs, not about one seed (issue 16)."""
+    out: dict[str, list] = {n: [] for n in SCENARIOS}
+    for n in SCENARIOS:
+        for seed in SEEDS:
+            log = ww.simulate(ww.load_scenario(n).with_changes(seed=seed))
+            res = ww.estimate(log.without_truth(), VESSEL, methods=MODEL_METHODS)
+            for r in res.values():
+                r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+            sharp = dataclasses.replace(
+                res["kalman"], truth_from_deg=log["true_weather_from_10s_deg"].to_numpy())
+            out[n].append((res, sharp.metrics()))
+    return out
+
+
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_kalman_meets_the_target_accuracy_and_speed(logs, results, scenario):
-    # scored against the sharp truth: the quarter turn's force swings within seconds while the
-    # boat turns, which the 60 s truth smears over a minute (docs/log-format.md)
-    r = results[scenario]["kalman"]
-    r = dataclasses.replace(r, truth_from_deg=logs[scenario]["true_weather_from_10s_deg"]
-                            .to_numpy())
-    m = r.metrics()
-    assert m["median_error_deg"] <= 5.0, m
-    assert m["p95_error_deg"] <= 12.0, m
-    # within 22.5 deg in 10 s and 10 deg in 30 s, from the start and (the quarter turn, at
-    # 60 s) from the turn command on: issue 11's target
+def test_kalman_meets_the_target_accuracy_and_speed(seeded, scenario):
+    """Over 20 seeds, scored against the sharp truth (the quarter turn's force swings within
+    seconds while the boat turns, which the 60 s truth smears over a minute): the median of
+    the seeds' median errors within 5 deg; 90 % of the seeds with their p95 within 12 deg and
+    within 22.5 deg 10 s after the start (and, on the quarter turn, after the turn command at
+    60 s); 75 % within 10 deg 30 s after it (issue 11's target)."""
+    ms = [m for _, m in seeded[scenario]]
     turn_s = 60.0 if scenario == "thesis-quarter-turn" else 0.0
-    assert m["time_to_22_5_s"] <= turn_s + 10.0, m
-    assert m["time_to_10_s"] <= turn_s + 30.0, m
+    share = lambda ok: float(np.mean(ok))  # noqa: E731
+    assert np.median([m["median_error_deg"] for m in ms]) <= 5.0
+    assert share([m["p95_error_deg"] <= 12.0 for m in ms]) >= 0.9
+    assert share([m["time_to_22_5_s"] <= turn_s + 10.0 for m in ms]) >= 0.9
+    assert share([m["time_to_10_s"] <= turn_s + 30.0 for m in ms]) >= 0.75
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -82,17 +102,20 @@ def test_gain_free_variant_gives_a_direction_but_no_force(results):
 
 
 @pytest.mark.parametrize("method", MODEL_METHODS)
-def test_truth_lies_within_one_sigma_about_68_percent_of_the_time(results, method):
-    errs, sig = [], []
+def test_truth_lies_within_one_sigma_about_68_percent_of_the_time(seeded, method):
+    """The share of samples within +-1 sigma, per run, over 20 seeds of each scenario: its
+    median within [0.55, 0.86], and no more than a tenth of the runs below 0.4."""
+    cover = []
     for n in SCENARIOS:
-        r = results[n][method]
-        ok = np.flatnonzero(r.status != "converging")
-        sel = slice(ok[0], None)
-        errs.append(np.abs(circular_diff_deg(r.weather_from_deg, r.truth_from_deg))[sel])
-        sig.append(r.sigma_deg[sel])
-    e, s = np.concatenate(errs), np.concatenate(sig)
-    coverage = np.mean(e <= s)
-    assert 0.5 <= coverage <= 0.86, coverage
+        for res, _ in seeded[n]:
+            r = res[method]
+            ok = np.flatnonzero(r.status != "converging")
+            sel = slice(ok[0], None)
+            e = np.abs(circular_diff_deg(r.weather_from_deg, r.truth_from_deg))[sel]
+            good = np.isfinite(e)
+            cover.append(float(np.mean(e[good] <= r.sigma_deg[sel][good])))
+    assert 0.55 <= np.median(cover) <= 0.86, np.median(cover)
+    assert np.mean(np.array(cover) < 0.4) <= 0.1, sorted(cover)[:6]
 
 
 def test_estimators_never_read_truth_columns(logs):
