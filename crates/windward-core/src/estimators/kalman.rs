@@ -9,7 +9,8 @@
 //! ```
 //! tau comes from the helm signals through the vessel's thruster model. The mean is
 //! propagated with the midpoint rule in sub-steps of at most `max_step_s`, the covariance
-//! with `F = I + dt df/dx` (central-difference Jacobian) and `Q dt`. Measurements (position,
+//! with `F = I + dt df/dx` (the Jacobian analytic, checked against central differences in
+//! the tests) and `Q dt`. Measurements (position,
 //! heading, surge and sway velocity, yaw rate when logged) are applied one by one as scalar
 //! updates; a NaN measurement is simply not applied. The bias b_NE is the lumped
 //! environmental force: it points where the weather pushes, and its covariance gives the
@@ -55,39 +56,6 @@ pub struct Kalman {
 }
 
 /// Filter state: mean, covariance, thruster lag, last actuator force, clock.
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn analytic_jacobian_matches_central_differences() {
-        let vessel: Vessel =
-            serde_json::from_str(include_str!("../../tests/data/vessel-thesis-30ft.json")).unwrap();
-        let mut vessel = vessel;
-        vessel.x_g_m = 0.4;
-        vessel.damping.linear[1][2] = 300.0;
-        let k = Kalman::new(&vessel).unwrap();
-        let x = V9::from_column_slice(&[3.0, -2.0, 0.7, 0.4, -0.3, 0.05, 120.0, -80.0, 400.0]);
-        let tau = [300.0, -150.0, 900.0];
-        let jac = k.jacobian(&x);
-        for j in 0..9 {
-            let h = 1e-6 * (1.0 + x[j].abs());
-            let (mut xp, mut xn) = (x, x);
-            xp[j] += h;
-            xn[j] -= h;
-            let col = (k.f(&xp, &tau) - k.f(&xn, &tau)) / (2.0 * h);
-            for i in 0..9 {
-                assert!(
-                    (jac[(i, j)] - col[i]).abs() < 1e-6 * (1.0 + col[i].abs()),
-                    "J[{i},{j}] {} vs {}",
-                    jac[(i, j)],
-                    col[i]
-                );
-            }
-        }
-    }
-}
-
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KalmanState {
     pub x: V9,
@@ -291,8 +259,12 @@ impl Kalman {
         jac
     }
 
+    /// The EKF's time update over `dt` (the prediction step of Fossen 2021 §13.3, in discrete
+    /// form): mean `x+ = x + dt f(x + dt/2 f(x, tau), tau)` (midpoint rule on thesis eq. 4.1),
+    /// covariance `P+ = F P F^T + Q dt` with `F = I + dt J`, `J = df/dx`; the bias's walk
+    /// density is `bias_gain` times its own while the innovations say the weather changed.
     fn predict(&self, x: &V9, p: &M9, tau: &[f64; 3], dt: f64, bias_gain: f64) -> (V9, M9) {
-        // midpoint rule for the mean
+        // x+ = x + dt f(x_mid): the midpoint rule for the mean
         let k1 = self.f(x, tau);
         let xm = x + k1 * (0.5 * dt);
         let x_next = x + self.f(&xm, tau) * dt;
@@ -312,6 +284,7 @@ impl Kalman {
                 p_next[(r, c)] += dt * dt * jpj[(r, c)];
             }
         }
+        // + Q dt: the unmodelled acceleration on u, v, r; the bias's walk on b_N, b_E, b_psi
         for i in 0..6 {
             let g = if i >= 3 { bias_gain } else { 1.0 };
             p_next[(3 + i, 3 + i)] += g * self.q[i] * dt;
@@ -436,5 +409,38 @@ impl Method for Kalman {
         est.misfit = next.innovations.misfit_z;
         next.doubt = super::doubt_latch(next.doubt, next.innovations.misfit_z, self.model_doubt_z);
         (next, super::with_doubt(est, next.doubt))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn analytic_jacobian_matches_central_differences() {
+        let vessel: Vessel =
+            serde_json::from_str(include_str!("../../tests/data/vessel-thesis-30ft.json")).unwrap();
+        let mut vessel = vessel;
+        vessel.x_g_m = 0.4;
+        vessel.damping.linear[1][2] = 300.0;
+        let k = Kalman::new(&vessel).unwrap();
+        let x = V9::from_column_slice(&[3.0, -2.0, 0.7, 0.4, -0.3, 0.05, 120.0, -80.0, 400.0]);
+        let tau = [300.0, -150.0, 900.0];
+        let jac = k.jacobian(&x);
+        for j in 0..9 {
+            let h = 1e-6 * (1.0 + x[j].abs());
+            let (mut xp, mut xn) = (x, x);
+            xp[j] += h;
+            xn[j] -= h;
+            let col = (k.f(&xp, &tau) - k.f(&xn, &tau)) / (2.0 * h);
+            for i in 0..9 {
+                assert!(
+                    (jac[(i, j)] - col[i]).abs() < 1e-6 * (1.0 + col[i].abs()),
+                    "J[{i},{j}] {} vs {}",
+                    jac[(i, j)],
+                    col[i]
+                );
+            }
+        }
     }
 }
