@@ -260,10 +260,8 @@ def segments_from(log: Log, column: str, *, min_duration_s: float = MIN_SEGMENT_
     given) are no segment (-1). The segment names, ``<column>=<value>`` and the run's
     number, go into the metadata as the trial programme's do. A log without the column, or
     without one run long enough, raises :class:`IdentificationError` in one line."""
-    _IdError = IdentificationError
-
     if column not in log.columns:
-        raise _IdError(f"--segment-from {column!r}: not a column of the log (it has "
+        raise IdentificationError(f"--segment-from {column!r}: not a column of the log (it has "
                        f"{', '.join(list(log.columns)[:12])}, ...); expected e.g. aux_mode, "
                        "read through a mapping (docs/readers.md)")
     f = log.frame
@@ -283,7 +281,7 @@ def segments_from(log: Log, column: str, *, min_duration_s: float = MIN_SEGMENT_
         seg[a:b] = len(names)
         names.append(f"{column}={v:g}#{len(names) + 1}")
     if not names:
-        raise _IdError(f"--segment-from {column!r}: no run of one value lasts "
+        raise IdentificationError(f"--segment-from {column!r}: no run of one value lasts "
                        f"{min_duration_s:g} s; expected the column to mark segments")
     out = Log(f.assign(segment=seg), dict(log.metadata))
     out.metadata["segments"] = names

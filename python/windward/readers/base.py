@@ -66,6 +66,17 @@ class ReadReport:
             self.examples[reason] = min(self.examples.get(reason, line), line)
         self.notes += [n for n in other.notes if n not in self.notes]
 
+    def merge_part(self, other: ReadReport, name: str) -> None:
+        """Adds the report of one part of the source (a topic's file, a bag's topic): its
+        lines and uses, its skips and notes named by the part."""
+        self.lines += other.lines
+        self.used += other.used
+        for reason, n in other.skipped.items():
+            key = f"{name}: {reason}"
+            self.skipped[key] += n
+            self.examples[key] = other.examples[reason]
+        self.notes += [f"{name}: {n}" for n in other.notes]
+
     def summary(self) -> str:
         parts = [f"{self.source}: {self.lines} lines, {self.used} used"]
         for r, n in sorted(self.skipped.items()):

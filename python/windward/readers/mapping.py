@@ -348,12 +348,6 @@ def read_folder_mapped(path: str | Path, mapping: FolderMapping) -> tuple[Events
                            f"{have[:20]}); expected the export's file names")
         e, r = read_csv_mapped(f, m)
         ev.rows += e.rows
-        rep.lines += r.lines
-        rep.used += r.used
-        for reason, n in r.skipped.items():
-            key = f"{name}: {reason}"
-            rep.skipped[key] += n
-            rep.examples[key] = r.examples[reason]
-        rep.notes += [f"{name}: {n}" for n in r.notes]
+        rep.merge_part(r, name)
     return ev, rep
 

@@ -91,12 +91,7 @@ def read_rosbag(path: str | Path, mapping: BagMapping) -> tuple[Events, ReadRepo
             continue
         e, r = frame_events(frame, m, topic)
         ev.rows += e.rows
-        rep.lines += r.lines
-        rep.used += r.used
-        for reason, n in r.skipped.items():
-            key = f"{topic}: {reason}"
-            rep.skipped[key] += n
-            rep.examples[key] = r.examples[reason]
+        rep.merge_part(r, topic)
         if topic in bad:
             rep.notes.append(f"{topic}: {bad[topic]} messages did not decode")
     return ev, rep

@@ -2,7 +2,7 @@
 //! the measurements of a sample, the start from the first one, the restart of the motion
 //! after a gap, the sequential scalar updates and the innovation-based adaptation. Generic
 //! over the state's size; the motion states are the first six, [N, E, psi, u, v, r].
-use super::Sample;
+use super::{Estimate, Sample};
 use crate::angle::ssa;
 use nalgebra::{SMatrix, SVector};
 
@@ -100,6 +100,23 @@ pub struct Innovations {
     pub mean: [f64; 2],
     pub misfit_mean: [f64; 2],
     pub misfit_z: f64,
+}
+
+/// The filters' last act on a step's estimate: it says whether the sample was skipped and
+/// carries the misfit, and the doubt latch ([`super::doubt_latch`]) moves on the misfit and
+/// makes the estimate [`super::Status::ModelDoubt`] while it holds.
+#[inline]
+pub fn conclude(
+    mut est: Estimate,
+    skipped: bool,
+    innovations: &Innovations,
+    doubt: &mut bool,
+    model_doubt_z: f64,
+) -> Estimate {
+    est.skipped = skipped;
+    est.misfit = innovations.misfit_z;
+    *doubt = super::doubt_latch(*doubt, innovations.misfit_z, model_doubt_z);
+    super::with_doubt(est, *doubt)
 }
 
 /// The measurements one by one (NaN = not applied), updating the [`Innovations`]; returns

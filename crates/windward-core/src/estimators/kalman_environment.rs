@@ -668,7 +668,7 @@ impl Method for EnvironmentKalman {
             next.x[PSI]
         };
         let converging = s.time_s - next.start_time_s < self.settle_s;
-        let mut est = finish(
+        let est = finish(
             force[0],
             force[1],
             cov,
@@ -677,10 +677,14 @@ impl Method for EnvironmentKalman {
             self.min_force_n,
             true,
         );
-        est.skipped = skipped;
-        est.misfit = next.innovations.misfit_z;
-        next.doubt = super::doubt_latch(next.doubt, next.innovations.misfit_z, self.model_doubt_z);
-        (next, super::with_doubt(est, next.doubt))
+        let est = ekf::conclude(
+            est,
+            skipped,
+            &next.innovations,
+            &mut next.doubt,
+            self.model_doubt_z,
+        );
+        (next, est)
     }
 }
 
