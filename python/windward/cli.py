@@ -210,6 +210,9 @@ def estimate(
     wind_sensor: Annotated[bool, typer.Option(
         "--wind-sensor", help="kalman reads the anemometer's true wind (ref_wind_speed_mps, "
         "ref_wind_from_deg) and estimates only current and waves")] = False,
+    thrust_scales: Annotated[bool, typer.Option(
+        "--thrust-scales", help="kalman also learns a thrust scale per drive from the boat's "
+        "heading changes (written as <id>_thrust_scale columns, the last shown)")] = False,
 ) -> None:
     """Estimate where the weather comes from, per method (logs: ours, NMEA, Signal K, CSV)."""
     from windward.estimate import estimate as run
@@ -227,11 +230,12 @@ def estimate(
             if mapping is None and kind == "log":  # our own schema: read block by block
                 results = estimate_file(log_path, vessel, methods=method,
                                         rls_lambda_per_s=rls, arx=arx,
-                                        wind_sensor=wind_sensor)
+                                        wind_sensor=wind_sensor,
+                                        thrust_scales=thrust_scales)
             else:
                 log, _ = import_log(log_path, mapping=mapping, fmt=fmt)
                 results = run(log, vessel, methods=method, rls_lambda_per_s=rls, arx=arx,
-                              wind_sensor=wind_sensor)
+                              wind_sensor=wind_sensor, thrust_scales=thrust_scales)
         if output is not None:
             _write_estimates(results, output)
         if plot is not None:
@@ -241,6 +245,13 @@ def estimate(
     except WindwardError as e:
         _fail(e)
     out.print(_estimate_table(f"{log_path.name}: where the weather comes from", results))
+    for name, r in results.items():
+        last = r.final()
+        learnt = [(k.removesuffix("_thrust_scale"), v, last[k + "_sigma"])
+                  for k, v in last.items() if k.endswith("_thrust_scale")]
+        if learnt:
+            out.print(f"{name} thrust scales (thrust = (1 + scale) x the model's): " + ", ".join(
+                f"{t} {v:+.3f} +- {s:.3f}" for t, v, s in learnt))
     if output is not None:
         out.print(f"estimates: {output}")
     if plot is not None:

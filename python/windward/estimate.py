@@ -378,8 +378,8 @@ class EstimateResult:
         out = {"weather_from_deg": float(self.weather_from_deg[k]),
                "sigma_deg": float(self.sigma_deg[k]), "force_n": float(self.force_n[k]),
                "status": str(self.status[k])}
-        for key in ("suggested_heading_deg", "thrust_saving_pct"):
-            if key in self.extra:
+        for key in self.extra:
+            if key in ("suggested_heading_deg", "thrust_saving_pct") or "_thrust_scale" in key:
                 out[key] = float(self.extra[key][k])
         return out
 
@@ -472,7 +472,8 @@ BLOCK_ROWS = 65_536
 def estimate(log: Log | pd.DataFrame, vessel: str | Path | Vessel,
              methods: str | Sequence[str] = "all", rls_lambda_per_s: float | None = None,
              arx: str | Path | dict | None = None,
-             wind_sensor: bool = False) -> dict[str, EstimateResult]:
+             wind_sensor: bool = False, thrust_scales: bool = False
+             ) -> dict[str, EstimateResult]:
     """Runs each method over the log; returns {method: EstimateResult}.
 
     ``vessel`` is a preset name, a vessel TOML or a :class:`Vessel`. ``rls_lambda_per_s``
@@ -484,7 +485,10 @@ def estimate(log: Log | pd.DataFrame, vessel: str | Path | Vessel,
     raises :class:`~windward.errors.LogError`. With ``wind_sensor`` the ``kalman`` method
     reads the anemometer's true wind (``ref_wind_speed_mps``, ``ref_wind_from_deg``) and
     estimates only the current and the residual (docs/estimators.md); the other methods do
-    not use it.
+    not use it. With ``thrust_scales`` the ``kalman`` method also learns a thrust scale per
+    thruster (the thrust is 1 + scale times the model's) from the boat's heading changes,
+    reported per sample as ``<id>_thrust_scale`` and ``<id>_thrust_scale_sigma`` in its
+    ``extra`` columns (docs/estimators.md).
     """
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     frame = log.frame if isinstance(log, Log) else log
@@ -494,13 +498,14 @@ def estimate(log: Log | pd.DataFrame, vessel: str | Path | Vessel,
     blocks = (frame.iloc[a:a + BLOCK_ROWS] for a in range(0, max(len(frame), 1), BLOCK_ROWS))
     return estimate_blocks(blocks, v, methods=methods, rls_lambda_per_s=rls_lambda_per_s,
                            arx=arx, rows=len(frame), reasons=time_reasons(frame["time_s"]),
-                           wind_sensor=wind_sensor)
+                           wind_sensor=wind_sensor, thrust_scales=thrust_scales)
 
 
 def estimate_file(path: str | Path, vessel: str | Path | Vessel,
                   methods: str | Sequence[str] = "all", rls_lambda_per_s: float | None = None,
                   arx: str | Path | dict | None = None,
-                  wind_sensor: bool = False) -> dict[str, EstimateResult]:
+                  wind_sensor: bool = False, thrust_scales: bool = False
+                  ) -> dict[str, EstimateResult]:
     """:func:`estimate` on a log file (Parquet or CSV in the log schema), read block by
     block and only the columns estimation needs: memory is bounded by the output."""
     from windward.log import log_blocks, log_column
@@ -513,7 +518,8 @@ def estimate_file(path: str | Path, vessel: str | Path | Vessel,
         check_wind_sensor(columns)
     reasons = time_reasons(log_column(path, "time_s"))  # one column: 8 bytes a row
     return estimate_blocks(blocks, v, methods=methods, rls_lambda_per_s=rls_lambda_per_s,
-                           arx=arx, rows=rows, reasons=reasons, wind_sensor=wind_sensor)
+                           arx=arx, rows=rows, reasons=reasons, wind_sensor=wind_sensor,
+                           thrust_scales=thrust_scales)
 
 
 class _Output:
@@ -553,7 +559,8 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                     arx: str | Path | dict | None = None,
                     rows: int | None = None,
                     reasons: np.ndarray | None = None,
-                    wind_sensor: bool = False) -> dict[str, EstimateResult]:
+                    wind_sensor: bool = False,
+                    thrust_scales: bool = False) -> dict[str, EstimateResult]:
     """:func:`estimate` over a log given as consecutive blocks of rows (``rows`` in all,
     when known, so that the outputs are allocated once; ``reasons``: :func:`time_reasons`
     of the whole time column)."""
@@ -567,11 +574,12 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     # run beside them (the core's model check); when `kalman` itself runs here with those
     # settings, they take its doubt instead of each running a copy (the same filter on the
     # same samples gives the same result: tested)
-    shared_check = "kalman" in names and not wind_sensor
+    shared_check = "kalman" in names and not wind_sensor and not thrust_scales
     for name in names:
         cfg = _method_config(name, vessel, rls_lambda_per_s, arx)
-        if wind_sensor and name == "kalman":
-            cfg["kalman"] = {"environment": {"wind_sensor": True}}
+        if (wind_sensor or thrust_scales) and name == "kalman":
+            cfg["kalman"] = {"environment": {"wind_sensor": wind_sensor,
+                                             "thrust_scales": thrust_scales}}
         if shared_check and name not in _KALMAN_METHODS:
             cfg["model_check"] = False
         try:
@@ -581,6 +589,7 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
     actuators = _core.Actuators(vjson)
     out = {name: {key: _Output(rows, dt) for key, _, dt in _RESULT_COLUMNS} for name in names}
     misfit = {name: _Output(rows, float) for name in names}
+    scales: dict[str, list[_Output]] = {}  # per method with thrust scales: scale, sigma
     time_in, yaw, heading = _Output(rows, float), _Output(rows, float), _Output(rows, float)
     demand: dict[str, _Output] = {}  # the boat's own DP controller's demand, when logged
     truth: _Output | None = None
@@ -610,6 +619,12 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                     v = np.degrees(v)
                 o[key].put(v)
             misfit[name].put(r["misfit"])
+            if "thrust_scale" in r:
+                sc = scales.setdefault(name, [_Output(rows, float)
+                                              for _ in range(2 * len(vessel.thrusters))])
+                for i in range(len(vessel.thrusters)):
+                    sc[2 * i].put(r["thrust_scale"][:, i])
+                    sc[2 * i + 1].put(r["thrust_scale_sigma"][:, i])
     chk.finish()
     t = time_in.result()
     truth_deg = truth.result() if truth is not None else None
@@ -641,6 +656,9 @@ def estimate_blocks(blocks: Iterable[pd.DataFrame], vessel: Vessel, *,
                  "misfit": name_misfit}
         if demand_from is not None:
             extra["demand_from_deg"] = demand_from
+        for i, th in enumerate(vessel.thrusters if name in scales else ()):
+            extra[f"{th.id}_thrust_scale"] = scales[name][2 * i].result()
+            extra[f"{th.id}_thrust_scale_sigma"] = scales[name][2 * i + 1].result()
         results[name] = EstimateResult(method=name, time_s=t, truth_from_deg=truth_deg,
                                        extra=extra, **o)
     return results

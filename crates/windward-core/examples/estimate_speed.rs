@@ -21,12 +21,18 @@ fn main() {
         b: vec![[[2e-5, 0.0], [0.0, 4e-5]]],
         nk: 1,
     };
-    for name in estimators::METHOD_NAMES {
+    let mut scaled = estimators::kalman::KalmanSettings::default();
+    scaled.environment.thrust_scales = true;
+    let runs = estimators::METHOD_NAMES
+        .iter()
+        .map(|n| (*n, n.to_string(), None))
+        .chain([("kalman", "kalman-thrust-scales".to_string(), Some(scaled))]);
+    for (method, name, kalman) in runs {
         let cfg = MethodConfig {
-            name: name.to_string(),
+            name: method.to_string(),
             rls_lambda_per_s: None,
             arx: Some(arx.clone()),
-            kalman: None,
+            kalman,
             model_check: true,
         };
         let pipe = Pipeline::new(&cfg, &scn.vessel).expect("method");

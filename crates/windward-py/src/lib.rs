@@ -235,6 +235,9 @@ struct EstimateColumns {
     status: Vec<u8>,
     skipped: Vec<bool>,
     misfit: Vec<f64>,
+    /// per sample and thruster the learnt thrust scale and its sigma, for a method with them
+    thrust_scale: Vec<f64>,
+    thrust_scale_sigma: Vec<f64>,
 }
 
 impl EstimateColumns {
@@ -247,6 +250,8 @@ impl EstimateColumns {
             status: Vec::with_capacity(n),
             skipped: Vec::with_capacity(n),
             misfit: Vec::with_capacity(n),
+            thrust_scale: Vec::new(),
+            thrust_scale_sigma: Vec::new(),
         }
     }
 
@@ -268,7 +273,23 @@ impl EstimateColumns {
         d.set_item("sigma_rad", self.sigma_rad.into_pyarray(py))?;
         d.set_item("status", self.status.into_pyarray(py))?;
         d.set_item("skipped", self.skipped.into_pyarray(py))?;
+        let n = self.misfit.len();
         d.set_item("misfit", self.misfit.into_pyarray(py))?;
+        if !self.thrust_scale.is_empty() {
+            let k = self.thrust_scale.len() / n.max(1);
+            let shape = |v: Vec<f64>| numpy::ndarray::Array2::from_shape_vec((n, k), v);
+            let bad = |e: numpy::ndarray::ShapeError| PyValueError::new_err(e.to_string());
+            d.set_item(
+                "thrust_scale",
+                shape(self.thrust_scale).map_err(bad)?.into_pyarray(py),
+            )?;
+            d.set_item(
+                "thrust_scale_sigma",
+                shape(self.thrust_scale_sigma)
+                    .map_err(bad)?
+                    .into_pyarray(py),
+            )?;
+        }
         Ok(d)
     }
 }
@@ -282,8 +303,15 @@ fn run_block(
 ) -> EstimateColumns {
     let n = cols.time_s.len();
     let mut out = EstimateColumns::with_capacity(n);
+    let thrusters = cols.throttle.len();
     for k in 0..n {
         out.push(&pipe.update(state, &cols.sample(k)));
+        if let Some(scales) = pipe.thrust_scales(state) {
+            for sc in &scales[..thrusters] {
+                out.thrust_scale.push(sc[0]);
+                out.thrust_scale_sigma.push(sc[1]);
+            }
+        }
     }
     out
 }
@@ -431,7 +459,8 @@ fn advise<'py>(
 
 /// The force balance of a boat at its logged motion, body frame, per sample: the weather's
 /// force (wind through the windage, current through the damping of the relative velocity)
-/// for one current and wind (NED, m/s), and the boat's own `C(nu) nu + d(nu)`. In steady
+/// for one current and wind (NED, m/s), and the boat's own `C(nu) nu + d(nu)`, as X, Y and
+/// the yaw moment N. In steady
 /// station keeping `tau + weather = M nu_dot + own` (thesis eq. 4.1); `windward calibrate`
 /// fits the thrust map to it.
 #[pyfunction]
@@ -468,7 +497,7 @@ fn force_balance<'py>(
         ..Default::default()
     };
     let n = h.len();
-    let mut out: [Vec<f64>; 4] = core::array::from_fn(|_| Vec::with_capacity(n));
+    let mut out: [Vec<f64>; 6] = core::array::from_fn(|_| Vec::with_capacity(n));
     for k in 0..n {
         let nu = [u[k], v[k], if r[k].is_finite() { r[k] } else { 0.0 }];
         let (s, c) = h[k].sin_cos();
@@ -479,9 +508,13 @@ fn force_balance<'py>(
         out[1].push(env.wind[1] + env.current[1]);
         out[2].push(cr[0] + d[0]);
         out[3].push(cr[1] + d[1]);
+        out[4].push(env.wind[2] + env.current[2]);
+        out[5].push(cr[2] + d[2]);
     }
     let d = PyDict::new(py);
-    let [wx, wy, ox, oy] = out;
+    let [wx, wy, ox, oy, wn, on] = out;
+    d.set_item("weather_n_nm", wn.into_pyarray(py))?;
+    d.set_item("own_n_nm", on.into_pyarray(py))?;
     d.set_item("weather_x_n", wx.into_pyarray(py))?;
     d.set_item("weather_y_n", wy.into_pyarray(py))?;
     d.set_item("own_x_n", ox.into_pyarray(py))?;
@@ -676,6 +709,14 @@ impl Estimator {
         d.set_item("status", e.status as u8)?;
         d.set_item("skipped", e.skipped)?;
         d.set_item("misfit", e.misfit)?;
+        if let Some(scales) = self.pipe.thrust_scales(&self.state) {
+            let sc = &scales[..self.n];
+            d.set_item("thrust_scale", sc.iter().map(|v| v[0]).collect::<Vec<_>>())?;
+            d.set_item(
+                "thrust_scale_sigma",
+                sc.iter().map(|v| v[1]).collect::<Vec<_>>(),
+            )?;
+        }
         Ok(d)
     }
 

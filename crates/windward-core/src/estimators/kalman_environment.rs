@@ -46,15 +46,19 @@
 //! those of [`super::kalman`]; the default priors and walks ([`EnvironmentSettings`]) were
 //! chosen by `scripts/tune_kalman_environment.py` on its own seeds.
 use super::kalman::KalmanSettings;
-use super::{ekf, finish, plus, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample};
+use super::{ekf, finish, plus, time_step, ActuatorModel, ActuatorState, Drive, Estimate};
 use super::{scaled, Scale, GAP_S};
+use super::{Method, Sample};
 use crate::model::{to_body, to_earth, Model, Vessel};
+use crate::MAX_THRUSTERS;
 use nalgebra::{SMatrix, SVector};
 
-/// Number of states.
+/// Number of states of the filter without thrust scales.
 pub const NX: usize = 13;
-type V13 = SVector<f64, NX>;
-type M13 = SMatrix<f64, NX, NX>;
+/// Number of states with a thrust scale per thruster ([`EnvironmentSettings::thrust_scales`]).
+pub const NX_SCALED: usize = NX + MAX_THRUSTERS;
+type Vx<const N: usize> = SVector<f64, N>;
+type Mx<const N: usize> = SMatrix<f64, N, N>;
 
 const PSI: usize = 2;
 const U: usize = 3;
@@ -62,6 +66,8 @@ const CN: usize = 6;
 const AN: usize = 8;
 const BN: usize = 10;
 const BPSI: usize = 12;
+/// The first thrust-scale state.
+const SCALE: usize = 13;
 
 /// Air density the filter assumes, kg/m^3 (ISA sea level).
 pub const AIR_DENSITY_KGPM3: f64 = 1.225;
@@ -95,6 +101,12 @@ pub struct EnvironmentSettings {
     /// hull's own flow, gusts the windage does not see at once)
     pub wind_sensor_std_mps: f64,
     pub wind_sensor_std_share: f64,
+    /// add a thrust scale per thruster to the states (`kalman` with thrust scales): the
+    /// thrust each drive gives is (1 + s_i) times the model's, s_i a slow random walk from
+    /// the thruster's gain uncertainty, learnt where the heading changes ([`ThrustScales`])
+    pub thrust_scales: bool,
+    /// how far each thrust scale may wander, share per sqrt(`walk_time_s`)
+    pub thrust_scale_walk: f64,
     /// factor on the filter's own sigma of the lumped force (the statistical linearisation
     /// over +-1 sigma of an unobserved split overstates it), calibrated to 68 % coverage
     pub sigma_scale: f64,
@@ -112,6 +124,8 @@ impl Default for EnvironmentSettings {
             walk_time_s: 60.0,
             sigma_scale: 0.54,
             force_isotropic_prior: false,
+            thrust_scales: false,
+            thrust_scale_walk: 0.005,
             wind_sensor: false,
             wind_sensor_std_mps: 0.5,
             wind_sensor_std_share: 0.15,
@@ -119,16 +133,20 @@ impl Default for EnvironmentSettings {
     }
 }
 
-/// Parameters of the filter.
+/// Parameters of the filter, with N states: [`NX`] (`EnvironmentKalman`) or [`NX_SCALED`]
+/// (`ThrustScaleKalman`, a thrust scale per thruster after the weather states).
 #[derive(Debug, Clone)]
-pub struct EnvironmentKalman {
+pub struct EnvironmentFilter<const N: usize> {
     pub model: Model,
     pub actuators: ActuatorModel,
-    /// continuous process noise densities on [u, v, r, V_cN, V_cE, a_N, a_E, b_N, b_E, b_psi]
-    pub q: [f64; 10],
+    /// continuous process noise densities per state (the first three unused): u, v, r, V_cN,
+    /// V_cE, a_N, a_E, b_N, b_E, b_psi, then the thrust scales
+    pub q: [f64; NX_SCALED],
     /// measurement noise std of [N, E, psi, u, v, r]
     pub r_std: [f64; 6],
-    pub p0_std: [f64; NX],
+    pub p0_std: [f64; NX_SCALED],
+    /// number of thrust-scale states in use (0, or the thruster count)
+    pub n_scales: usize,
     /// smallest step of the weather columns' central differences [current m/s, wind Pa]
     pub min_spread: [f64; 2],
     pub max_step_s: f64,
@@ -146,13 +164,23 @@ pub struct EnvironmentKalman {
     pub wind_sensor: Option<(f64, f64)>,
 }
 
-/// Filter state: mean, covariance, thruster lag, last actuator force, clock.
+/// The filter without thrust scales (`kalman`'s default).
+pub type EnvironmentKalman = EnvironmentFilter<NX>;
+/// The filter with a thrust scale per thruster.
+pub type ThrustScaleKalman = EnvironmentFilter<NX_SCALED>;
+/// The state of [`EnvironmentKalman`].
+pub type EnvironmentKalmanState = EnvironmentFilterState<NX>;
+/// The state of [`ThrustScaleKalman`].
+pub type ThrustScaleKalmanState = EnvironmentFilterState<NX_SCALED>;
+
+/// Filter state: mean, covariance, thruster lag, last actuator force (in all and per
+/// thruster, body frame), clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EnvironmentKalmanState {
-    pub x: V13,
-    pub p: M13,
+pub struct EnvironmentFilterState<const N: usize> {
+    pub x: Vx<N>,
+    pub p: Mx<N>,
     pub actuators: ActuatorState,
-    pub tau: [f64; 3],
+    pub drive: Drive,
     pub prev_time_s: f64,
     pub start_time_s: f64,
     pub started: bool,
@@ -162,7 +190,7 @@ pub struct EnvironmentKalmanState {
     pub doubt: bool,
 }
 
-impl EnvironmentKalman {
+impl<const N: usize> EnvironmentFilter<N> {
     pub fn new(vessel: &Vessel) -> Result<Self, crate::CoreError> {
         Self::with_settings(vessel, &KalmanSettings::default())
     }
@@ -185,36 +213,67 @@ impl EnvironmentKalman {
         let residual_walk = (env.residual_walk_share * walk_n).powi(2) / tb;
         let wind_prior_pa = 0.5 * AIR_DENSITY_KGPM3 * env.wind_prior_mps.powi(2);
         let b0 = env.residual_prior_share * total;
-        Ok(EnvironmentKalman {
+        let n_scales = if N > NX { vessel.thrusters.len() } else { 0 };
+        if N > NX && !env.thrust_scales {
+            return Err(crate::CoreError::invalid(
+                "kalman.environment.thrust_scales",
+                "false",
+                "true for the filter with thrust-scale states",
+            ));
+        }
+        if N < NX + n_scales || (N == NX && env.thrust_scales) {
+            return Err(crate::CoreError::invalid(
+                "kalman.environment.thrust_scales",
+                if env.thrust_scales { "true" } else { "false" },
+                "false for the filter without thrust-scale states",
+            ));
+        }
+        if !(env.thrust_scale_walk.is_finite() && env.thrust_scale_walk >= 0.0) {
+            return Err(crate::CoreError::invalid(
+                "kalman.environment.thrust_scale_walk",
+                env.thrust_scale_walk,
+                "a finite share >= 0",
+            ));
+        }
+        let mut q = [0.0; NX_SCALED];
+        q[3..NX].copy_from_slice(&[
+            a * a * tc,
+            a * a * tc,
+            (a / arm) * (a / arm) * tc,
+            env.current_walk_mps.powi(2) / tw,
+            env.current_walk_mps.powi(2) / tw,
+            env.wind_walk_pa.powi(2) / tw,
+            env.wind_walk_pa.powi(2) / tw,
+            residual_walk,
+            residual_walk,
+            (ab * m[2][2] / arm).powi(2) / tb,
+        ]);
+        let mut p0_std = [0.0; NX_SCALED];
+        p0_std[..NX].copy_from_slice(&[
+            1.0,
+            1.0,
+            2f64.to_radians(),
+            0.2,
+            0.2,
+            1f64.to_radians(),
+            env.current_prior_mps,
+            env.current_prior_mps,
+            wind_prior_pa,
+            wind_prior_pa,
+            b0,
+            b0,
+            f0 * arm,
+        ]);
+        for (k, t) in vessel.thrusters.iter().enumerate().take(n_scales) {
+            q[SCALE + k] = env.thrust_scale_walk.powi(2) / tw;
+            p0_std[SCALE + k] = t.uncertainty().gain_rel;
+        }
+        Ok(EnvironmentFilter {
             actuators: ActuatorModel::new(vessel, false),
-            q: [
-                a * a * tc,
-                a * a * tc,
-                (a / arm) * (a / arm) * tc,
-                env.current_walk_mps.powi(2) / tw,
-                env.current_walk_mps.powi(2) / tw,
-                env.wind_walk_pa.powi(2) / tw,
-                env.wind_walk_pa.powi(2) / tw,
-                residual_walk,
-                residual_walk,
-                (ab * m[2][2] / arm).powi(2) / tb,
-            ],
+            q,
             r_std: st.sensor_std,
-            p0_std: [
-                1.0,
-                1.0,
-                2f64.to_radians(),
-                0.2,
-                0.2,
-                1f64.to_radians(),
-                env.current_prior_mps,
-                env.current_prior_mps,
-                wind_prior_pa,
-                wind_prior_pa,
-                b0,
-                b0,
-                f0 * arm,
-            ],
+            p0_std,
+            n_scales,
             min_spread: [0.01, 0.05],
             max_step_s: 0.1,
             settle_s: 5.0,
@@ -266,19 +325,27 @@ impl EnvironmentKalman {
             .wind_force(nu[0] - u_w, nu[1] - v_w, AIR_DENSITY_KGPM3)
     }
 
-    /// The first six rows of f(x, tau): eta_dot and nu_dot (the weather states walk).
+    /// The first six rows of f(x, tau): eta_dot and nu_dot (the weather states and the thrust
+    /// scales walk). `act` is the actuator force in all and per thruster (body frame); the
+    /// thrust scales add `sum_i s_i tau_i` to it.
     #[inline]
-    fn f(&self, x: &V13, tau: &[f64; 3]) -> [f64; 6] {
+    fn f(&self, x: &Vx<N>, act: &Drive) -> [f64; 6] {
+        let tau = &act.tau;
         let (s, c) = x[PSI].sin_cos();
         let nu = [x[U], x[U + 1], x[U + 2]];
         let (u_c, v_c) = to_body(c, s, x[CN], x[CN + 1]);
         let wind = self.wind_body(c, s, &nu, x[AN], x[AN + 1]);
         let (bx, by) = to_body(c, s, x[BN], x[BN + 1]);
-        let total = [
+        let mut total = [
             tau[0] + wind[0] + bx,
             tau[1] + wind[1] + by,
             tau[2] + wind[2] + x[BPSI],
         ];
+        for k in 0..self.n_scales {
+            for (t, e) in total.iter_mut().zip(act.each[k]) {
+                *t += x[SCALE + k] * e;
+            }
+        }
         let nu_dot = self.model.nu_dot(&nu, &total, u_c, v_c);
         [
             c * nu[0] - s * nu[1],
@@ -296,7 +363,7 @@ impl EnvironmentKalman {
     /// mean velocity is zero (the boat's own small motion changes the quadratic damping's
     /// share by a few per cent, and it is in the dynamics, not in the reported force).
     #[inline]
-    pub fn lumped_ne(&self, x: &V13) -> [f64; 2] {
+    pub fn lumped_ne(&self, x: &Vx<N>) -> [f64; 2] {
         let (s, c) = x[PSI].sin_cos();
         let (u_c, v_c) = to_body(c, s, x[CN], x[CN + 1]);
         let wind = self.wind_body(c, s, &[0.0; 3], x[AN], x[AN + 1]);
@@ -311,7 +378,7 @@ impl EnvironmentKalman {
     /// along each axis (not below `min_spread`). Taken in the body frame, where the damping
     /// and the windage are separable, so that the linearisation turns with the scene.
     #[inline]
-    fn body_steps(&self, p: &M13, j0: usize, c: f64, s: f64) -> [f64; 2] {
+    fn body_steps(&self, p: &Mx<N>, j0: usize, c: f64, s: f64) -> [f64; 2] {
         let floor = if j0 == CN {
             self.min_spread[0]
         } else {
@@ -331,8 +398,8 @@ impl EnvironmentKalman {
     #[inline]
     fn pair_derivative<const R: usize>(
         &self,
-        x: &V13,
-        p: &M13,
+        x: &Vx<N>,
+        p: &Mx<N>,
         j0: usize,
         (c, s): (f64, f64),
         g: impl Fn(f64, f64) -> [f64; R],
@@ -373,15 +440,15 @@ impl EnvironmentKalman {
     /// body forces (Coriolis, damping of the relative velocity, wind) and the kinematics
     /// exactly; the current's and the wind's columns over +-1 sigma along the body axes
     /// ([`Self::pair_derivative`]) of the damping and the windage alone; the residual's
-    /// columns exact (M^-1 [R^T ; 0] and M^-1 e_3).
-    pub fn jacobian(&self, x: &V13, p: &M13, tau: &[f64; 3]) -> SMatrix<f64, 6, NX> {
-        let mut jac = SMatrix::<f64, 6, NX>::zeros();
+    /// columns exact (M^-1 [R^T ; 0] and M^-1 e_3), and so are the thrust scales' (M^-1 tau_i).
+    pub fn jacobian(&self, x: &Vx<N>, p: &Mx<N>, act: &Drive) -> SMatrix<f64, 6, N> {
+        let mut jac = SMatrix::<f64, 6, N>::zeros();
         // psi
         let h = 1e-6 * (1.0 + x[PSI].abs());
         let (mut xp, mut xn) = (*x, *x);
         xp[PSI] += h;
         xn[PSI] -= h;
-        let (fp, fn_) = (self.f(&xp, tau), self.f(&xn, tau));
+        let (fp, fn_) = (self.f(&xp, act), self.f(&xn, act));
         for i in 0..6 {
             jac[(i, PSI)] = (fp[i] - fn_[i]) / (2.0 * h);
         }
@@ -444,12 +511,16 @@ impl EnvironmentKalman {
             jac[(3 + i, BN)] = mi[(i, 0)] * c - mi[(i, 1)] * s;
             jac[(3 + i, BN + 1)] = mi[(i, 0)] * s + mi[(i, 1)] * c;
             jac[(3 + i, BPSI)] = mi[(i, 2)];
+            for k in 0..self.n_scales {
+                let e = &act.each[k];
+                jac[(3 + i, SCALE + k)] = mi[(i, 0)] * e[0] + mi[(i, 1)] * e[1] + mi[(i, 2)] * e[2];
+            }
         }
         jac
     }
 
     /// Gradient of [`Self::lumped_ne`] in the weather states, by the same differences.
-    fn lumped_gradient(&self, x: &V13, p: &M13) -> SMatrix<f64, 2, 6> {
+    fn lumped_gradient(&self, x: &Vx<N>, p: &Mx<N>) -> SMatrix<f64, 2, 6> {
         let (s, c) = x[PSI].sin_cos();
         let mut g = SMatrix::<f64, 2, 6>::zeros();
         // body force at rest of each source, turned to NED
@@ -475,25 +546,32 @@ impl EnvironmentKalman {
         g
     }
 
-    fn predict(&self, x: &V13, p: &M13, tau: &[f64; 3], dt: f64, walk_gain: f64) -> (V13, M13) {
+    fn predict(
+        &self,
+        x: &Vx<N>,
+        p: &Mx<N>,
+        act: &Drive,
+        dt: f64,
+        walk_gain: f64,
+    ) -> (Vx<N>, Mx<N>) {
         // midpoint rule for the mean (the weather states are constant over the step)
-        let k1 = self.f(x, tau);
+        let k1 = self.f(x, act);
         let mut xm = *x;
         for i in 0..6 {
             xm[i] += 0.5 * dt * k1[i];
         }
-        let k2 = self.f(&xm, tau);
+        let k2 = self.f(&xm, act);
         let mut x_next = *x;
         for i in 0..6 {
             x_next[i] += dt * k2[i];
         }
         // F P F^T with F = I + dt J, J zero below its sixth row
-        let j6 = self.jacobian(x, p, tau);
-        let jp: SMatrix<f64, 6, NX> = j6 * p;
+        let j6 = self.jacobian(x, p, act);
+        let jp: SMatrix<f64, 6, N> = j6 * p;
         let jpj: SMatrix<f64, 6, 6> = jp * j6.transpose();
         let mut p_next = *p;
         for r in 0..6 {
-            for c in 0..NX {
+            for c in 0..N {
                 let v = dt * jp[(r, c)];
                 p_next[(r, c)] += v;
                 p_next[(c, r)] += v;
@@ -502,16 +580,27 @@ impl EnvironmentKalman {
                 p_next[(r, c)] += dt * dt * jpj[(r, c)];
             }
         }
-        for i in 0..10 {
-            let g = if i >= 3 { walk_gain } else { 1.0 };
-            p_next[(3 + i, 3 + i)] += g * self.q[i] * dt;
+        // the adaptation widens the weather's walk only, not the thrust scales'
+        for i in 3..N {
+            let g = if (CN..SCALE).contains(&i) {
+                walk_gain
+            } else {
+                1.0
+            };
+            p_next[(i, i)] += g * self.q[i] * dt;
         }
         (x_next, p_next)
     }
 
     /// The anemometer's wind as a measurement of the wind-pressure states:
     /// `a = 1/2 rho |V| V`, with the error `rho |V| sigma_V` (sigma_V = std + share |V|).
-    fn measure_wind(&self, st: &mut EnvironmentKalmanState, s: &Sample, std_mps: f64, share: f64) {
+    fn measure_wind(
+        &self,
+        st: &mut EnvironmentFilterState<N>,
+        s: &Sample,
+        std_mps: f64,
+        share: f64,
+    ) {
         let (wn, we) = (s.wind_north_mps, s.wind_east_mps);
         if !(wn.is_finite() && we.is_finite()) {
             return;
@@ -529,7 +618,7 @@ impl EnvironmentKalman {
 
     /// The weather states of a filter state: current (NED, m/s), wind velocity (NED, where
     /// the air moves, m/s), residual force (NED, N).
-    pub fn weather_of(x: &V13) -> ([f64; 2], [f64; 2], [f64; 2]) {
+    pub fn weather_of(x: &Vx<N>) -> ([f64; 2], [f64; 2], [f64; 2]) {
         let q = (x[AN] * x[AN] + x[AN + 1] * x[AN + 1]).sqrt();
         let k = if q > 0.0 {
             (2.0 / (AIR_DENSITY_KGPM3 * q)).sqrt()
@@ -542,17 +631,32 @@ impl EnvironmentKalman {
             [x[BN], x[BN + 1]],
         )
     }
+
+    /// The thrust scales learnt so far, per thruster `[s_i, sigma_i]` (the thrust is
+    /// (1 + s_i) times the model's); NaN for a filter without them and beyond the thrusters.
+    pub fn thrust_scales(&self, st: &EnvironmentFilterState<N>) -> [[f64; 2]; MAX_THRUSTERS] {
+        let mut out = [[f64::NAN; 2]; MAX_THRUSTERS];
+        if st.started {
+            for (k, o) in out.iter_mut().enumerate().take(self.n_scales) {
+                *o = [
+                    st.x[SCALE + k],
+                    st.p[(SCALE + k, SCALE + k)].max(0.0).sqrt(),
+                ];
+            }
+        }
+        out
+    }
 }
 
-impl Method for EnvironmentKalman {
-    type State = EnvironmentKalmanState;
+impl<const N: usize> Method for EnvironmentFilter<N> {
+    type State = EnvironmentFilterState<N>;
 
-    fn init(&self) -> EnvironmentKalmanState {
-        EnvironmentKalmanState {
-            x: V13::zeros(),
-            p: M13::zeros(),
+    fn init(&self) -> EnvironmentFilterState<N> {
+        EnvironmentFilterState {
+            x: Vx::<N>::zeros(),
+            p: Mx::<N>::zeros(),
             actuators: ActuatorState::default(),
-            tau: [0.0; 3],
+            drive: Drive::default(),
             prev_time_s: f64::NAN,
             start_time_s: f64::NAN,
             started: false,
@@ -563,9 +667,9 @@ impl Method for EnvironmentKalman {
 
     fn step(
         &self,
-        state: &EnvironmentKalmanState,
+        state: &EnvironmentFilterState<N>,
         s: &Sample,
-    ) -> (EnvironmentKalmanState, Estimate) {
+    ) -> (EnvironmentFilterState<N>, Estimate) {
         let mut next = *state;
         let mut skipped = false;
         if !next.started {
@@ -576,9 +680,11 @@ impl Method for EnvironmentKalman {
                 };
                 return (*state, est);
             };
-            next.x = V13::zeros();
+            next.x = Vx::<N>::zeros();
             next.x.fixed_rows_mut::<6>(0).copy_from_slice(&motion);
-            next.p = M13::from_diagonal(&V13::from_iterator(self.p0_std.iter().map(|v| v * v)));
+            next.p = Mx::<N>::from_diagonal(&Vx::<N>::from_iterator(
+                self.p0_std.iter().take(N).map(|v| v * v),
+            ));
             // the current's and the wind's priors along the body axes at this heading
             let (sn, cs) = s.heading_rad.sin_cos();
             for (k, j0) in [CN, AN].into_iter().enumerate() {
@@ -596,9 +702,9 @@ impl Method for EnvironmentKalman {
             next.started = true;
             next.start_time_s = s.time_s;
             next.prev_time_s = s.time_s;
-            if let Some((act, tau)) = self.actuators.tau(&next.actuators, s, 0.0) {
+            if let Some((act, drive)) = self.actuators.drive(&next.actuators, s, 0.0) {
                 next.actuators = act;
-                next.tau = tau;
+                next.drive = drive;
             }
         } else {
             let dt = time_step(state.prev_time_s, s.time_s);
@@ -612,15 +718,15 @@ impl Method for EnvironmentKalman {
             if dt > GAP_S {
                 // a gap: restart the motion states, let the weather walk over it
                 ekf::restart_motion(&mut next.x, &mut next.p, &z, &self.p0_std);
-                for w in CN..NX {
-                    next.p[(w, w)] += self.q[w - 3] * dt;
+                for w in CN..N {
+                    next.p[(w, w)] += self.q[w] * dt;
                 }
                 next.innovations.mean = [0.0; 2];
             } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
                 for _ in 0..n {
-                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h, walk_gain);
+                    let (x, p) = self.predict(&next.x, &next.p, &next.drive, h, walk_gain);
                     next.x = x;
                     next.p = p;
                 }
@@ -628,10 +734,10 @@ impl Method for EnvironmentKalman {
             if dt > 0.0 {
                 next.prev_time_s = s.time_s;
             }
-            match self.actuators.tau(&next.actuators, s, dt) {
-                Some((act, tau)) => {
+            match self.actuators.drive(&next.actuators, s, dt) {
+                Some((act, drive)) => {
                     next.actuators = act;
-                    next.tau = tau;
+                    next.drive = drive;
                 }
                 None => skipped = true,
             }
@@ -660,7 +766,8 @@ impl Method for EnvironmentKalman {
                 [[cf[(0, 0)], cf[(0, 1)]], [cf[(1, 0)], cf[(1, 1)]]],
                 self.sigma_scale,
             ),
-            self.actuators.model_cov(&next.actuators),
+            self.actuators
+                .model_cov_without_gains(&next.actuators, self.n_scales),
         );
         let heading = if s.heading_rad.is_finite() {
             s.heading_rad
@@ -692,26 +799,15 @@ impl Method for EnvironmentKalman {
 mod tests {
     use super::*;
 
-    #[test]
-    fn jacobian_matches_central_differences_of_f_when_the_spread_is_small() {
-        let vessel: Vessel =
-            serde_json::from_str(include_str!("../../tests/data/vessel-thesis-30ft.json")).unwrap();
-        let mut vessel = vessel;
-        vessel.x_g_m = 0.4;
-        let mut k = EnvironmentKalman::new(&vessel).unwrap();
-        k.min_spread = [1e-6, 1e-6];
-        let x = V13::from_column_slice(&[
-            3.0, -2.0, 0.7, 0.2, -0.1, 0.02, 0.3, -0.2, 8.0, -5.0, 120.0, -80.0, 400.0,
-        ]);
-        let p = M13::zeros(); // spreads at their (tiny) floor: the local derivative
-        let tau = [300.0, -150.0, 900.0];
-        let jac = k.jacobian(&x, &p, &tau);
-        for j in 0..NX {
+    fn check_jacobian<const N: usize>(k: &EnvironmentFilter<N>, x: &Vx<N>, act: &Drive) {
+        let p = Mx::<N>::zeros(); // spreads at their (tiny) floor: the local derivative
+        let jac = k.jacobian(x, &p, act);
+        for j in 0..N {
             let h = 1e-6 * (1.0 + x[j].abs());
-            let (mut xp, mut xn) = (x, x);
+            let (mut xp, mut xn) = (*x, *x);
             xp[j] += h;
             xn[j] -= h;
-            let (fp, fn_) = (k.f(&xp, &tau), k.f(&xn, &tau));
+            let (fp, fn_) = (k.f(&xp, act), k.f(&xn, act));
             for i in 0..6 {
                 let col = (fp[i] - fn_[i]) / (2.0 * h);
                 assert!(
@@ -722,5 +818,68 @@ mod tests {
                 );
             }
         }
+    }
+
+    fn thesis_boat() -> Vessel {
+        let mut vessel: Vessel =
+            serde_json::from_str(include_str!("../../tests/data/vessel-thesis-30ft.json")).unwrap();
+        vessel.x_g_m = 0.4;
+        vessel
+    }
+
+    const X13: [f64; NX] = [
+        3.0, -2.0, 0.7, 0.2, -0.1, 0.02, 0.3, -0.2, 8.0, -5.0, 120.0, -80.0, 400.0,
+    ];
+
+    #[test]
+    fn jacobian_matches_central_differences_of_f_when_the_spread_is_small() {
+        let mut k = EnvironmentKalman::new(&thesis_boat()).unwrap();
+        k.min_spread = [1e-6, 1e-6];
+        let act = Drive {
+            tau: [300.0, -150.0, 900.0],
+            ..Drive::default()
+        };
+        check_jacobian(&k, &Vx::<NX>::from_column_slice(&X13), &act);
+    }
+
+    #[test]
+    fn the_thrust_scales_columns_are_the_drives_forces_through_the_mass() {
+        let mut st = KalmanSettings::default();
+        st.environment.thrust_scales = true;
+        let mut k = ThrustScaleKalman::with_settings(&thesis_boat(), &st).unwrap();
+        k.min_spread = [1e-6, 1e-6];
+        assert_eq!(k.n_scales, 2);
+        let mut x = Vx::<NX_SCALED>::zeros();
+        x.fixed_rows_mut::<NX>(0).copy_from_slice(&X13);
+        x[SCALE] = 0.12;
+        x[SCALE + 1] = -0.07;
+        let mut act = Drive {
+            tau: [300.0, -150.0, 900.0],
+            ..Drive::default()
+        };
+        act.each[0] = [2100.0, 150.0, -1900.0];
+        act.each[1] = [-1800.0, -300.0, 2800.0];
+        check_jacobian(&k, &x, &act);
+        // and they are what the scales add: (1 + s) times each drive's force
+        let f = k.f(&x, &act);
+        x[SCALE] = 0.0;
+        x[SCALE + 1] = 0.0;
+        let f0 = k.f(&x, &act);
+        let extra: Vec<f64> = (0..3)
+            .map(|i| 0.12 * act.each[0][i] - 0.07 * act.each[1][i])
+            .collect();
+        let mi = k.model.m_inv;
+        for r in 0..3 {
+            let want: f64 = (0..3).map(|c| mi[(r, c)] * extra[c]).sum();
+            assert!((f[3 + r] - f0[3 + r] - want).abs() < 1e-12 * (1.0 + want.abs()));
+        }
+    }
+
+    #[test]
+    fn the_scales_flag_must_match_the_filter() {
+        let mut st = KalmanSettings::default();
+        assert!(ThrustScaleKalman::with_settings(&thesis_boat(), &st).is_err());
+        st.environment.thrust_scales = true;
+        assert!(EnvironmentKalman::with_settings(&thesis_boat(), &st).is_err());
     }
 }

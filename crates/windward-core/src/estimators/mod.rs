@@ -460,7 +460,18 @@ impl ActuatorModel {
         s: &Sample,
         dt_s: f64,
     ) -> Option<(ActuatorState, [f64; 3])> {
+        self.drive(state, s, dt_s).map(|(st, d)| (st, d.tau))
+    }
+
+    /// [`Self::tau`] with each thruster's part of it ([`Drive`]).
+    pub fn drive(
+        &self,
+        state: &ActuatorState,
+        s: &Sample,
+        dt_s: f64,
+    ) -> Option<(ActuatorState, Drive)> {
         let mut next = *state;
+        let mut drive = Drive::default();
         let mut cmd = [0.0; MAX_THRUSTERS];
         for (i, c) in cmd.iter_mut().enumerate().take(self.n) {
             *c = self.commanded(i, s)?;
@@ -490,10 +501,19 @@ impl ActuatorModel {
             tau[0] += ti[0];
             tau[1] += ti[1];
             tau[2] += ti[2];
+            drive.each[i] = ti;
         }
         next.started = true;
-        Some((next, tau))
+        drive.tau = tau;
+        Some((next, drive))
     }
+}
+
+/// The actuator force in the body frame, [X, Y, N]: in all, and each thruster's part.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Drive {
+    pub tau: [f64; 3],
+    pub each: [[f64; 3]; MAX_THRUSTERS],
 }
 
 impl ActuatorModel {
@@ -556,8 +576,20 @@ impl ActuatorModel {
     /// near-cancelling drives (a small net force from large opposed thrusts) show a wide
     /// sigma rather than a confident wrong direction.
     pub fn model_cov(&self, state: &ActuatorState) -> [[f64; 2]; 2] {
+        self.model_cov_without_gains(state, 0)
+    }
+
+    /// [`Self::model_cov`] without the gains of the first `n_learnt` thrusters: those a
+    /// filter estimates as thrust scales, whose uncertainty is then in its own covariance.
+    pub fn model_cov_without_gains(&self, state: &ActuatorState, n_learnt: usize) -> [[f64; 2]; 2] {
         let mut c = [[0.0; 2]; 2];
-        for g in &state.model_sensitivity_ne[..self.n * PARAMS_PER_THRUSTER] {
+        for (p, g) in state.model_sensitivity_ne[..self.n * PARAMS_PER_THRUSTER]
+            .iter()
+            .enumerate()
+        {
+            if p % PARAMS_PER_THRUSTER == 0 && p / PARAMS_PER_THRUSTER < n_learnt {
+                continue;
+            }
             c[0][0] += g[0] * g[0];
             c[0][1] += g[0] * g[1];
             c[1][1] += g[1] * g[1];
@@ -753,6 +785,7 @@ pub enum AnyMethod {
     Arx(arx::Arx),
     Kalman(kalman::Kalman),
     EnvironmentKalman(kalman_environment::EnvironmentKalman),
+    ThrustScaleKalman(kalman_environment::ThrustScaleKalman),
 }
 
 /// The state of [`AnyMethod`].
@@ -765,6 +798,7 @@ pub enum AnyState {
     Arx(arx::ArxState),
     Kalman(kalman::KalmanState),
     EnvironmentKalman(kalman_environment::EnvironmentKalmanState),
+    ThrustScaleKalman(kalman_environment::ThrustScaleKalmanState),
 }
 
 impl Method for AnyMethod {
@@ -778,6 +812,7 @@ impl Method for AnyMethod {
             AnyMethod::Arx(m) => AnyState::Arx(m.init()),
             AnyMethod::Kalman(m) => AnyState::Kalman(m.init()),
             AnyMethod::EnvironmentKalman(m) => AnyState::EnvironmentKalman(m.init()),
+            AnyMethod::ThrustScaleKalman(m) => AnyState::ThrustScaleKalman(m.init()),
         }
     }
 
@@ -807,6 +842,10 @@ impl Method for AnyMethod {
                 let (n, e) = m.step(st, s);
                 (AnyState::EnvironmentKalman(n), e)
             }
+            (AnyMethod::ThrustScaleKalman(m), AnyState::ThrustScaleKalman(st)) => {
+                let (n, e) = m.step(st, s);
+                (AnyState::ThrustScaleKalman(n), e)
+            }
             _ => unreachable!("a state always belongs to its own method"),
         }
     }
@@ -822,6 +861,7 @@ impl Method for AnyMethod {
             (AnyMethod::Arx(m), AnyState::Arx(st)) => m.update(st, s),
             (AnyMethod::Kalman(m), AnyState::Kalman(st)) => m.update(st, s),
             (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st)) => m.update(st, s),
+            (AnyMethod::ThrustScaleKalman(m), AnyState::ThrustScaleKalman(st)) => m.update(st, s),
             _ => unreachable!("a state always belongs to its own method"),
         }
     }
@@ -905,6 +945,11 @@ impl Pipeline {
                     st.weather_model = kalman::WeatherModel::NedBias;
                 }
                 match st.weather_model {
+                    kalman::WeatherModel::Environment if st.environment.thrust_scales => {
+                        AnyMethod::ThrustScaleKalman(
+                            kalman_environment::ThrustScaleKalman::with_settings(vessel, &st)?,
+                        )
+                    }
                     kalman::WeatherModel::Environment => AnyMethod::EnvironmentKalman(
                         kalman_environment::EnvironmentKalman::with_settings(vessel, &st)?,
                     ),
@@ -934,7 +979,9 @@ impl Pipeline {
         };
         let has_innovations = matches!(
             method,
-            AnyMethod::Kalman(_) | AnyMethod::EnvironmentKalman(_)
+            AnyMethod::Kalman(_)
+                | AnyMethod::EnvironmentKalman(_)
+                | AnyMethod::ThrustScaleKalman(_)
         );
         let check = if has_innovations
             || !cfg.model_check
@@ -946,6 +993,7 @@ impl Pipeline {
             let mut check_st = st;
             check_st.weather_model = kalman::WeatherModel::Environment;
             check_st.environment.wind_sensor = false;
+            check_st.environment.thrust_scales = false;
             Some(kalman_environment::EnvironmentKalman::with_settings(
                 vessel, &check_st,
             )?)
@@ -955,6 +1003,22 @@ impl Pipeline {
             smoother,
             check,
         })
+    }
+}
+
+impl Pipeline {
+    /// The thrust scales the method has learnt, per thruster `[s_i, sigma_i]`, from its
+    /// state; None for a method without them (`kalman.environment.thrust_scales`).
+    pub fn thrust_scales(
+        &self,
+        state: &<Self as Method>::State,
+    ) -> Option<[[f64; 2]; crate::MAX_THRUSTERS]> {
+        match (&self.method, &state.0) {
+            (AnyMethod::ThrustScaleKalman(m), AnyState::ThrustScaleKalman(st)) => {
+                Some(m.thrust_scales(st))
+            }
+            _ => None,
+        }
     }
 }
 
