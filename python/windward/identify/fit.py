@@ -16,7 +16,9 @@ from windward.config import Vessel, load_vessel
 from windward.identify.parameters import (
     IdentificationError,
     Parameter,
+    TableKnot,
     parameter,
+    table_knot_weights,
     vessel_parameters,
     with_uncertainty,
     with_values,
@@ -98,6 +100,8 @@ class IdentificationResult:
 
 
 _SIGMA = np.array([0.05, 0.05, math.radians(0.5)])  # residual scales of u, v, r
+#: Time the trials must weigh a thrust table's knot for it to be identified, s
+MIN_KNOT_S = 3.0
 
 
 def identify(trials: Log | list[Log] | str | Path | list[str | Path],
@@ -127,6 +131,16 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
         # no sway force at all (the Otter's fixed twin propellers): sway cannot be excited
         held = ["mass_sway_kg", "sway_linear", "sway_quadratic"]
         params = [p for p in params if p.name not in held]
+    # a table's knot that no sample of the trials weighs (a throttle the trials never set)
+    # is held at the base, as the sway of a boat without sway force is
+    for side in ("ahead", "astern"):
+        knots = [p for p in params if isinstance(p, TableKnot) and p.side == side]
+        if knots:
+            w = table_knot_weights(b, cols, side)
+            dt = float(np.nanmedian(np.diff(cols["time_s"]))) if len(w) > 1 else 0.0
+            idle = [p.name for p in knots if np.sum(w[:, p.knot] > 0.05) * dt < MIN_KNOT_S]
+            held += idle
+            params = [p for p in params if p.name not in idle]
     base_vals = np.array([p.value(b) for p in params])
     # scales: the base value (or a floor for zero-valued quadratic terms)
     lin = dict(zip([p.name for p in params], base_vals, strict=True))
@@ -181,6 +195,7 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
         res = _result(b, "stepwise", params, x, _Fit(x, residuals), scale, unpack, simulate,
                       meas, seg, labels, cols, name, check=False)
         res.held = held
+        res.vessel = _held_knots_keep_their_doubt(res.vessel, b, held)
         return res
     if method != "joint":
         raise IdentificationError(f"method: got {method!r}; expected joint or stepwise")
@@ -193,7 +208,26 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     res = _result(b, "joint", params, fit.x, fit, scale, unpack, simulate, meas, seg, labels,
                   cols, name)
     res.held = held
+    res.vessel = _held_knots_keep_their_doubt(res.vessel, b, held)
     return res
+
+
+def _held_knots_keep_their_doubt(v: Vessel, base: Vessel, held: list[str]) -> Vessel:
+    """A thrust table's knots the trials did not reach keep the base's rise, and so the
+    base's uncertainty: the side's field (``gain_rel`` ahead, ``reverse_factor_rel``
+    astern) is then at least the base's (its default rule when it has none)."""
+    sides = {n.split("[")[0].removeprefix("table_") for n in held if n.startswith("table_")}
+    if not sides:
+        return v
+    d = v.model_dump(mode="python")
+    for t, tb in zip(d["thrusters"], base.thrusters, strict=True):
+        u = dict(t.get("uncertainty") or {})
+        ub = tb.to_core()["uncertainty"]  # the base's, its default rule filled in
+        for side, key in (("ahead", "gain_rel"), ("astern", "reverse_factor_rel")):
+            if side in sides:
+                u[key] = max(float(u.get(key) or 0.0), float(ub[key]))
+        t["uncertainty"] = u
+    return load_vessel(d)
 
 
 def _check_excitation(params: list[Parameter], x0: np.ndarray, residuals) -> None:

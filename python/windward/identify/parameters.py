@@ -45,6 +45,10 @@ class Parameter:
         """Where the standard error goes: (thruster index, uncertainty field, relative?)."""
         return []
 
+    def reference(self, v: Vessel, value: float) -> float:
+        """What a relative standard error is relative to: the value itself."""
+        return value
+
 
 def _linear(d: dict[str, Any]) -> list[int]:
     return [i for i, t in enumerate(d["thrusters"]) if t["map"]["kind"] == "linear"]
@@ -163,6 +167,68 @@ class DriveScale(Parameter):
 
 
 @dataclass(frozen=True)
+class TableKnot(Parameter):
+    """One knot of the thrust tables, ``side`` ahead or astern, knot ``knot``, shared by
+    every drive (identification fits one thrust map for the boat, as :class:`ThrustGain`
+    does for linear and quadratic maps). The value is the knot's *rise*, its thrust less the
+    knot's before (the first knot: its thrust), N, of the first drive; a rise is at least 0,
+    so every table the fit tries stays monotone. Setting it scales every drive's rise by the
+    same factor and moves the knots after it with it, so that each keeps its own rise. Its
+    standard error, relative to the knot's thrust, becomes ``gain_rel`` (ahead) or
+    ``reverse_factor_rel`` (astern); of several knots the widest (:func:`with_uncertainty`).
+    """
+
+    side: str = "ahead"
+    knot: int = 0
+
+    def _rise(self, knots: list[list[float]]) -> float:
+        return knots[self.knot][1] - (knots[self.knot - 1][1] if self.knot else 0.0)
+
+    def value(self, v: Vessel) -> float:
+        return float(self._rise(v.thrusters[0].map.model_dump(mode="python")[self.side]))
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        r0 = self.value(base)
+        value = max(value, self.lower)
+        for t, tb in zip(d["thrusters"], base.thrusters, strict=True):
+            knots = [list(k) for k in t["map"][self.side]]
+            rb = self._rise(tb.map.model_dump(mode="python")[self.side])
+            shift = (value * rb / r0 if r0 > 0 else value) - self._rise(knots)
+            for k in range(self.knot, len(knots)):
+                knots[k][1] += shift
+            t["map"][self.side] = knots
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        field = "gain_rel" if self.side == "ahead" else "reverse_factor_rel"
+        return [(i, field, True) for i in range(len(d["thrusters"]))]
+
+    def reference(self, v: Vessel, value: float) -> float:
+        return float(v.thrusters[0].map.model_dump(mode="python")[self.side][self.knot][1])
+
+
+def table_knot_weights(v: Vessel, cols: dict[str, Any], side: str) -> np.ndarray:
+    """Per sample and knot of ``side``, the largest weight any drive's interpolation puts
+    on that knot (linear between knots, the last held beyond: docs/vessels.md): a knot that
+    no sample weighs cannot be identified."""
+    m = v.thrusters[0].map
+    xs = np.array([x for x, _ in getattr(m, side)]) * (0.01 if m.input == "throttle_pct"
+                                                        else 1.0)
+    out = np.zeros((len(cols["time_s"]), len(xs)))
+    sign = 1.0 if side == "ahead" else -1.0
+    for i in range(len(v.thrusters)):
+        if m.input == "throttle_pct":
+            gear = np.asarray(cols["gear"][i])
+            x = np.where(np.round(gear) == sign, np.asarray(cols["throttle"][i]), np.nan)
+        else:
+            rpm = np.asarray(cols["shaft_rpm"][i])
+            x = np.where(np.sign(rpm) == sign, np.abs(rpm), np.nan)
+        for j in range(len(xs)):
+            w = np.interp(x, xs, np.eye(len(xs))[j])
+            out[:, j] = np.maximum(out[:, j], np.nan_to_num(w, nan=0.0))
+    return out
+
+
+@dataclass(frozen=True)
 class Inertia(Parameter):
     """The sway (axis 1) or yaw (axis 2) diagonal of the mass matrix, rigid body plus added
     mass; set through the added mass (or the matrix, when the vessel gives one)."""
@@ -199,13 +265,29 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
     """What the trials identify for this vessel: the thrust map shared by its drives, the
     sway and yaw inertia and every damping term (the surge inertia is the known scale)."""
     kinds = {t.map.kind for t in v.thrusters}
+    out: list[Parameter] = []
     if "table" in kinds:
-        raise IdentificationError(
-            f"vessel {v.name!r}: thrust tables are not identified yet; expected linear or "
-            "quadratic maps (identify those, then tabulate)")
-    out: list[Parameter] = [ThrustGain("thrust_gain", 1e-6,
-                                       "accelerate-ahead (a run ahead from rest)")]
-    if "linear" in kinds:
+        maps = [t.map for t in v.thrusters]
+        if kinds != {"table"} or any(
+                (m.input, [x for x, _ in m.ahead], [x for x, _ in m.astern])
+                != (maps[0].input, [x for x, _ in maps[0].ahead],
+                    [x for x, _ in maps[0].astern]) for m in maps):
+            raise IdentificationError(
+                f"vessel {v.name!r}: thrust tables are identified as one map for the boat; "
+                "expected every drive with a table on the same knots (input, throttle or "
+                "rpm per knot)")
+        for side, trial in (("ahead", "accelerate-ahead / ahead-faster"),
+                            ("astern", "astern / astern-faster")):
+            for j, (x, _) in enumerate(getattr(maps[0], side)):
+                out.append(TableKnot(f"table_{side}[{j}]_rise_n", 0.0,
+                                     f"{trial} (the helm near {x:g} "
+                                     f"{'%' if maps[0].input == 'throttle_pct' else 'rpm'})",
+                                     side=side, knot=j))
+    else:
+        out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)"))
+    if "table" in kinds:
+        pass  # the knots above are the whole map
+    elif "linear" in kinds:
         out += [SharedMapValue("reverse_factor", 0.05,
                                "astern or sideways-starboard (a drive in reverse)"),
                 SharedMapValue("idle_ahead_n", 0.0, "idle-ahead (in gear ahead at zero throttle)"),
@@ -252,24 +334,30 @@ def with_uncertainty(v: Vessel, params: Sequence[Parameter], values: Sequence[fl
                      std_errors: Sequence[float], *, gain_rel: float | None = None,
                      reverse_factor_rel: float | None = None) -> Vessel:
     """The vessel carrying the standard errors as its thrusters' uncertainty: a relative
-    field as |SE / value|, an absolute one as |SE|. A drive's fields no parameter reaches
-    keep what the vessel had, or, when given, ``gain_rel`` and ``reverse_factor_rel`` where
-    the vessel had none (identification: a fit that replaces the uncertainty)."""
+    field as |SE / reference| (the value, or what the parameter says: a table knot's
+    thrust), an absolute one as |SE|; of several parameters on one field, the widest. A
+    drive's fields no parameter reaches keep what the vessel had, or, when given,
+    ``gain_rel`` and ``reverse_factor_rel`` where the vessel had none (identification: a fit
+    that replaces the uncertainty)."""
     d = v.model_dump(mode="python")
     unc = [dict(t.get("uncertainty") or {}) for t in d["thrusters"]]
     for u in unc:
         for key, default in (("gain_rel", gain_rel), ("reverse_factor_rel", reverse_factor_rel)):
             if default is not None:
                 u.setdefault(key, default)
+    written: set[tuple[int, str]] = set()  # of several parameters on one field, the widest
     for p, x, e in zip(params, values, std_errors, strict=True):
         if e is None or not math.isfinite(float(e)):
             continue
         for i, field, rel in p.uncertainty(d):
-            if rel:
-                if x:
-                    unc[i][field] = abs(float(e) / float(x))
-            else:
-                unc[i][field] = abs(float(e))
+            ref = p.reference(v, float(x))
+            if rel and not ref:
+                continue
+            val = abs(float(e) / ref) if rel else abs(float(e))
+            if (i, field) in written:
+                val = max(val, unc[i][field])
+            unc[i][field] = val
+            written.add((i, field))
     for t, u in zip(d["thrusters"], unc, strict=True):
         t["uncertainty"] = u or t.get("uncertainty")
     return load_vessel(d)
