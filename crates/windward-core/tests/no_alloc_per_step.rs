@@ -71,12 +71,18 @@ fn no_estimator_allocates_per_sample() {
         r#"{"dt_s": 0.1, "a": [[[-0.98, 0.0], [0.0, -0.96]]], "b": [[[2e-5, 0.0], [0.0, 4e-5]]], "nk": 1}"#,
     )
     .unwrap();
-    for name in METHOD_NAMES {
+    let mut scales = windward_core::estimators::kalman::KalmanSettings::default();
+    scales.environment.thrust_scales = true;
+    let runs = METHOD_NAMES
+        .iter()
+        .map(|n| (*n, None))
+        .chain([("kalman", Some(scales))]);
+    for (name, kalman) in runs {
         let cfg = MethodConfig {
             name: name.to_string(),
             rls_lambda_per_s: Some(0.95),
             arx: Some(arx.clone()),
-            kalman: None,
+            kalman,
             model_check: true,
         };
         let mut est = Streaming::new(Pipeline::new(&cfg, &scn.vessel).unwrap());

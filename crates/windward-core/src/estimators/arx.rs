@@ -12,7 +12,10 @@
 //!
 //! The ARX model is discrete at its own `dt_s`; a sample whose time step differs from it by
 //! more than half restarts the window (a gap).
-use super::{finish, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample, Scale};
+use super::{
+    finish, ActuatorModel, ActuatorState, BlockMeans, Estimate, ForceEstimate, Method, Sample,
+    Scale,
+};
 use crate::error::CoreError;
 use crate::model::Vessel;
 use serde::Deserialize;
@@ -280,15 +283,14 @@ impl Method for Arx {
             self.restart(&mut next);
         }
         let est = match next.windows.mean_cov(self.windows) {
-            Some((m, cov)) => finish(
-                m[0],
-                m[1],
-                super::plus(cov, self.actuators.model_cov(&next.actuators)),
-                s.heading_rad,
-                next.windows.complete() < 2,
-                self.min_force_n,
-                true,
-            ),
+            Some((m, cov)) => finish(&ForceEstimate {
+                force_ne_n: m,
+                cov: super::plus(cov, self.actuators.model_cov(&next.actuators)),
+                heading_rad: s.heading_rad,
+                converging: next.windows.complete() < 2,
+                min_force_n: self.min_force_n,
+                force_known: true,
+            }),
             None => Estimate::default(),
         };
         next.last = est;

@@ -17,7 +17,10 @@
 //!
 //! The thesis' sanity check (§4.6) is reported beside it: the window's mean yaw moment of the
 //! actuators, near zero when the bow or the stern is into the weather.
-use super::{finish, scaled, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample};
+use super::{
+    finish, scaled, ActuatorModel, ActuatorState, BlockMeans, Estimate, ForceEstimate, Method,
+    Sample,
+};
 use crate::model::Vessel;
 
 /// Batch-means sigma times this matches the errors on the calibration runs (seeds 101-103
@@ -80,18 +83,17 @@ impl Baseline {
         heading_rad: f64,
     ) -> Option<Estimate> {
         let (m, cov) = window.mean_cov(self.blocks)?;
-        Some(finish(
-            -m[0],
-            -m[1],
-            super::plus(
+        Some(finish(&ForceEstimate {
+            force_ne_n: [-m[0], -m[1]],
+            cov: super::plus(
                 scaled(cov, SIGMA_SCALE),
                 self.actuators.model_cov(actuators),
             ),
             heading_rad,
-            window.complete() < 2,
-            self.min_force_n,
-            !self.actuators.gain_free,
-        ))
+            converging: window.complete() < 2,
+            min_force_n: self.min_force_n,
+            force_known: !self.actuators.gain_free,
+        }))
     }
 
     /// The sanity check of thesis §4.6: mean actuator yaw moment over the window, N m.

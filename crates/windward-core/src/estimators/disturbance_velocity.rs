@@ -16,7 +16,8 @@
 //! * The window's force is turned to NED with the window's mean heading, and the estimate is
 //!   the mean of the last `windows` windows, with the batch-means uncertainty.
 use super::{
-    finish, scaled, ActuatorModel, ActuatorState, BlockMeans, Estimate, Method, Sample, Scale,
+    finish, scaled, ActuatorModel, ActuatorState, BlockMeans, Estimate, ForceEstimate, Method,
+    Sample, Scale,
 };
 use crate::model::{Model, Vessel};
 
@@ -203,15 +204,14 @@ impl Method for DisturbanceVelocity {
                 let f = self.window_force(&next);
                 let f_ned = [cp * f[0] - sp * f[1], sp * f[0] + cp * f[1]];
                 let inf = [[f64::MAX, 0.0], [0.0, f64::MAX]];
-                finish(
-                    f_ned[0],
-                    f_ned[1],
-                    inf,
-                    s.heading_rad,
-                    true,
-                    self.min_force_n,
-                    true,
-                )
+                finish(&ForceEstimate {
+                    force_ne_n: f_ned,
+                    cov: inf,
+                    heading_rad: s.heading_rad,
+                    converging: true,
+                    min_force_n: self.min_force_n,
+                    force_known: true,
+                })
             } else {
                 Estimate::default()
             }
@@ -221,18 +221,17 @@ impl Method for DisturbanceVelocity {
                 .mean_cov(self.windows)
                 .expect("a window is complete");
             let converging = next.windows.complete() < 2;
-            finish(
-                m[0],
-                m[1],
-                super::plus(
+            finish(&ForceEstimate {
+                force_ne_n: m,
+                cov: super::plus(
                     scaled(cov, SIGMA_SCALE),
                     self.actuators.model_cov(&next.actuators),
                 ),
-                s.heading_rad,
+                heading_rad: s.heading_rad,
                 converging,
-                self.min_force_n,
-                true,
-            )
+                min_force_n: self.min_force_n,
+                force_known: true,
+            })
         };
         next.last = est;
         (next, est)

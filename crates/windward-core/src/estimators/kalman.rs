@@ -27,7 +27,9 @@
 //! velocity innovations lies beyond 5 of its standard deviations: a persistent misfit, which
 //! is what a change of the weather gives (innovation-based adaptation).
 use super::Scale;
-use super::{ekf, finish, time_step, ActuatorModel, ActuatorState, Estimate, Method, Sample};
+use super::{
+    ekf, finish, time_step, ActuatorModel, ActuatorState, Estimate, ForceEstimate, Method, Sample,
+};
 use crate::model::{Model, Vessel};
 use nalgebra::{SMatrix, SVector};
 
@@ -396,15 +398,14 @@ impl Method for Kalman {
             next.x[2]
         };
         let converging = s.time_s - next.start_time_s < self.settle_s;
-        let est = finish(
-            next.x[6],
-            next.x[7],
+        let est = finish(&ForceEstimate {
+            force_ne_n: [next.x[6], next.x[7]],
             cov,
-            heading,
+            heading_rad: heading,
             converging,
-            self.min_force_n,
-            true,
-        );
+            min_force_n: self.min_force_n,
+            force_known: true,
+        });
         let est = ekf::conclude(
             est,
             skipped,

@@ -46,7 +46,9 @@
 //! those of [`super::kalman`]; the default priors and walks ([`EnvironmentSettings`]) were
 //! chosen by `scripts/tune_kalman_environment.py` on its own seeds.
 use super::kalman::KalmanSettings;
-use super::{ekf, finish, plus, time_step, ActuatorModel, ActuatorState, Drive, Estimate};
+use super::{
+    ekf, finish, plus, time_step, ActuatorModel, ActuatorState, Drive, Estimate, ForceEstimate,
+};
 use super::{scaled, Scale, GAP_S};
 use super::{Method, Sample};
 use crate::model::{to_body, to_earth, Model, Vessel};
@@ -775,15 +777,14 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
             next.x[PSI]
         };
         let converging = s.time_s - next.start_time_s < self.settle_s;
-        let est = finish(
-            force[0],
-            force[1],
+        let est = finish(&ForceEstimate {
+            force_ne_n: force,
             cov,
-            heading,
+            heading_rad: heading,
             converging,
-            self.min_force_n,
-            true,
-        );
+            min_force_n: self.min_force_n,
+            force_known: true,
+        });
         let est = ekf::conclude(
             est,
             skipped,

@@ -185,20 +185,38 @@ pub fn run<M: Method>(method: &M, samples: &[Sample]) -> Vec<Estimate> {
     out
 }
 
+/// What a method knows at a sample, for [`finish`]: its force estimate and the context
+/// that decides the status.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceEstimate {
+    /// where the weather pushes, NED, N
+    pub force_ne_n: [f64; 2],
+    /// the force's covariance, N^2 (the boat model's uncertainty included)
+    pub cov: [[f64; 2]; 2],
+    /// the boat's heading, for the relative bearing (NaN: none)
+    pub heading_rad: f64,
+    /// the method has not settled yet: the status is `Converging`
+    pub converging: bool,
+    /// below this |F| the direction means nothing: `Unobservable`
+    pub min_force_n: f64,
+    /// the method knows the force's size (the gain-free baseline knows only its direction)
+    pub force_known: bool,
+}
+
 /// Turns a force estimate (NED, where it pushes) and its 2x2 covariance into an [`Estimate`].
 ///
 /// The direction's sigma is [`direction_sigma_rad`] (first order `sqrt(t^T P t) / |F|`
 /// with t across F while the ellipse is small beside F); the status is `Unobservable` when
 /// that exceeds [`UNOBSERVABLE_SIGMA_RAD`] or |F| is below `min_force_n`.
-pub fn finish(
-    force_north_n: f64,
-    force_east_n: f64,
-    cov: [[f64; 2]; 2],
-    heading_rad: f64,
-    converging: bool,
-    min_force_n: f64,
-    force_known: bool,
-) -> Estimate {
+pub fn finish(f: &ForceEstimate) -> Estimate {
+    let ForceEstimate {
+        force_ne_n: [force_north_n, force_east_n],
+        cov,
+        heading_rad,
+        converging,
+        min_force_n,
+        force_known,
+    } = *f;
     let mag = (force_north_n * force_north_n + force_east_n * force_east_n).sqrt();
     if !mag.is_finite() || mag == 0.0 {
         return Estimate {

@@ -19,7 +19,9 @@
 //!
 //! Uncertainty: the observer gives no covariance, so sigma is measured: the spread of b_hat
 //! about its own 60 s exponential mean (the fluctuation that the estimate carries).
-use super::{finish, scaled, ActuatorModel, ActuatorState, Estimate, Method, Sample, Scale};
+use super::{
+    finish, scaled, ActuatorModel, ActuatorState, Estimate, ForceEstimate, Method, Sample, Scale,
+};
 use crate::angle::ssa;
 use crate::model::{Model, Vessel};
 
@@ -221,18 +223,17 @@ impl Method for PassiveObserver {
             }
         }
         let converging = s.time_s - next.start_time_s < self.settle_s;
-        let est = finish(
-            next.b_hat[0],
-            next.b_hat[1],
-            super::plus(
+        let est = finish(&ForceEstimate {
+            force_ne_n: [next.b_hat[0], next.b_hat[1]],
+            cov: super::plus(
                 scaled(next.b_cov, SIGMA_SCALE),
                 self.actuators.model_cov(&next.actuators),
             ),
-            s.heading_rad,
+            heading_rad: s.heading_rad,
             converging,
-            self.min_force_n,
-            true,
-        );
+            min_force_n: self.min_force_n,
+            force_known: true,
+        });
         next.last = est;
         (next, est)
     }
