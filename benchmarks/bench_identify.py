@@ -15,6 +15,7 @@ import numpy as np
 
 import windward as ww
 from windward import identify as idn
+from windward.perturb import IDENTIFIABLE, perturbed_vessel
 
 WEATHER = {"current": {"speed_mps": 0.3, "to_deg": 60.0},
            "wind": {"speed_mps": 5.0, "from_deg": 200.0, "gust_std_mps": 0.5}}
@@ -34,7 +35,7 @@ def main(n: int) -> None:
     print(f"{'boat':>5}{'weather':>9}{'identify [s]':>14}{'ARX [s]':>9}{'max param err':>15}"
           f"{'max damping-force err':>23}{'max |z|':>9}")
     for s in range(n):
-        truth = idn.perturbed(base, np.random.default_rng(100 + s))
+        truth = perturbed_vessel(base, np.random.default_rng(100 + s), IDENTIFIABLE)
         for name, weather in (("calm", None), ("wind", WEATHER)):
             log = idn.simulate_trials(prog, seed=s, truth=truth, weather=weather)
             t0 = time.perf_counter()

@@ -20,9 +20,10 @@ import time
 import numpy as np
 
 from windward.angles import signed_deg
-from windward.bench import Cell, perturbed_model, scenario_of
+from windward.bench import Cell, scenario_of
 from windward.config import load_scenario, load_vessel
 from windward.estimate import estimate
+from windward.perturb import perturbed_vessel
 from windward.sim import simulate_many
 
 VESSELS = ("thesis-30ft", "cruiser-50ft", "supply")
@@ -52,7 +53,7 @@ def main() -> None:
     for (v, k, s), log in zip(runs, logs, strict=True):
         nominal = load_vessel(v)
         models = {"exact": nominal.exactly_known(),
-                  "perturbed": perturbed_model(nominal, np.random.default_rng([700, s, len(k)]))}
+                  "perturbed": perturbed_vessel(nominal, np.random.default_rng([700, s, len(k)]))}
         boat = log.without_truth()
         truth = log["true_weather_from_deg"].to_numpy()
         t = log["time_s"].to_numpy()

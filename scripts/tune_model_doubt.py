@@ -21,6 +21,7 @@ import pandas as pd
 from windward import bench
 from windward.config import load_vessel
 from windward.estimate import estimate
+from windward.perturb import perturbed_vessel
 from windward.sim import simulate_many
 
 BASE_SEED = 1000
@@ -37,7 +38,7 @@ def cell_rows() -> pd.DataFrame:
         truth_vessel = load_vessel(c.vessel)
         rng = np.random.default_rng([BASE_SEED, c.seed, int(c.relative_deg), 3])
         models = (("exact", truth_vessel.exactly_known()),
-                  ("perturbed", bench.perturbed_model(truth_vessel, rng)))
+                  ("perturbed", perturbed_vessel(truth_vessel, rng)))
         truth = log.frame["true_weather_from_10s_deg"].to_numpy()
         for kind, model in models:
             res = estimate(log, model, methods=["kalman"])["kalman"]

@@ -10,6 +10,7 @@ import pytest
 import windward as ww
 from windward import identify as idn
 from windward.errors import LogError
+from windward.perturb import IDENTIFIABLE, perturbed_vessel
 
 BASE = ww.load_vessel("thesis-30ft")
 PROGRAM = idn.trials_program(BASE)
@@ -26,7 +27,7 @@ def _value(v, name: str) -> float:
 
 @pytest.fixture(scope="module")
 def truth():
-    return idn.perturbed(BASE, np.random.default_rng(100))
+    return perturbed_vessel(BASE, np.random.default_rng(100), IDENTIFIABLE)
 
 
 @pytest.fixture(scope="module")
@@ -158,7 +159,7 @@ def test_a_boat_without_sway_force_holds_sway_at_the_base():
     identified and are held, the rest is found (shaft-speed thrust maps, zero quadratic
     terms)."""
     otter = ww.load_vessel("otter")
-    truth = idn.perturbed(otter, np.random.default_rng(1))
+    truth = perturbed_vessel(otter, np.random.default_rng(1), IDENTIFIABLE)
     log = idn.simulate_trials(idn.trials_program(otter), seed=0, truth=truth)
     res = idn.identify(log, otter)
     assert set(res.held) == {"mass_sway_kg", "sway_linear", "sway_quadratic"}

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import windward as ww
-from windward.bench import perturbed_model
 from windward.config import ConfigError
 from windward.estimate import circular_error_deg
+from windward.perturb import IDENTIFIABLE, perturbed_vessel
 
 BOAT = ww.load_vessel("thesis-30ft")
 
@@ -101,7 +101,7 @@ def test_sigma_covers_the_truth_over_many_perturbed_models():
     cover, beyond, sigmas, errors = [], [], [], []
     for seed in range(16):
         rng = np.random.default_rng([seed, 10])
-        model = perturbed_model(BOAT, rng)
+        model = perturbed_vessel(BOAT, rng)
         scn = _light_weather(100 + seed, off_bow_deg=float(rng.uniform(0, 360))).with_changes(
             wind={"speed_mps": 7.0, "from_deg": float(rng.uniform(0, 360)),
                   "gust_std_mps": 1.0},
@@ -142,7 +142,7 @@ def test_an_identified_vessel_carries_its_standard_errors(tmp_path):
 
     prog = idn.trials_program(BOAT)
     log = idn.simulate_trials(prog, seed=4)
-    res = idn.identify(log, idn.perturbed(BOAT, np.random.default_rng(4)))
+    res = idn.identify(log, perturbed_vessel(BOAT, np.random.default_rng(4), IDENTIFIABLE))
     p = res.parameters.set_index("name")
     u = res.vessel.thrusters[0].uncertainty
     assert u.gain_rel == pytest.approx(p.loc["thrust_gain", "std_error"]

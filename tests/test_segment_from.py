@@ -12,6 +12,7 @@ import windward as ww
 from windward import identify as idn
 from windward.cli import app
 from windward.identify import IdentificationError, segments_from
+from windward.perturb import IDENTIFIABLE, perturbed_vessel
 
 
 def _log(values: list[float], dt: float = 1.0) -> ww.Log:
@@ -43,7 +44,7 @@ def test_identification_from_a_step_signal_equals_identification_from_the_segmen
     truth = ww.load_vessel("thesis-30ft")
     prog = idn.trials_program(truth)
     log = idn.simulate_trials(prog, seed=4)
-    base = idn.perturbed(truth, np.random.default_rng(3))
+    base = perturbed_vessel(truth, np.random.default_rng(3), IDENTIFIABLE)
     ref = idn.identify(log, base)
     f = log.frame.copy()
     f["aux_step"] = f.pop("segment")

@@ -41,6 +41,7 @@ from windward.angles import compass_deg
 from windward.config import Vessel, load_scenario, load_vessel
 from windward.estimate import EstimateResult, circular_error_deg, estimate
 from windward.log import Log
+from windward.perturb import IDENTIFIABLE, perturbed_vessel
 
 NOMINAL = {  # current m/s, wind m/s, wave drift N: each preset's nominal weather
     "thesis-30ft": (0.25, 3.0, 60.0),
@@ -133,37 +134,6 @@ def scenario_of(cell: Cell, base_seed: int) -> dict[str, Any]:
     return d
 
 
-def perturbed_model(vessel: Vessel, rng: np.random.Generator) -> Vessel:
-    """±30 % masses and damping, ±20 % thrust gain per drive ahead and astern independently."""
-    d = vessel.model_dump(mode="python")
-    m = d["mass"]
-    f = lambda s=0.3: float(rng.uniform(1 - s, 1 + s))  # noqa: E731
-    if m.get("matrix") is not None:
-        mat = np.array(m["matrix"], dtype=float)
-        scale = np.array([f(), f(), f()])
-        m["matrix"] = (np.sqrt(np.outer(scale, scale)) * mat).tolist()
-    else:
-        for k in ("mass_kg", "inertia_z_kgm2", "added_mass_surge_kg", "added_mass_sway_kg",
-                  "added_mass_yaw_kgm2"):
-            m[k] = m[k] * f()
-    for k in list(d["damping"]):
-        d["damping"][k] = d["damping"][k] * f()
-    for t in d["thrusters"]:
-        mp = t["map"]
-        if mp["kind"] == "linear":
-            mp["gain_n"] *= f(0.2)
-            mp["reverse_factor"] = min(mp["reverse_factor"] * f(0.2), 1.5)
-        elif mp["kind"] == "table":
-            for side in ("ahead", "astern"):
-                k = f(0.2)
-                mp[side] = [[x, y * k] for x, y in mp[side]]
-        else:
-            mp["k_ahead_n_per_rpm2"] *= f(0.2)
-            mp["k_astern_n_per_rpm2"] *= f(0.2)
-    d["name"] = f"{vessel.name}-perturbed"
-    return load_vessel(d)
-
-
 def identified_models(vessels: list[str], base_seed: int) -> dict[str, tuple[Any, str]]:
     """Each vessel identified from simulated trials in light weather, starting from a
     perturbed base; (vessel or None, note) per name."""
@@ -178,7 +148,7 @@ def identified_models(vessels: list[str], base_seed: int) -> dict[str, tuple[Any
             log = idn.simulate_trials(prog, seed=base_seed, weather={
                 "current": {"speed_mps": 0.3 * NOMINAL[name][0], "to_deg": 45.0},
                 "wind": {"speed_mps": 0.3 * NOMINAL[name][1], "from_deg": 200.0}})
-            res = idn.identify(log, idn.perturbed(truth, rng))
+            res = idn.identify(log, perturbed_vessel(truth, rng, IDENTIFIABLE))
             arx: dict[str, Any] | None = idn.fit_arx(log, res.vessel).to_core()
             note = "identified"
             try:  # an ARX model is usable only if its step responses are invertible
@@ -368,7 +338,7 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
     # a boat whose map nobody measured; the identified ones their standard errors
     exact = {v: nominal[v].exactly_known() for v in vessels}
     rng = np.random.default_rng([seed, 99])
-    perturbed = {v: perturbed_model(nominal[v], rng) for v in vessels}
+    perturbed = {v: perturbed_vessel(nominal[v], rng) for v in vessels}
     say("calibrating the perturbed models from simulated sweeps", 0, 1)
     calib = calibrated_models(vessels, perturbed, sorted({c.weather for c in cells}), seed,
                               workers)

@@ -40,7 +40,6 @@ from windward.identify.parameters import (
                                           Parameter,
                                           damping_forces,
                                           parameter,
-                                          perturbed,
                                           vessel_parameters,
                                           with_uncertainty,
                                           with_values,
@@ -56,6 +55,6 @@ from windward.identify.trials import (
 __all__ = ["ArxFit", "CalibrationError", "CalibrationResult", "IdentificationError",
            "IdentificationResult", "Manoeuvre", "Parameter", "SegmentFit", "TrialsProgram",
            "arx_predict", "arx_regress", "calibrate", "damping_forces", "fit_arx", "identify",
-           "parameter", "perturbed", "segments_from", "simulate_trials", "trials_program",
+           "parameter", "segments_from", "simulate_trials", "trials_program",
            "vessel_parameters",
            "with_uncertainty", "with_values"]

@@ -374,13 +374,3 @@ def damping_forces(v: Vessel) -> np.ndarray:
         + [d.surge_linear_astern * u + d.surge_quadratic_astern * u * u for u in (0.3, 0.8)]
         + [d.sway_linear * u + d.sway_quadratic * u * u for u in (0.2, 0.4)]
         + [d.yaw_linear * u + d.yaw_quadratic * u * u for u in (0.05, 0.2)])
-
-
-def perturbed(vessel: Vessel, rng: np.random.Generator, spread: float = 0.2) -> Vessel:
-    """A random perturbation of a vessel (every identified parameter by up to ±spread;
-    the surge inertia, the known scale, stays)."""
-    params = vessel_parameters(vessel)
-    vals = [p.value(vessel) * (1.0 + rng.uniform(-spread, spread)) for p in params]
-    vals = [min(x, 1.2) if p.name == "reverse_factor" else x
-            for p, x in zip(params, vals, strict=True)]
-    return with_values(vessel, params, vals, name=f"{vessel.name}-perturbed")
