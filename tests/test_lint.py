@@ -31,7 +31,8 @@ def _cargo_has(tool: str) -> bool:
 @pytest.mark.skipif(not _cargo_has("clippy"), reason="clippy is not installed "
                     "(rustup component add clippy)")
 def test_clippy_finds_nothing_in_the_core():
-    p = _run(["cargo", "clippy", "-q", "--release", "-p", "windward-core", "--all-targets",
+    p = _run(["cargo", "clippy", "-q", "--release", "-p", "windward-core", "-p", "windward-ffi",
+              "--all-targets",
               "--", "-D", "warnings"])
     assert p.returncode == 0, p.stderr[-4000:]
 

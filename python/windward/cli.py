@@ -540,9 +540,29 @@ def bench(
 @app.command()
 def vessels(
     name: Annotated[str | None, typer.Argument(help="show this preset (or .toml) in full")] = None,
+    core: Annotated[bool, typer.Option(
+        "--core", help="the core's form (SI, radians, JSON): what the C ABI and the Signal K "
+        "plugin read")] = False,
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", help="write it to this file instead of showing it")] = None,
 ) -> None:
     """List the built-in vessels, or show one."""
     try:
+        if name is None and (core or output is not None):
+            raise WindwardError("vessels: --core and --output need a vessel; expected "
+                              "`windward vessels NAME --core -o vessel.json`")
+        if name is not None and (core or output is not None):
+            v = load_vessel(name)
+            text = v.to_core_json() if core else json.dumps(v.model_dump(mode="json"), indent=2)
+            if output is None:
+                out.print(text, markup=False, highlight=False, soft_wrap=True)
+            else:
+                from windward.log import output_file
+
+                with output_file(output, "--output") as target:
+                    target.write_text(text + "\n")
+                out.print(f"wrote {output}")
+            return
         if name is None:
             table = Table(title="built-in vessels")
             for col in ("name", "length", "mass", "thrusters", "description"):

@@ -68,18 +68,28 @@ impl Advisor {
             .sum()
     }
 
-    /// The advice for an estimate at the boat's heading; allocation-free.
-    pub fn advise(&self, est: &Estimate, heading_rad: f64) -> Advice {
+    /// The suggested heading alone (the cheap part of [`Self::advise`]): bow into the
+    /// weather plus the offset, or NaN when the estimate is not `ok` with a direction, a
+    /// force and a heading.
+    pub fn suggest(&self, est: &Estimate, heading_rad: f64) -> f64 {
         if est.status != Status::Ok
             || !(est.weather_from_rad.is_finite()
                 && est.force_n.is_finite()
                 && heading_rad.is_finite())
         {
+            return f64::NAN;
+        }
+        (est.weather_from_rad + self.offset_rad).rem_euclid(core::f64::consts::TAU)
+    }
+
+    /// The advice for an estimate at the boat's heading; allocation-free.
+    pub fn advise(&self, est: &Estimate, heading_rad: f64) -> Advice {
+        let suggested = self.suggest(est, heading_rad);
+        if suggested.is_nan() {
             return Advice::default();
         }
         let to = est.weather_from_rad + core::f64::consts::PI;
         let f = [est.force_n * to.cos(), est.force_n * to.sin()];
-        let suggested = (est.weather_from_rad + self.offset_rad).rem_euclid(core::f64::consts::TAU);
         let now = self.thrust_to_hold_n(f, heading_rad);
         let there = self.thrust_to_hold_n(f, suggested);
         Advice {
