@@ -1,0 +1,195 @@
+// What `windward live` does with Signal K data (python/windward/live.py), for the plugin that
+// runs inside the server: the latest value of each path, the estimator's sample from them,
+// and the delta that publishes an estimate. Kept rule for rule with live.py (the end-to-end
+// test runs both on one replay and compares what they publish).
+'use strict'
+
+const HEADING_PATHS = new Set(['navigation.headingTrue', 'navigation.headingMagnetic'])
+// windward/readers/geo.py
+const EARTH_RADIUS_M = 6371000.0
+const REST_SPEED_MPS = 0.05
+const DEG = Math.PI / 180.0
+
+const STATUS = ['converging', 'ok', 'unobservable', 'model-doubt']
+
+const OUR_PATHS = {
+  'environment.windward.weatherFromTrue': ['rad', 'Where the lumped weather force (wind, waves, current) comes from, true ' +
+    'bearing; estimated by windward from the helm and motion, not measured. The force ' +
+    'points the opposite way.'],
+  'environment.windward.weatherFromSigma': ['rad', '1-sigma uncertainty of weatherFromTrue'],
+  'environment.windward.weatherForce': ['N', 'Size of the lumped weather force (estimate)'],
+  'environment.windward.status': [null, 'converging, ok, unobservable, model-doubt (the data contradict the boat\'s ' +
+    'model), or stale inputs'],
+  'navigation.windward.bowIntoWeatherHeadingTrue': ['rad', 'Heading that puts the bow into the weather (= weatherFromTrue)'],
+  'navigation.windward.thrustSaving': ['ratio', 'Share of the summed thrust the vessel\'s model predicts turning the bow into ' +
+    'the weather saves (advice only: windward commands nothing)']
+}
+
+const ADVICE_PATHS = new Set(['navigation.windward.bowIntoWeatherHeadingTrue', 'navigation.windward.thrustSaving'])
+
+/** The latest value of each path and when it came (ms), and the data's own clock. */
+class SignalState {
+  constructor () {
+    this.values = new Map()
+    this.badMessages = 0
+    this.origin = null
+    this.headingStampS = NaN
+  }
+
+  /** Takes a delta (an object); returns the set of paths it updated. */
+  apply (delta, nowMs) {
+    const paths = new Set()
+    try {
+      if (typeof delta !== 'object' || delta === null) throw new TypeError('not an object')
+      const updates = delta.updates || []
+      if (!Array.isArray(updates)) throw new TypeError('updates is not a list')
+      for (const up of updates) {
+        const got = new Set()
+        for (const pv of up.values || []) {
+          const p = String(pv.path)
+          this.values.set(p, [pv.value, nowMs])
+          got.add(p)
+        }
+        if (up.timestamp && [...got].some((p) => HEADING_PATHS.has(p))) {
+          this.headingStampS = Date.parse(up.timestamp) / 1000
+        }
+        for (const p of got) paths.add(p)
+      }
+    } catch (e) {
+      this.badMessages += 1
+      return new Set()
+    }
+    return paths
+  }
+
+  /** The latest value of a path, or null when it never came or is older than staleS. */
+  get (path, nowMs, staleS) {
+    const v = this.values.get(path)
+    if (v === undefined || v[0] === null || v[0] === undefined || nowMs - v[1] > 1000 * staleS) return null
+    return v[0]
+  }
+}
+
+/** What each thruster's helm gives, from the vessel in the core's form. */
+function thrustersOf (vessel) {
+  return vessel.thrusters.map((t) => ({
+    id: t.id,
+    usesThrottle: t.map.kind === 'linear' || (t.map.kind === 'table' && t.map.input === 'throttle'),
+    turns: t.mount.kind !== 'fixed'
+  }))
+}
+
+/** The estimator's sample (the core's form) from the latest values, and whether a needed
+ * signal is stale or missing (live.py's sample_of). */
+function sampleOf (state, thrusters, tS, nowMs, staleS = 3.0) {
+  const g = (p) => state.get(p, nowMs, staleS)
+  let heading = g('navigation.headingTrue')
+  if (heading === null && g('navigation.headingMagnetic') !== null) {
+    heading = g('navigation.headingMagnetic') + (g('navigation.magneticVariation') || 0.0)
+  }
+  const pos = g('navigation.position')
+  let north = NaN
+  let east = NaN
+  if (pos && typeof pos === 'object' && 'latitude' in pos && 'longitude' in pos) {
+    if (state.origin === null) state.origin = [pos.latitude, pos.longitude]
+    const [lat0, lon0] = state.origin
+    north = ((pos.latitude - lat0) * DEG) * EARTH_RADIUS_M
+    east = ((pos.longitude - lon0) * DEG) * EARTH_RADIUS_M * Math.cos(lat0 * DEG)
+  }
+  const sog = g('navigation.speedOverGround')
+  const cog = g('navigation.courseOverGroundTrue')
+  let u = NaN
+  let v = NaN
+  if (sog !== null && heading !== null) {
+    let beta = (cog === null ? NaN : cog) - heading
+    if (Number.isNaN(beta) && sog <= REST_SPEED_MPS) beta = 0.0
+    u = sog * Math.cos(beta)
+    v = sog * Math.sin(beta)
+  }
+  const r = g('navigation.rateOfTurn')
+  const s = {
+    timeS: tS,
+    northM: north,
+    eastM: east,
+    headingRad: heading === null ? NaN : heading,
+    uMps: u,
+    vMps: v,
+    rRadps: r === null ? NaN : r,
+    throttle: [],
+    gear: [],
+    shaftRpm: [],
+    angleRad: []
+  }
+  const rudder = g('steering.rudderAngle')
+  let stale = heading === null || Number.isNaN(u)
+  const gears = { Forward: 1.0, Neutral: 0.0, Reverse: -1.0 }
+  for (const t of thrusters) {
+    const base = `propulsion.${t.id}`
+    const thr = g(`${base}.throttle`)
+    const gear = g(`${base}.transmission.gear`)
+    const rev = g(`${base}.revolutions`)
+    let angle = g(`${base}.drive.thrustAngle`)
+    angle = angle === null ? rudder : angle
+    s.throttle.push(thr === null ? NaN : Number(thr))
+    s.gear.push(gear === null || !(gear in gears) ? NaN : gears[gear])
+    s.shaftRpm.push(rev === null ? NaN : 60.0 * Number(rev))
+    s.angleRad.push(angle === null ? NaN : Number(angle))
+    if (t.usesThrottle) {
+      stale = stale || thr === null || gear === null
+    } else {
+      stale = stale || rev === null
+    }
+    if (t.turns) stale = stale || angle === null
+  }
+  return [s, stale]
+}
+
+/** A method's own branch: environment.windward.methods.passiveObserver. */
+function methodPath (method) {
+  const [head, ...rest] = method.split('-')
+  return 'environment.windward.methods.' + head + rest.map((w) => w.charAt(0).toUpperCase() + w.slice(1)).join('')
+}
+
+function stamp (tS) {
+  return new Date(tS * 1000).toISOString()
+}
+
+/** The delta that publishes an estimate (and the metadata, the first time): live.py's
+ * delta_of. `advice` false leaves out the navigation.windward paths. */
+function deltaOf (est, stale, withMeta, stampS, others, savingPct, source, advice = true) {
+  const status = stale ? 'stale' : STATUS[est.status]
+  const vals = []
+  if (Number.isFinite(est.weatherFromRad)) {
+    vals.push({ path: 'environment.windward.weatherFromTrue', value: est.weatherFromRad })
+    if (advice) vals.push({ path: 'navigation.windward.bowIntoWeatherHeadingTrue', value: est.weatherFromRad })
+  }
+  if (Number.isFinite(est.sigmaRad)) vals.push({ path: 'environment.windward.weatherFromSigma', value: est.sigmaRad })
+  if (Number.isFinite(est.forceN)) vals.push({ path: 'environment.windward.weatherForce', value: est.forceN })
+  if (advice && savingPct !== null && Number.isFinite(savingPct) && !stale) {
+    vals.push({ path: 'navigation.windward.thrustSaving', value: savingPct / 100.0 })
+  }
+  vals.push({ path: 'environment.windward.status', value: status })
+  for (const [m, e] of Object.entries(others || {})) {
+    const base = methodPath(m)
+    if (Number.isFinite(e.weatherFromRad)) vals.push({ path: `${base}.weatherFromTrue`, value: e.weatherFromRad })
+    if (Number.isFinite(e.sigmaRad)) vals.push({ path: `${base}.weatherFromSigma`, value: e.sigmaRad })
+    vals.push({ path: `${base}.status`, value: stale ? 'stale' : STATUS[e.status] })
+  }
+  const up = { $source: source, values: vals, timestamp: stamp(stampS === null ? Date.now() / 1000 : stampS) }
+  if (withMeta) {
+    const meta = {}
+    for (const [p, d] of Object.entries(OUR_PATHS)) {
+      if (advice || !ADVICE_PATHS.has(p)) meta[p] = d
+    }
+    for (const m of Object.keys(others || {})) {
+      const base = methodPath(m)
+      meta[`${base}.weatherFromTrue`] = ['rad', `Where the lumped weather force comes from, true, by the ${m} method ` +
+        '(windward\'s estimate; the force points the opposite way)']
+      meta[`${base}.weatherFromSigma`] = ['rad', `1-sigma uncertainty of the ${m} estimate`]
+    }
+    up.meta = Object.entries(meta).map(([p, [u, d]]) => ({ path: p, value: Object.assign({ description: d }, u ? { units: u } : {}) }))
+  }
+  return { context: 'vessels.self', updates: [up] }
+}
+
+module.exports = { HEADING_PATHS, OUR_PATHS, STATUS, SignalState, thrustersOf, sampleOf, deltaOf, methodPath }

@@ -1,0 +1,196 @@
+"""The Signal K plugin (issue 15, part 3): plugins/signalk with its native addon over the Rust
+core (crates/windward-node), installed into the pinned real signalk-server's plugin folder
+and configured the way the server's plugin settings page saves it, runs inside the server.
+A simulated log goes in through ``windward replay``; ``windward live`` runs beside it on the
+same server; the test reads what the server relays from each, by source, and finds the two
+equal sample for sample (they step on the same heading updates), with the same metadata."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from signalk_server import SignalKServer
+from test_signalk_e2e import in_thread, wait_for, windward_cmd
+
+import windward as ww
+
+websockets = pytest.importorskip("websockets")
+ROOT = Path(__file__).resolve().parents[1]
+VESSEL = "thesis-30ft"
+pytestmark = pytest.mark.skipif(shutil.which("cargo") is None or shutil.which("node") is None,
+                                reason="needs cargo and node")
+
+
+def _addon() -> Path:
+    subprocess.run(["cargo", "build", "-q", "--release", "-p", "windward-node"], cwd=ROOT,
+                   check=True)
+    meta = json.loads(subprocess.run(["cargo", "metadata", "--format-version", "1",
+                                      "--no-deps"], cwd=ROOT, capture_output=True,
+                                     text=True, check=True).stdout)
+    return Path(meta["target_directory"]) / "release" / "libwindward_node.so"
+
+
+def install_plugin(config_dir: Path, configuration: dict) -> Path:
+    """The plugin into the server's plugin folder (<config>/node_modules, where the app store
+    puts it), with its addon, and its settings as the plugin settings page saves them."""
+    dest = config_dir / "node_modules" / "signalk-windward"
+    shutil.copytree(ROOT / "plugins" / "signalk", dest,
+                    ignore=shutil.ignore_patterns("node_modules", "windward.node"))
+    shutil.copy(_addon(), dest / "windward.node")
+    data = config_dir / "plugin-config-data"
+    data.mkdir(parents=True, exist_ok=True)
+    (data / "windward.json").write_text(json.dumps({"enabled": True,
+                                                    "configuration": configuration}))
+    return dest
+
+
+class SourceWatcher:
+    """Records what the server relays on windward's paths, with each update's source."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.seen: list[tuple[str, str, str, object]] = []  # (source, stamp, path, value)
+        self.meta: dict[str, dict] = {}
+        self._stop = False
+
+    async def run(self) -> None:
+        while not self._stop:
+            try:
+                async with websockets.connect(self.url + "/signalk/v1/stream?subscribe=none",
+                                              open_timeout=3) as ws:
+                    await ws.send(json.dumps({"context": "vessels.self", "subscribe": [
+                        {"path": "environment.windward.*", "policy": "instant"},
+                        {"path": "navigation.windward.*", "policy": "instant"}]}))
+                    while not self._stop:
+                        try:
+                            msg = json.loads(await asyncio.wait_for(ws.recv(), 0.5))
+                        except TimeoutError:
+                            continue
+                        for up in msg.get("updates", []):
+                            src = up.get("$source") or (up.get("source") or {}).get("label")
+                            for v in up.get("values", []):
+                                self.seen.append((src, up.get("timestamp"), v["path"],
+                                                  v["value"]))
+            except (OSError, TimeoutError, websockets.WebSocketException):
+                await asyncio.sleep(0.3)
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def by_stamp(self, source: str) -> dict[str, dict[str, object]]:
+        """Per data time, the first value of each path: the estimate as published when its
+        sample came (a publisher republishes its last estimate as stale between samples
+        when its rate is above the data's)."""
+        out: dict[str, dict[str, object]] = {}
+        for src, stamp, p, v in self.seen:
+            if src == source:
+                out.setdefault(stamp, {}).setdefault(p, v)
+        return out
+
+
+def test_the_plugin_in_the_server_publishes_what_windward_live_publishes(tmp_path):
+    log = ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=90.0))
+    log_path = tmp_path / "log.parquet"
+    log.write(log_path)
+    vessel = tmp_path / "vessel.json"
+    vessel.write_text(ww.load_vessel(VESSEL).to_core_json())
+    config = tmp_path / "sk"
+    server = SignalKServer(config)  # writes the settings; the plugin goes in beside them
+    install_plugin(config, {"vessel": str(vessel), "method": "kalman",
+                            "otherMethods": ["baseline"], "rateHz": 50,
+                            "source": "windward-plugin"})
+    server.start()
+    live_out, replay_out = tmp_path / "live.txt", tmp_path / "replay.txt"
+    watcher = SourceWatcher(server.http.replace("http", "ws"))
+    wt = in_thread(watcher.run)
+    live = windward_cmd("live", "--signalk", server.url, "--vessel", VESSEL, "--rate", "50",
+                        "--method", "kalman,baseline", "--no-page", "--duration", "60",
+                        "--token-file", str(tmp_path / "tokens.json"), out=live_out)
+    try:
+        wait_for(lambda: "connected to" in live_out.read_text(), 30, "live to connect")
+        replay = windward_cmd("replay", str(log_path), "--signalk", server.url, "--vessel",
+                              VESSEL, "--speed", "3", out=replay_out)
+        assert replay.wait(90) == 0, replay_out.read_text()
+        time.sleep(1.5)
+        status, plugins = server.api("GET", "/skServer/plugins")
+        api_value = server.api("GET", "/signalk/v1/api/vessels/self/environment/windward/"
+                                      "weatherFromSigma")
+    finally:
+        watcher.stop()
+        if live.poll() is None:
+            live.kill()
+        wt.join(5)
+        server.stop()
+    assert "Traceback" not in live_out.read_text()
+    problems = [ln for ln in server.log_tail(200000).splitlines()
+                if "windward" in ln and ("rror" in ln or "missing" in ln)]
+    assert not problems, problems
+    ours = [p for p in plugins if p.get("id") == "windward"] if status == 200 else []
+    assert ours and ours[0]["data"]["enabled"], plugins
+    # the settings page's form: the plugin's JSON schema
+    assert {"vessel", "method", "otherMethods", "rateHz", "publishAdvice"} <= set(
+        ours[0]["schema"]["properties"]), ours[0]["schema"]
+    assert api_value[0] == 200 and api_value[1]["meta"]["units"] == "rad", api_value
+
+    plugin, cli = watcher.by_stamp("windward-plugin"), watcher.by_stamp("windward")
+    assert len(plugin) > 0.5 * len(log) and len(cli) > 0.5 * len(log), (len(plugin), len(cli))
+    common = sorted(set(plugin) & set(cli))
+    # both step on every heading update and publish at 50 Hz, above the log's 10 Hz: nearly
+    # every sample is published by both, stamped with the data's time
+    assert len(common) > 0.9 * min(len(plugin), len(cli)), (len(common), len(plugin), len(cli))
+    diffs, statuses, compared = [], 0, 0
+    for stamp in common:
+        a, b = plugin[stamp], cli[stamp]
+        for path in ("environment.windward.weatherFromTrue",
+                     "environment.windward.weatherFromSigma",
+                     "environment.windward.weatherForce",
+                     "environment.windward.methods.baseline.weatherFromTrue"):
+            if path in a or path in b:
+                assert path in a and path in b, (stamp, path)
+                d = float(a[path]) - float(b[path])
+                if path.endswith("weatherFromTrue"):
+                    d = math.remainder(d, 2 * math.pi)
+                diffs.append(abs(d) / max(1.0, abs(float(b[path]))))
+        sa, sb = a.get("environment.windward.status"), b.get("environment.windward.status")
+        if "stale" not in (sa, sb):  # stale: a publisher's own timing between samples
+            compared += 1
+            statuses += sa == sb
+        if "navigation.windward.thrustSaving" in b:
+            assert a["navigation.windward.thrustSaving"] == pytest.approx(
+                b["navigation.windward.thrustSaving"], abs=1e-9)
+    # the same core on the same samples: equal but for the last bits of the trigonometry
+    # (V8 and numpy) in the position and velocity the bridge derives
+    assert np.max(diffs) < 1e-6, np.max(diffs)
+    assert compared > 0.5 * len(common) and statuses == compared, (statuses, compared)
+    ok = [plugin[s] for s in common if plugin[s].get("environment.windward.status") == "ok"]
+    assert ok, "the plugin reached ok"
+
+
+def test_a_bad_vessel_file_is_the_plugins_error_and_the_server_runs_on(tmp_path):
+    config = tmp_path / "sk"
+    server = SignalKServer(config)
+    install_plugin(config, {"vessel": str(tmp_path / "nowhere.json"), "method": "kalman"})
+    server.start()
+    try:
+        def status():
+            code, plugins = server.api("GET", "/skServer/plugins")
+            return next((p for p in plugins if p.get("id") == "windward"), None) if code == 200 \
+                else None
+        ours = wait_for(status, 20, "the plugin's entry")
+        code, _ = server.api("GET", "/signalk/v1/api/vessels/self")
+        assert code == 200  # the server is still serving
+        deadline = time.monotonic() + 10
+        while "nowhere.json" not in json.dumps(ours) and time.monotonic() < deadline:
+            time.sleep(0.2)
+            ours = status()
+        assert "nowhere.json" in json.dumps(ours) or "nowhere.json" in server.log_tail(), ours
+    finally:
+        server.stop()
