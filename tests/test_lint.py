@@ -32,6 +32,7 @@ def _cargo_has(tool: str) -> bool:
                     "(rustup component add clippy)")
 def test_clippy_finds_nothing_in_the_core():
     p = _run(["cargo", "clippy", "-q", "--release", "-p", "windward-core", "-p", "windward-ffi",
+              "-p", "windward-node",
               "--all-targets",
               "--", "-D", "warnings"])
     assert p.returncode == 0, p.stderr[-4000:]

@@ -173,7 +173,7 @@ int main(int argc, char **argv) {
     double t0 = now_s();
     for (size_t k = 0; k < rows; k++) {
         WwResult r = ww_estimator_update(est, &samples[k], &estimates[k]);
-        if (r != WW_RESULT_OK) { fprintf(stderr, "error: update: %d\n", (int)r); return 1; }
+        if (r != WW_RESULT_OK) { fprintf(stderr, "error: update: %s\n", ww_result_message(r)); return 1; }
     }
     double spent = now_s() - t0;
 

@@ -35,7 +35,10 @@ fn main() {
     let v: serde_json::Value = serde_json::from_str(text).expect("json");
     let vessel = CString::new(v["vessel"].to_string()).expect("text");
     let n = samples.len() as f64;
-    println!("{:<22} {:>10} {:>10} {:>7}", "method", "core us", "C ABI us", "ratio");
+    println!(
+        "{:<22} {:>10} {:>10} {:>7}",
+        "method", "core us", "C ABI us", "ratio"
+    );
     for name in METHOD_NAMES.iter().filter(|m| **m != "arx") {
         let cfg: MethodConfig =
             serde_json::from_value(serde_json::json!({ "name": name })).expect("method");
@@ -43,7 +46,13 @@ fn main() {
         let method = CString::new(*name).expect("text");
         let mut est = std::ptr::null_mut();
         let r = unsafe {
-            ww_estimator_new(vessel.as_ptr(), method.as_ptr(), &mut est, std::ptr::null_mut(), 0)
+            ww_estimator_new(
+                vessel.as_ptr(),
+                method.as_ptr(),
+                &mut est,
+                std::ptr::null_mut(),
+                0,
+            )
         };
         assert_eq!(r, WwResult::Ok);
         let mut out = vec![unsafe { std::mem::zeroed::<WwEstimate>() }; samples.len()];

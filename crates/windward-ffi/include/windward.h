@@ -172,6 +172,10 @@ enum WwResult ww_estimator_thruster(const struct WwEstimator *est,
                                     size_t index,
                                     struct WwThruster *out);
 
+// What a result code means, one line (static; do not free): the message of every error
+// that has no buffer of its own (those of `ww_estimator_new` are more precise).
+const char *ww_result_message(enum WwResult result);
+
 // The name of a status ("converging", "ok", "unobservable", "model-doubt"; static).
 const char *ww_status_name(enum WwStatus status);
 

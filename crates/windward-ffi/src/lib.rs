@@ -476,6 +476,24 @@ pub unsafe extern "C" fn ww_estimator_thruster(
     }
 }
 
+/// What a result code means, one line (static; do not free): the message of every error
+/// that has no buffer of its own (those of `ww_estimator_new` are more precise).
+#[no_mangle]
+pub extern "C" fn ww_result_message(result: WwResult) -> *const c_char {
+    let s: &'static str = match result {
+        WwResult::Ok => "ok\0",
+        WwResult::NullArgument => "a pointer argument was null; expected a valid pointer\0",
+        WwResult::InvalidText => "a text was not UTF-8; expected NUL-terminated UTF-8\0",
+        WwResult::InvalidVessel => "the vessel is not valid; expected windward's core form\0",
+        WwResult::InvalidMethod => "the method is not valid; expected a method's name or JSON\0",
+        WwResult::OutOfRange => "the index is beyond the vessel's thrusters\0",
+        WwResult::Internal => {
+            "windward failed inside (a caught panic); reset the estimator to use it again\0"
+        }
+    };
+    s.as_ptr().cast()
+}
+
 /// The name of a status ("converging", "ok", "unobservable", "model-doubt"; static).
 #[no_mangle]
 pub extern "C" fn ww_status_name(status: WwStatus) -> *const c_char {

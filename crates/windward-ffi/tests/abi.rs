@@ -180,6 +180,18 @@ fn null_pointers_and_bad_text_are_refused_with_a_code() {
         assert_eq!(ww_sample_init(null_mut()), WwResult::NullArgument);
         assert_eq!(ww_estimator_thruster_count(null()), 0);
         ww_estimator_free(null_mut()); // ignored
+        for code in [
+            WwResult::Ok,
+            WwResult::NullArgument,
+            WwResult::InvalidText,
+            WwResult::InvalidVessel,
+            WwResult::InvalidMethod,
+            WwResult::OutOfRange,
+            WwResult::Internal,
+        ] {
+            let m = CStr::from_ptr(ww_result_message(code)).to_str().unwrap();
+            assert!(!m.is_empty() && !m.contains('\n'));
+        }
     }
 }
 

@@ -101,7 +101,10 @@ impl Estimator {
         };
         let fill = |dst: &mut [f64; MAX_THRUSTERS], src: &Option<Vec<f64>>, n: usize| {
             for (i, d) in dst.iter_mut().enumerate().take(n) {
-                *d = src.as_ref().and_then(|v| v.get(i).copied()).unwrap_or(f64::NAN);
+                *d = src
+                    .as_ref()
+                    .and_then(|v| v.get(i).copied())
+                    .unwrap_or(f64::NAN);
             }
         };
         fill(&mut s.throttle, &sample.throttle, self.n);
