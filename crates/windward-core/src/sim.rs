@@ -12,6 +12,13 @@
 //! 5. a log row is written when due (measurements, helm signals, truth at t_k);
 //! 6. one RK4 step advances eta, nu and every thruster's thrust lag.
 //!
+//! The step is [`Simulator::step`] (pure: a state in, the next state and the row out; its
+//! in-place form [`Simulator::update`] is what [`run`] loops over), its parameters in
+//! [`Simulator`] and everything a run changes in [`SimState`], as the estimators keep theirs.
+//! A logged step gives a [`Row`]; the log's columns are one table ([`COLUMN_GROUPS`]:
+//! name, unit, meaning and how the row gives it), which writes the log and which
+//! docs/log-format.md lists (a test keeps the two equal).
+//!
 //! After the run, `true_weather_from_deg` is the direction the lumped horizontal
 //! environmental force (NED) comes from after a centred moving average over
 //! `truth_window_s` (60 s by default), shrinking at the ends of the log.
@@ -21,7 +28,7 @@ use crate::controller::{self, ControllerConfig, ControllerParams, ControllerStat
 use crate::error::CoreError;
 use crate::model::{rk4_step, to_earth, Model, State, StepInput, Vessel};
 use crate::sensors::{Channel, Noise, Sensors};
-use crate::thruster::{Mount, ThrusterCommand};
+use crate::thruster::{Mount, Thruster, ThrusterCommand};
 use crate::weather::{Weather, WeatherState};
 use crate::MAX_THRUSTERS;
 use rand::SeedableRng;
@@ -161,17 +168,6 @@ pub struct WeatherHeading {
     pub smoothing_s: f64,
 }
 
-/// Columns the in-loop estimator and the feed-forward add to the log.
-pub const FEED_FORWARD_COLUMNS: [&str; 7] = [
-    "est_weather_from_deg",
-    "est_force_n",
-    "est_sigma_deg",
-    "est_status",
-    "ff_gain",
-    "ff_north_n",
-    "ff_east_n",
-];
-
 /// A simulated log: named columns of equal length.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimLog {
@@ -245,8 +241,6 @@ impl SimLog {
     }
 }
 
-const SOURCES: [&str; 4] = ["wind", "wave", "current", "env"];
-
 /// Update interval of the weather processes, seconds.
 pub const WEATHER_PERIOD_S: f64 = 0.1;
 
@@ -292,81 +286,321 @@ fn steps_per(field: &str, rate_hz: f64, dt_s: f64) -> Result<usize, CoreError> {
     Ok(kr as usize)
 }
 
-fn column_names(vessel: &Vessel, feed_forward: bool) -> Vec<String> {
-    let mut n: Vec<String> = [
-        "time_s",
-        "north_m",
-        "east_m",
-        "heading_deg",
-        "u_mps",
-        "v_mps",
-        "r_dps",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    for t in &vessel.thrusters {
-        if t.map.uses_throttle() {
-            n.push(format!("{}_throttle_pct", t.id));
-            n.push(format!("{}_gear", t.id));
-        } else {
-            n.push(format!("{}_shaft_rpm", t.id));
+/// What the simulator knows at a logged step, by name: the log's columns read it through
+/// [`COLUMNS`]. Angles in radians, as inside the core; the table converts to the log's units.
+#[derive(Debug, Clone, Copy)]
+pub struct Row {
+    pub time_s: f64,
+    /// the measurements taken at this step (NaN where the sensor was not due): north m,
+    /// east m, u m/s, v m/s, heading rad, yaw rate rad/s
+    pub measured: [f64; 6],
+    /// each thruster's helm command and its drive's angle (after the slew limit)
+    pub cmd: [ThrusterCommand; MAX_THRUSTERS],
+    pub angle_rad: [f64; MAX_THRUSTERS],
+    pub setpoint: [f64; 3],
+    pub demand: [f64; 3],
+    pub saturated: bool,
+    /// the in-loop estimate's columns ([`FEED_FORWARD_GROUP`]), NaN without one
+    pub est: [f64; 7],
+    /// the true state, the actuator force and the weather's forces (body: wind, wave,
+    /// current, their sum) and the weather's own numbers
+    pub truth: State,
+    pub tau: [f64; 3],
+    pub env: [[f64; 3]; 4],
+    pub heading_cs: (f64, f64),
+    pub weather: [f64; 6],
+}
+
+/// Which thrusters a per-thruster column belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Has {
+    /// every thruster
+    All,
+    /// a throttle map (with its gear)
+    Throttle,
+    /// a shaft-speed map
+    Rpm,
+    Steering,
+    Azimuth,
+}
+
+/// One of the log's columns (docs/log-format.md): its name (per thruster: after `<id>_`, or
+/// with `true_<id>_` before `suffix`), unit, meaning, and how a [`Row`] gives it.
+pub struct Column {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub doc: &'static str,
+    /// None: the boat's or the run's; Some: one per thruster that has it
+    pub per_thruster: Option<Has>,
+    pub get: fn(&Row, &Thruster, usize) -> f64,
+}
+
+/// The columns of a group, in order; a simulated log is the groups in the order of
+/// [`COLUMN_GROUPS`] (the feed-forward group only with an estimator in the loop).
+pub type Group = &'static [Column];
+
+fn deg_or_nan(rad: f64) -> f64 {
+    if rad.is_finite() {
+        compass_deg(rad)
+    } else {
+        f64::NAN
+    }
+}
+fn helm_rpm(r: &Row, th: &Thruster, i: usize) -> f64 {
+    if th.rpm_source == crate::thruster::RpmSource::Measured {
+        // the shaft speed the produced thrust needs: what a tachometer reads
+        th.command_from_thrust(r.truth.thrust_n[i], 0.0).shaft_rpm
+    } else {
+        r.cmd[i].shaft_rpm
+    }
+}
+fn env_ne(r: &Row, k: usize) -> (f64, f64) {
+    let (co, s) = r.heading_cs;
+    to_earth(co, s, r.env[k][0], r.env[k][1])
+}
+
+macro_rules! col {
+    ($name:expr, $unit:expr, $doc:expr, $get:expr) => {
+        Column {
+            name: $name,
+            unit: $unit,
+            doc: $doc,
+            per_thruster: None,
+            get: $get,
         }
-        match t.mount {
-            Mount::Steerable { .. } => n.push(format!("{}_steering_deg", t.id)),
-            Mount::Azimuth { .. } => n.push(format!("{}_azimuth_deg", t.id)),
-            Mount::Fixed { .. } => {}
+    };
+    ($name:expr, $unit:expr, $doc:expr, $has:expr, $get:expr) => {
+        Column {
+            name: $name,
+            unit: $unit,
+            doc: $doc,
+            per_thruster: Some($has),
+            get: $get,
         }
-    }
-    for s in [
-        "setpoint_north_m",
-        "setpoint_east_m",
-        "setpoint_heading_deg",
-        "demand_x_n",
-        "demand_y_n",
-        "demand_n_nm",
-        "alloc_saturated",
-    ] {
-        n.push(s.to_string());
-    }
-    if feed_forward {
-        n.extend(FEED_FORWARD_COLUMNS.iter().map(|s| s.to_string()));
-    }
-    for s in [
-        "true_north_m",
-        "true_east_m",
-        "true_heading_deg",
+    };
+}
+
+macro_rules! source_cols {
+    ($src:literal, $k:expr) => {
+        [
+            col!(
+                concat!("true_", $src, "_x_n"),
+                "N",
+                concat!("force of ", $src, ", body x"),
+                |r, _, _| r.env[$k][0]
+            ),
+            col!(
+                concat!("true_", $src, "_y_n"),
+                "N",
+                concat!("force of ", $src, ", body y"),
+                |r, _, _| r.env[$k][1]
+            ),
+            col!(
+                concat!("true_", $src, "_n_nm"),
+                "N m",
+                concat!("yaw moment of ", $src),
+                |r, _, _| r.env[$k][2]
+            ),
+            col!(
+                concat!("true_", $src, "_north_n"),
+                "N",
+                concat!("force of ", $src, ", north"),
+                |r, _, _| env_ne(r, $k).0
+            ),
+            col!(
+                concat!("true_", $src, "_east_n"),
+                "N",
+                concat!("force of ", $src, ", east"),
+                |r, _, _| env_ne(r, $k).1
+            ),
+        ]
+    };
+}
+
+/// What a boat has: the measurements and the helm signals.
+pub const BOAT_COLUMNS: Group = &[
+    col!("time_s", "s", "sample time; need not be evenly spaced in real logs", |r, _, _| r.time_s),
+    col!("north_m", "m", "GNSS position north, in the local NED frame", |r, _, _| r.measured[0]),
+    col!("east_m", "m", "GNSS position east, in the local NED frame", |r, _, _| r.measured[1]),
+    col!("heading_deg", "deg", "compass heading, true, [0, 360)", |r, _, _| deg_or_nan(r.measured[4])),
+    col!("u_mps", "m/s", "surge velocity over ground (GNSS velocity and heading)", |r, _, _| r.measured[2]),
+    col!("v_mps", "m/s", "sway velocity over ground", |r, _, _| r.measured[3]),
+    col!("r_dps", "deg/s", "yaw rate, if the boat has a rate sensor", |r, _, _| r.measured[5].to_degrees()),
+    col!("throttle_pct", "%", "throttle of drive `<id>` (linear thrust map, or a throttle table), 0-100", Has::Throttle, |r, _, i| 100.0 * r.cmd[i].throttle),
+    col!("gear", "-", "−1 astern, 0 neutral, +1 ahead (int8)", Has::Throttle, |r, _, i| r.cmd[i].gear as f64),
+    col!("shaft_rpm", "rpm", "signed shaft speed (quadratic thrust map, or a shaft-speed table): the command, or with `rpm_source = \"measured\"` what a tachometer reads", Has::Rpm, helm_rpm),
+    col!("steering_deg", "deg", "measured steering angle of a steerable drive (rudder convention; after its rate limit)", Has::Steering, |r, _, i| r.angle_rad[i].to_degrees()),
+    col!("azimuth_deg", "deg", "azimuth angle (= thrust direction)", Has::Azimuth, |r, _, i| r.angle_rad[i].to_degrees()),
+];
+
+/// The station keeper's setpoint and demand.
+pub const CONTROL_COLUMNS: Group = &[
+    col!("setpoint_north_m", "m", "the station keeper's setpoint, north (NaN when it is off)", |r, _, _| r.setpoint[0]),
+    col!("setpoint_east_m", "m", "the setpoint, east", |r, _, _| r.setpoint[1]),
+    col!("setpoint_heading_deg", "deg", "the setpoint's heading", |r, _, _| deg_or_nan(r.setpoint[2])),
+    col!("demand_x_n", "N", "the station keeper's force demand to the allocation, body x (a real log may carry its DP controller's: map them in a CSV mapping; estimates then report `demand_from_deg` beside theirs)", |r, _, _| r.demand[0]),
+    col!("demand_y_n", "N", "its force demand, body y", |r, _, _| r.demand[1]),
+    col!("demand_n_nm", "N m", "its yaw moment demand", |r, _, _| r.demand[2]),
+    col!("alloc_saturated", "0/1", "the allocation could not give the demand (int8)", |r, _, _| if r.saturated { 1.0 } else { 0.0 }),
+];
+
+/// The in-loop estimator and the feed-forward ([`InLoop`]).
+pub const FEED_FORWARD_GROUP: Group = &[
+    col!("est_weather_from_deg", "deg", "with `[controller] feed_forward`: the in-loop estimator's weather direction, from this row's measurements and helm signals (equal to an offline run over the log)", |r, _, _| r.est[0]),
+    col!("est_force_n", "N", "its force", |r, _, _| r.est[1]),
+    col!("est_sigma_deg", "deg", "its 1-sigma direction uncertainty", |r, _, _| r.est[2]),
+    col!("est_status", "0/1/2/3", "its status: converging, ok, unobservable, model-doubt (int8)", |r, _, _| r.est[3]),
+    col!("ff_gain", "0..1", "the share of that force fed forward (status and σ gated, rate limited)", |r, _, _| r.est[4]),
+    col!("ff_north_n", "N", "the force fed forward (gain times the estimate), north; the demand counteracts it", |r, _, _| r.est[5]),
+    col!("ff_east_n", "N", "the force fed forward, east", |r, _, _| r.est[6]),
+];
+
+/// The truth of the motion and the actuators.
+pub const TRUTH_COLUMNS: Group = &[
+    col!("true_north_m", "m", "true position north", |r, _, _| r
+        .truth
+        .eta[0]),
+    col!("true_east_m", "m", "true position east", |r, _, _| r
+        .truth
+        .eta[1]),
+    col!("true_heading_deg", "deg", "true heading", |r, _, _| {
+        compass_deg(r.truth.eta[2])
+    }),
+    col!(
         "true_u_mps",
+        "m/s",
+        "true surge velocity over ground",
+        |r, _, _| r.truth.nu[0]
+    ),
+    col!(
         "true_v_mps",
-        "true_r_dps",
-    ] {
-        n.push(s.to_string());
-    }
-    for t in &vessel.thrusters {
-        n.push(format!("true_{}_thrust_n", t.id));
-    }
-    for s in ["true_tau_x_n", "true_tau_y_n", "true_tau_n_nm"] {
-        n.push(s.to_string());
-    }
-    for src in SOURCES {
-        for q in ["x_n", "y_n", "n_nm", "north_n", "east_n"] {
-            n.push(format!("true_{src}_{q}"));
+        "m/s",
+        "true sway velocity over ground",
+        |r, _, _| r.truth.nu[1]
+    ),
+    col!("true_r_dps", "deg/s", "true yaw rate", |r, _, _| r.truth.nu
+        [2]
+    .to_degrees()),
+    col!(
+        "thrust_n",
+        "N",
+        "thrust each thruster produces (after its lag)",
+        Has::All,
+        |r, _, i| r.truth.thrust_n[i]
+    ),
+    col!(
+        "true_tau_x_n",
+        "N",
+        "actuator force τ, body x",
+        |r, _, _| r.tau[0]
+    ),
+    col!("true_tau_y_n", "N", "actuator force, body y", |r, _, _| r
+        .tau[1]),
+    col!("true_tau_n_nm", "N m", "actuator yaw moment", |r, _, _| r
+        .tau[2]),
+];
+
+/// The weather's forces, by source (wind, wave, current, and `env` their sum).
+pub const SOURCE_COLUMNS: [Column; 20] = {
+    let [a, b, c, d, e] = source_cols!("wind", 0);
+    let [f, g, h, i, j] = source_cols!("wave", 1);
+    let [k, l, m, n, o] = source_cols!("current", 2);
+    let [p, q, r, s, t] = source_cols!("env", 3);
+    [a, b, c, d, e, f, g, h, i, j, k, l, m, n, o, p, q, r, s, t]
+};
+
+/// The weather's own numbers, and the truth filled after the run.
+pub const WEATHER_COLUMNS: Group = &[
+    col!("true_wind_speed_mps", "m/s", "wind at the instant (with gusts)", |r, _, _| r.weather[0]),
+    col!("true_wind_from_deg", "deg", "where the wind comes from", |r, _, _| compass_deg(r.weather[1])),
+    col!("true_current_speed_mps", "m/s", "current at the instant", |r, _, _| r.weather[2]),
+    col!("true_current_to_deg", "deg", "where the current sets to (its set)", |r, _, _| compass_deg(r.weather[3])),
+    col!("true_wave_force_n", "N", "second-order wave drift force", |r, _, _| r.weather[4]),
+    col!("true_wave_from_deg", "deg", "where the waves come from", |r, _, _| compass_deg(r.weather[5])),
+    col!("true_weather_from_deg", "deg", "where the lumped horizontal force comes from, after a centred 60 s moving average in NED", |_, _, _| f64::NAN),
+    col!("true_weather_force_n", "N", "size of that averaged force", |_, _, _| f64::NAN),
+    col!("true_weather_from_10s_deg", "deg", "the same after a centred 10 s average: the sharp truth for transients (a turn of the boat turns the force within seconds); the benchmark scores turns against it", |_, _, _| f64::NAN),
+];
+
+/// The groups of a simulated log, in order.
+pub const COLUMN_GROUPS: [Group; 6] = [
+    BOAT_COLUMNS,
+    CONTROL_COLUMNS,
+    FEED_FORWARD_GROUP,
+    TRUTH_COLUMNS,
+    &SOURCE_COLUMNS,
+    WEATHER_COLUMNS,
+];
+
+/// The groups' columns as markdown table rows, `| name | unit | meaning |`, per-thruster
+/// names with `<id>` and the sources' with their own names: what docs/log-format.md lists
+/// (the test `log_columns_doc` keeps the two equal).
+pub fn columns_markdown(groups: &[Group]) -> String {
+    let mut out = String::from("| column | unit | meaning |\n|---|---|---|\n");
+    for g in groups {
+        for c in g.iter() {
+            let name = match c.per_thruster {
+                None => c.name.to_string(),
+                Some(Has::All) => format!("true_<id>_{}", c.name),
+                Some(_) => format!("<id>_{}", c.name),
+            };
+            out.push_str(&format!("| `{name}` | {} | {} |\n", c.unit, c.doc));
         }
     }
-    for s in [
-        "true_wind_speed_mps",
-        "true_wind_from_deg",
-        "true_current_speed_mps",
-        "true_current_to_deg",
-        "true_wave_force_n",
-        "true_wave_from_deg",
-        "true_weather_from_deg",
-        "true_weather_force_n",
-        "true_weather_from_10s_deg",
-    ] {
-        n.push(s.to_string());
+    out
+}
+
+fn has(th: &Thruster, h: Has) -> bool {
+    match h {
+        Has::All => true,
+        Has::Throttle => th.map.uses_throttle(),
+        Has::Rpm => !th.map.uses_throttle(),
+        Has::Steering => matches!(th.mount, Mount::Steerable { .. }),
+        Has::Azimuth => matches!(th.mount, Mount::Azimuth { .. }),
     }
-    n
+}
+
+/// A column's name in a log of this vessel (per thruster `<id>_name`, or `true_<id>_name`
+/// for the truth's per-thruster columns).
+fn column_name(c: &Column, th: Option<&Thruster>) -> String {
+    match th {
+        None => c.name.to_string(),
+        Some(t) if c.per_thruster == Some(Has::All) => format!("true_{}_{}", t.id, c.name),
+        Some(t) => format!("{}_{}", t.id, c.name),
+    }
+}
+
+/// Every column of a simulated log of this vessel, in order: (name, column, thruster index).
+/// A group's per-thruster columns go thruster by thruster (each thruster's in the group's
+/// order), where they stand in the group.
+pub fn log_columns(vessel: &Vessel, in_loop: bool) -> Vec<(String, &'static Column, usize)> {
+    let mut out = Vec::new();
+    for group in COLUMN_GROUPS {
+        if !in_loop && std::ptr::eq(group, FEED_FORWARD_GROUP) {
+            continue;
+        }
+        let mut k = 0;
+        while k < group.len() {
+            if group[k].per_thruster.is_none() {
+                out.push((column_name(&group[k], None), &group[k], 0));
+                k += 1;
+                continue;
+            }
+            // a run of per-thruster columns: thruster by thruster
+            let end = (k..group.len())
+                .find(|&j| group[j].per_thruster.is_none())
+                .unwrap_or(group.len());
+            for (i, th) in vessel.thrusters.iter().enumerate() {
+                for c in &group[k..end] {
+                    if has(th, c.per_thruster.expect("per thruster")) {
+                        out.push((column_name(c, Some(th)), c, i));
+                    }
+                }
+            }
+            k = end;
+        }
+    }
+    out
 }
 
 /// Largest [X, Y, N] the allocation can produce along each axis alone.
@@ -518,409 +752,490 @@ pub fn check(scn: &Scenario) -> Result<Model, CoreError> {
     Ok(model)
 }
 
-/// Runs one scenario to its end. Allocation happens only here, before the loop: every
-/// column is reserved for the whole run.
-pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
-    let model = check(scn)?;
-    let alloc = Allocator::new(&model);
-    let dt = scn.dt_s;
-    let n_steps = (scn.duration_s / dt).round() as usize;
-    let log_every = steps_per("sensors.log_rate_hz", scn.sensors.log_rate_hz, dt)?;
-    let sens = &scn.sensors;
-    let channels: [(&str, &Channel); 4] = [
-        ("sensors.gnss_position.rate_hz", &sens.gnss_position),
-        ("sensors.velocity.rate_hz", &sens.velocity),
-        ("sensors.heading.rate_hz", &sens.heading),
-        ("sensors.yaw_rate.rate_hz", &sens.yaw_rate),
-    ];
-    let mut every = [0usize; 4];
-    for (k, (field, ch)) in channels.iter().enumerate() {
-        every[k] = steps_per(field, ch.rate_hz, dt)?;
-        if every[k] % log_every != 0 {
-            return Err(CoreError::invalid(
-                *field,
-                ch.rate_hz,
-                "a rate that divides sensors.log_rate_hz",
-            ));
+/// The simulator's parameters: everything a step reads and none changes (the scenario, the
+/// model and its allocation, the clocks' periods, the controller's gains, the in-loop
+/// estimator). [`Simulator::update`] is the pure step's in-place form, as the estimators'.
+pub struct Simulator<'a> {
+    model: Model,
+    alloc: Allocator,
+    dt: f64,
+    n_steps: usize,
+    log_every: usize,
+    channels: [&'a Channel; 4],
+    ctrl: Option<(ControllerParams, usize)>,
+    setpoints: &'a [Setpoint],
+    segments: &'a [Segment],
+    in_loop: Option<(&'a InLoop, crate::estimators::Pipeline)>,
+}
+
+/// Everything a run changes: the clocks, the random generators, the weather processes, the
+/// sensors' noise, the boat's state, the controller's and the in-loop estimator's states.
+/// Fixed-size: stepping allocates nothing.
+#[derive(Clone)]
+pub struct SimState {
+    /// the step the next update computes (its time k dt)
+    pub k: usize,
+    rng_weather: ChaCha8Rng,
+    rng_sensors: ChaCha8Rng,
+    weather: WeatherState,
+    w: crate::weather::WeatherSample,
+    weather_clock: Every,
+    log_clock: Every,
+    sensor_clock: [Every; 4],
+    control_clock: Every,
+    noise: [Noise; 7],
+    /// the true state the integrator advances
+    pub x: State,
+    cstate: ControllerState,
+    meas: Measured,
+    sample: [f64; 6],
+    cmd: [ThrusterCommand; MAX_THRUSTERS],
+    angle: [f64; MAX_THRUSTERS],
+    input: StepInput,
+    demand: [f64; 3],
+    saturated: bool,
+    sp_idx: usize,
+    seg_idx: usize,
+    seg_active: bool,
+    setpoint: [f64; 3],
+    est_state: Option<<crate::estimators::Pipeline as crate::estimators::Method>::State>,
+    ff_gain: f64,
+    ff_force_ne: [f64; 2],
+    /// the weather-optimal heading setpoint and whether it is turning (hysteresis)
+    heading_target: f64,
+    heading_turning: bool,
+    /// smoothed unit vector of the estimated direction
+    heading_mean: [f64; 2],
+}
+
+/// Noise index (north, east, u, v, psi, r) to its sensor channel.
+const CHANNEL_OF: [usize; 6] = [0, 0, 1, 1, 2, 3];
+
+impl<'a> Simulator<'a> {
+    /// The simulator of a scenario (checked: [`check`]) and its state at t = 0.
+    pub fn new(scn: &'a Scenario) -> Result<(Self, SimState), CoreError> {
+        let model = check(scn)?;
+        let alloc = Allocator::new(&model);
+        let dt = scn.dt_s;
+        let n_steps = (scn.duration_s / dt).round() as usize;
+        let log_every = steps_per("sensors.log_rate_hz", scn.sensors.log_rate_hz, dt)?;
+        let sens = &scn.sensors;
+        let named: [(&str, &Channel); 4] = [
+            ("sensors.gnss_position.rate_hz", &sens.gnss_position),
+            ("sensors.velocity.rate_hz", &sens.velocity),
+            ("sensors.heading.rate_hz", &sens.heading),
+            ("sensors.yaw_rate.rate_hz", &sens.yaw_rate),
+        ];
+        let mut every = [0usize; 4];
+        for (k, (field, ch)) in named.iter().enumerate() {
+            every[k] = steps_per(field, ch.rate_hz, dt)?;
+            if every[k] % log_every != 0 {
+                return Err(CoreError::invalid(
+                    *field,
+                    ch.rate_hz,
+                    "a rate that divides sensors.log_rate_hz",
+                ));
+            }
         }
+        let channels = named.map(|(_, c)| c);
+        let mut rng_weather = ChaCha8Rng::seed_from_u64(scn.seed);
+        rng_weather.set_stream(1);
+        let mut rng_sensors = ChaCha8Rng::seed_from_u64(scn.seed);
+        rng_sensors.set_stream(2);
+        // weather processes (time constants of seconds and more) advance at 10 Hz and are
+        // held in between, or every step when the step is longer
+        let weather_every = ((WEATHER_PERIOD_S / dt).round() as usize).max(1);
+        let mut weather =
+            WeatherState::new(scn.weather, weather_every as f64 * dt, &mut rng_weather);
+        let w = weather.step(&mut rng_weather);
+        let mut noise = [Noise::default(); 7]; // north, east, u, v, psi, r (6 used)
+        for (j, nz) in noise.iter_mut().enumerate().take(6) {
+            let ch = channels[CHANNEL_OF[j]];
+            *nz = Noise::new(ch, every[CHANNEL_OF[j]] as f64 * dt, &mut rng_sensors);
+        }
+        let (ctrl, setpoints): (Option<(ControllerParams, usize)>, &[Setpoint]) = match &scn.control
+        {
+            Control::StationKeeping {
+                controller,
+                setpoints,
+            } => {
+                let every_c = steps_per("controller.rate_hz", controller.rate_hz, dt)?;
+                let cap = axis_capacity(&model, &alloc);
+                (
+                    Some((
+                        ControllerParams::from_model(&model, controller, cap),
+                        every_c,
+                    )),
+                    setpoints.as_slice(),
+                )
+            }
+            Control::OpenLoop { .. } => (None, &[]),
+        };
+        let segments: &[Segment] = match &scn.control {
+            Control::OpenLoop { segments } => segments.as_slice(),
+            _ => &[],
+        };
+        // the in-loop estimator: made here, stepped without allocation on every log row
+        let in_loop = match &scn.in_loop {
+            Some(f) => Some((
+                f,
+                crate::estimators::Pipeline::new(&f.method, &model.vessel)?,
+            )),
+            None => None,
+        };
+        let est_state = in_loop
+            .as_ref()
+            .map(|(_, p)| crate::estimators::Method::init(p));
+        let init = &scn.initial;
+        let x = State {
+            eta: [init.north_m, init.east_m, init.heading_rad],
+            nu: [init.u_mps, init.v_mps, init.r_radps],
+            thrust_n: [0.0; MAX_THRUSTERS],
+        };
+        let state = SimState {
+            k: 0,
+            rng_weather,
+            rng_sensors,
+            weather,
+            w,
+            weather_clock: Every::new(weather_every),
+            log_clock: Every::new(log_every),
+            sensor_clock: every.map(Every::new),
+            control_clock: Every::new(ctrl.as_ref().map_or(1, |c| c.1)),
+            noise,
+            x,
+            cstate: ControllerState {
+                eta_r: x.eta,
+                ..ControllerState::default()
+            },
+            meas: Measured {
+                eta: x.eta,
+                nu: x.nu,
+            },
+            sample: [f64::NAN; 6],
+            cmd: [ThrusterCommand::default(); MAX_THRUSTERS],
+            angle: [0.0; MAX_THRUSTERS], // actual helm angles
+            input: StepInput::default(),
+            demand: [f64::NAN; 3],
+            saturated: false,
+            sp_idx: 0,
+            seg_idx: 0,
+            seg_active: false,
+            setpoint: [f64::NAN; 3],
+            est_state,
+            ff_gain: 0.0,
+            ff_force_ne: [0.0; 2],
+            heading_target: scn.initial.heading_rad,
+            heading_turning: false,
+            heading_mean: [0.0; 2],
+        };
+        Ok((
+            Simulator {
+                model,
+                alloc,
+                dt,
+                n_steps,
+                log_every,
+                channels,
+                ctrl,
+                setpoints,
+                segments,
+                in_loop,
+            },
+            state,
+        ))
     }
-    let nt = model.n_thrusters;
-    let thrusters = &model.vessel.thrusters;
 
-    let mut rng_weather = ChaCha8Rng::seed_from_u64(scn.seed);
-    rng_weather.set_stream(1);
-    let mut rng_sensors = ChaCha8Rng::seed_from_u64(scn.seed);
-    rng_sensors.set_stream(2);
-    // weather processes (time constants of seconds and more) advance at 10 Hz and are
-    // held in between, or every step when the step is longer
-    let weather_every = ((WEATHER_PERIOD_S / dt).round() as usize).max(1);
-    let mut weather = WeatherState::new(scn.weather, weather_every as f64 * dt, &mut rng_weather);
-    let mut w = weather.step(&mut rng_weather);
-    let mut weather_clock = Every::new(weather_every);
-    let mut log_clock = Every::new(log_every);
-    let mut sensor_clock = every.map(Every::new);
-    let mut noise = [Noise::default(); 7]; // north, east, u, v, psi, r (6 used)
-    let chan_of = [0usize, 0, 1, 1, 2, 3];
-    for (j, nz) in noise.iter_mut().enumerate().take(6) {
-        let ch = channels[chan_of[j]].1;
-        *nz = Noise::new(ch, every[chan_of[j]] as f64 * dt, &mut rng_sensors);
+    /// How many updates a whole run takes (its steps, the last one logged and not
+    /// integrated past the end).
+    pub fn updates(&self) -> usize {
+        self.n_steps + 1
     }
 
-    // controller
-    let (ctrl, setpoints): (Option<(ControllerParams, usize)>, &[Setpoint]) = match &scn.control {
-        Control::StationKeeping {
-            controller,
-            setpoints,
-        } => {
-            let every_c = steps_per("controller.rate_hz", controller.rate_hz, dt)?;
-            let cap = axis_capacity(&model, &alloc);
-            (
-                Some((
-                    ControllerParams::from_model(&model, controller, cap),
-                    every_c,
-                )),
-                setpoints.as_slice(),
-            )
-        }
-        Control::OpenLoop { .. } => (None, &[]),
-    };
-    let segments: &[Segment] = match &scn.control {
-        Control::OpenLoop { segments } => segments.as_slice(),
-        _ => &[],
-    };
+    /// How many log rows a whole run writes.
+    pub fn rows(&self) -> usize {
+        self.n_steps / self.log_every + 1
+    }
 
-    let mut control_clock = Every::new(ctrl.as_ref().map_or(1, |c| c.1));
-    let names = column_names(&model.vessel, scn.in_loop.is_some());
-    // the in-loop estimator: made here, stepped without allocation on every log row
-    let mut ff = match &scn.in_loop {
-        Some(f) => {
-            let pipe = crate::estimators::Pipeline::new(&f.method, &model.vessel)?;
-            let state = crate::estimators::Method::init(&pipe);
-            Some((f, pipe, state))
-        }
-        None => None,
-    };
-    let mut ff_gain = 0.0;
-    let mut ff_force_ne = [0.0; 2];
-    // the weather-optimal heading setpoint and whether it is turning (hysteresis)
-    let mut heading_target = scn.initial.heading_rad;
-    let mut heading_turning = false;
-    let mut heading_mean = [0.0f64; 2]; // smoothed unit vector of the estimated direction
-    let est_at = names
-        .iter()
-        .position(|n| n == FEED_FORWARD_COLUMNS[0])
-        .unwrap_or(0);
-    let n_rows = n_steps / log_every + 1;
-    let mut columns: Vec<Vec<f64>> = (0..names.len())
-        .map(|_| Vec::with_capacity(n_rows))
-        .collect();
-    let mut row = vec![0.0; names.len()];
+    /// The pure step: the state after step k and the log row of t_k when one is due.
+    pub fn step(&self, state: &SimState) -> Result<(SimState, Option<Row>), CoreError> {
+        let mut next = state.clone();
+        let row = self.update(&mut next)?;
+        Ok((next, row))
+    }
 
-    let init = &scn.initial;
-    let mut x = State {
-        eta: [init.north_m, init.east_m, init.heading_rad],
-        nu: [init.u_mps, init.v_mps, init.r_radps],
-        thrust_n: [0.0; MAX_THRUSTERS],
-    };
-    let mut cstate = ControllerState {
-        eta_r: x.eta,
-        ..ControllerState::default()
-    };
-    let mut meas = Measured {
-        eta: x.eta,
-        nu: x.nu,
-    };
-    let mut sample = [f64::NAN; 6];
-    let mut cmd = [ThrusterCommand::default(); MAX_THRUSTERS];
-    let mut angle = [0.0; MAX_THRUSTERS]; // actual helm angles
-    let mut input = StepInput::default();
-    let mut demand = [f64::NAN; 3];
-    let mut saturated = false;
-    let mut sp_idx = 0usize;
-    let mut seg_idx = 0usize;
-    let mut seg_active = false;
-    let mut setpoint = [f64::NAN; 3];
-
-    for k in 0..=n_steps {
+    /// [`Self::step`] in place (allocation-free): weather, sensors, control, drive angles,
+    /// the log row (with the in-loop estimator), then one RK4 step (module docs).
+    #[allow(clippy::needless_range_loop)] // i indexes the thrusters and the state's arrays
+    pub fn update(&self, st: &mut SimState) -> Result<Option<Row>, CoreError> {
+        let (model, alloc, dt) = (&self.model, &self.alloc, self.dt);
+        let nt = model.n_thrusters;
+        let thrusters = &model.vessel.thrusters;
+        let k = st.k;
         let t = k as f64 * dt;
-        if weather_clock.due() && k > 0 {
-            w = weather.step(&mut rng_weather);
+        if st.weather_clock.due() && k > 0 {
+            st.w = st.weather.step(&mut st.rng_weather);
         }
-        input.weather = w.input;
+        st.input.weather = st.w.input;
         // 2. sensors
-        let truth = [x.eta[0], x.eta[1], x.eta[2], x.nu[0], x.nu[1], x.nu[2]];
+        let truth = [
+            st.x.eta[0],
+            st.x.eta[1],
+            st.x.eta[2],
+            st.x.nu[0],
+            st.x.nu[1],
+            st.x.nu[2],
+        ];
         let truth_order = [0usize, 1, 3, 4, 2, 5]; // noise index -> truth index
         let mut due = [false; 4];
-        for (d, clock) in due.iter_mut().zip(sensor_clock.iter_mut()) {
+        for (d, clock) in due.iter_mut().zip(st.sensor_clock.iter_mut()) {
             *d = clock.due();
         }
         for j in 0..6 {
-            let ch_idx = chan_of[j];
+            let ch_idx = CHANNEL_OF[j];
             if due[ch_idx] {
-                let ch = channels[ch_idx].1;
-                let v = noise[j].measure(ch, truth[truth_order[j]], &mut rng_sensors);
-                sample[j] = v;
+                let ch = self.channels[ch_idx];
+                let v = st.noise[j].measure(ch, truth[truth_order[j]], &mut st.rng_sensors);
+                st.sample[j] = v;
                 if v.is_finite() {
                     match j {
-                        0 => meas.eta[0] = v,
-                        1 => meas.eta[1] = v,
-                        2 => meas.nu[0] = v,
-                        3 => meas.nu[1] = v,
-                        4 => meas.eta[2] = v,
-                        _ => meas.nu[2] = v,
+                        0 => st.meas.eta[0] = v,
+                        1 => st.meas.eta[1] = v,
+                        2 => st.meas.nu[0] = v,
+                        3 => st.meas.nu[1] = v,
+                        4 => st.meas.eta[2] = v,
+                        _ => st.meas.nu[2] = v,
                     }
                 }
             } else {
-                sample[j] = f64::NAN;
+                st.sample[j] = f64::NAN;
             }
         }
         // 3. control
-        if let Some((params, every_c)) = &ctrl {
-            while sp_idx < setpoints.len() && setpoints[sp_idx].time_s <= t + 1e-9 {
-                let s = &setpoints[sp_idx];
-                setpoint = [s.north_m, s.east_m, s.heading_rad];
-                sp_idx += 1;
+        let heading_mode = matches!(&self.in_loop, Some((cfg, _)) if cfg.heading.is_some());
+        if let Some((params, every_c)) = &self.ctrl {
+            while st.sp_idx < self.setpoints.len() && self.setpoints[st.sp_idx].time_s <= t + 1e-9 {
+                let s = &self.setpoints[st.sp_idx];
+                st.setpoint = [s.north_m, s.east_m, s.heading_rad];
+                st.sp_idx += 1;
                 if k == 0 {
-                    heading_target = s.heading_rad;
+                    st.heading_target = s.heading_rad;
                 }
             }
-            if matches!(&ff, Some((cfg, _, _)) if cfg.heading.is_some()) {
-                setpoint[2] = heading_target;
+            if heading_mode {
+                st.setpoint[2] = st.heading_target;
             }
-            if control_clock.due() && setpoint[0].is_finite() {
+            if st.control_clock.due() && st.setpoint[0].is_finite() {
                 let dt_c = *every_c as f64 * dt;
-                let (next, mut tau) =
-                    controller::step(params, &cstate, &meas, &setpoint, saturated, dt_c);
-                cstate = next;
-                if matches!(&ff, Some((cfg, _, _)) if cfg.exact_disturbance) {
+                let (next, mut tau) = controller::step(
+                    params,
+                    &st.cstate,
+                    &st.meas,
+                    &st.setpoint,
+                    st.saturated,
+                    dt_c,
+                );
+                st.cstate = next;
+                if matches!(&self.in_loop, Some((cfg, _)) if cfg.exact_disturbance) {
                     // the reference: the true environmental force, cancelled in full
-                    let (s, co) = x.eta[2].sin_cos();
-                    let env = model.env_forces(co, s, &x.nu, &w.input);
+                    let (s, co) = st.x.eta[2].sin_cos();
+                    let env = model.env_forces(co, s, &st.x.nu, &st.w.input);
                     for (j, t) in tau.iter_mut().enumerate() {
                         *t -= env.wind[j] + env.wave[j] + env.current[j];
                     }
-                } else if ff.is_some() {
+                } else if self.in_loop.is_some() {
                     // the weather's force counteracted: minus its body-frame components
-                    let (sp, cp) = meas.eta[2].sin_cos();
+                    let (sp, cp) = st.meas.eta[2].sin_cos();
                     let (fx, fy) = (
-                        cp * ff_force_ne[0] + sp * ff_force_ne[1],
-                        -sp * ff_force_ne[0] + cp * ff_force_ne[1],
+                        cp * st.ff_force_ne[0] + sp * st.ff_force_ne[1],
+                        -sp * st.ff_force_ne[0] + cp * st.ff_force_ne[1],
                     );
-                    tau[0] -= ff_gain * fx;
-                    tau[1] -= ff_gain * fy;
+                    tau[0] -= st.ff_gain * fx;
+                    tau[1] -= st.ff_gain * fy;
                 }
                 let mut prev_alpha = [0.0; MAX_THRUSTERS];
                 for i in 0..nt {
-                    prev_alpha[i] = thrusters[i].thrust_direction_rad(cmd[i].angle_rad);
+                    prev_alpha[i] = thrusters[i].thrust_direction_rad(st.cmd[i].angle_rad);
                 }
-                let a = alloc.allocate(&model, &tau, &prev_alpha);
-                saturated = a.saturated;
-                demand = tau;
+                let a = alloc.allocate(model, &tau, &prev_alpha);
+                st.saturated = a.saturated;
+                st.demand = tau;
                 for i in 0..nt {
                     let th = &thrusters[i];
-                    cmd[i] = th
+                    st.cmd[i] = th
                         .command_from_thrust(a.thrust_n[i], th.angle_for_direction(a.alpha_rad[i]));
-                    input.thrust_cmd_n[i] = th.thrust_from_command(&cmd[i]);
+                    st.input.thrust_cmd_n[i] = th.thrust_from_command(&st.cmd[i]);
                 }
             }
         } else {
-            while seg_idx < segments.len() && segments[seg_idx].time_s <= t + 1e-9 {
-                seg_idx += 1;
-                seg_active = true;
+            while st.seg_idx < self.segments.len() && self.segments[st.seg_idx].time_s <= t + 1e-9 {
+                st.seg_idx += 1;
+                st.seg_active = true;
             }
-            if seg_active {
-                let seg = &segments[seg_idx - 1];
+            if st.seg_active {
+                let seg = &self.segments[st.seg_idx - 1];
                 for i in 0..nt {
                     let c = &seg.commands[i];
-                    cmd[i] = ThrusterCommand {
+                    st.cmd[i] = ThrusterCommand {
                         throttle: c.throttle,
                         gear: c.gear,
                         shaft_rpm: c.shaft_rpm,
                         angle_rad: c.angle_rad,
                     };
-                    input.thrust_cmd_n[i] = thrusters[i].thrust_from_command(&cmd[i]);
+                    st.input.thrust_cmd_n[i] = thrusters[i].thrust_from_command(&st.cmd[i]);
                 }
             }
         }
         // 4. drive angles
         for i in 0..nt {
-            let a = thrusters[i].slew_angle(angle[i], cmd[i].angle_rad, dt);
-            if a != angle[i] || k == 0 {
-                input.set_alpha(i, thrusters[i].thrust_direction_rad(a));
+            let a = thrusters[i].slew_angle(st.angle[i], st.cmd[i].angle_rad, dt);
+            if a != st.angle[i] || k == 0 {
+                st.input.set_alpha(i, thrusters[i].thrust_direction_rad(a));
             }
-            angle[i] = a;
+            st.angle[i] = a;
         }
         // 5. log row
-        if log_clock.due() {
-            let mut c = 0usize;
-            let mut put = |v: f64| {
-                row[c] = v;
-                c += 1;
-            };
-            put(t);
-            put(sample[0]);
-            put(sample[1]);
-            put(if sample[4].is_finite() {
-                compass_deg(sample[4])
-            } else {
-                f64::NAN
-            });
-            put(sample[2]);
-            put(sample[3]);
-            put(sample[5].to_degrees());
-            for (i, th) in thrusters.iter().enumerate() {
-                if th.map.uses_throttle() {
-                    put(100.0 * cmd[i].throttle);
-                    put(cmd[i].gear as f64);
-                } else if th.rpm_source == crate::thruster::RpmSource::Measured {
-                    // the shaft speed the produced thrust needs: what a tachometer reads
-                    put(th.command_from_thrust(x.thrust_n[i], 0.0).shaft_rpm);
-                } else {
-                    put(cmd[i].shaft_rpm);
-                }
-                match th.mount {
-                    Mount::Fixed { .. } => {}
-                    _ => put(angle[i].to_degrees()),
-                }
-            }
-            put(setpoint[0]);
-            put(setpoint[1]);
-            put(if setpoint[2].is_finite() {
-                compass_deg(setpoint[2])
-            } else {
-                f64::NAN
-            });
-            put(demand[0]);
-            put(demand[1]);
-            put(demand[2]);
-            put(if saturated { 1.0 } else { 0.0 });
-            if ff.is_some() {
-                for _ in FEED_FORWARD_COLUMNS {
-                    put(f64::NAN); // filled below, from this row
-                }
-            }
-            put(x.eta[0]);
-            put(x.eta[1]);
-            put(compass_deg(x.eta[2]));
-            put(x.nu[0]);
-            put(x.nu[1]);
-            put(x.nu[2].to_degrees());
-            for i in 0..nt {
-                put(x.thrust_n[i]);
-            }
-            let tau = model.tau_thrusters(&x.thrust_n, &input.alpha_dir);
-            put(tau[0]);
-            put(tau[1]);
-            put(tau[2]);
-            let (s, co) = x.eta[2].sin_cos();
-            let env = model.env_forces(co, s, &x.nu, &w.input);
-            let total = [
-                env.wind[0] + env.wave[0] + env.current[0],
-                env.wind[1] + env.wave[1] + env.current[1],
-                env.wind[2] + env.wave[2] + env.current[2],
-            ];
-            for f in [env.wind, env.wave, env.current, total] {
-                let (fn_, fe) = to_earth(co, s, f[0], f[1]);
-                put(f[0]);
-                put(f[1]);
-                put(f[2]);
-                put(fn_);
-                put(fe);
-            }
-            put(w.wind_speed_mps);
-            put(compass_deg(w.wind_from_rad));
-            put(w.current_speed_mps);
-            put(compass_deg(w.current_to_rad));
-            put(w.wave_force_n);
-            put(compass_deg(w.wave_from_rad));
-            put(f64::NAN); // true_weather_from_deg, after the run
-            put(f64::NAN); // true_weather_force_n, after the run
-            put(f64::NAN); // true_weather_from_10s_deg, after the run
-            if let Some((cfg, pipe, state)) = ff.as_mut() {
-                let sample = boat_sample(&row, thrusters);
-                let est = crate::estimators::Method::update(pipe, state, &sample);
-                // the gain from the estimate's status and sigma, rate limited
-                use crate::estimators::Status;
-                let weight = match est.status {
-                    Status::Ok => 1.0,
-                    Status::ModelDoubt => MODEL_DOUBT_WEIGHT,
-                    _ => 0.0,
-                };
-                let target = if weight > 0.0 && est.sigma_rad.is_finite() && est.force_n.is_finite()
-                {
-                    weight
-                        * ((cfg.none_above_rad - est.sigma_rad)
-                            / (cfg.none_above_rad - cfg.full_below_rad))
-                            .clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let step = cfg.gain_rate_per_s * log_every as f64 * dt;
-                ff_gain += (target - ff_gain).clamp(-step, step);
-                if !cfg.feed_forward {
-                    ff_gain = 0.0;
-                }
-                if let Some(h) = &cfg.heading {
-                    if est.status == crate::estimators::Status::Ok
-                        && est.sigma_rad <= h.max_sigma_rad
-                        && est.weather_from_rad.is_finite()
-                    {
-                        let a = (log_every as f64 * dt / h.smoothing_s).min(1.0);
-                        let (sn, cs) = est.weather_from_rad.sin_cos();
-                        if heading_mean == [0.0, 0.0] {
-                            heading_mean = [cs, sn];
-                        } else {
-                            heading_mean[0] += a * (cs - heading_mean[0]);
-                            heading_mean[1] += a * (sn - heading_mean[1]);
-                        }
-                        let from = heading_mean[1].atan2(heading_mean[0]);
-                        let off = crate::angle::ssa(from + h.offset_rad - heading_target);
-                        heading_turning |= off.abs() > h.dead_band_rad;
-                        if heading_turning {
-                            let most = h.rate_radps * log_every as f64 * dt;
-                            heading_target += off.clamp(-most, most);
-                            heading_turning = off.abs() > 0.25 * h.dead_band_rad;
-                        }
-                    }
-                }
-                if est.weather_from_rad.is_finite() && est.force_n.is_finite() {
-                    // where the weather pushes: away from where it comes from
-                    let to = est.weather_from_rad + core::f64::consts::PI + cfg.error_rad;
-                    ff_force_ne = [est.force_n * to.cos(), est.force_n * to.sin()];
-                }
-                let vals = [
-                    if est.weather_from_rad.is_finite() {
-                        compass_deg(est.weather_from_rad)
-                    } else {
-                        f64::NAN
-                    },
-                    est.force_n,
-                    est.sigma_rad.to_degrees(),
-                    est.status as u8 as f64,
-                    ff_gain,
-                    ff_gain * ff_force_ne[0],
-                    ff_gain * ff_force_ne[1],
-                ];
-                row[est_at..est_at + vals.len()].copy_from_slice(&vals);
-            }
-            for (col, v) in columns.iter_mut().zip(row.iter()) {
-                col.push(*v);
-            }
-        }
-        if k == n_steps {
-            break;
+        let row = if st.log_clock.due() {
+            Some(self.log_row(st, t))
+        } else {
+            None
+        };
+        st.k += 1;
+        if k == self.n_steps {
+            return Ok(row);
         }
         // 6. integrate
-        x = rk4_step(&model, &x, &input, dt);
-        let finite = x.eta.iter().chain(&x.nu).all(|v| v.is_finite())
-            && x.thrust_n[..nt].iter().all(|v| v.is_finite());
+        st.x = rk4_step(model, &st.x, &st.input, dt);
+        let finite = st.x.eta.iter().chain(&st.x.nu).all(|v| v.is_finite())
+            && st.x.thrust_n[..nt].iter().all(|v| v.is_finite());
         if !finite {
             return Err(CoreError::Diverged {
                 time_s: (k + 1) as f64 * dt,
             });
         }
+        Ok(row)
     }
 
+    /// The log row of t: what the step knows, and the in-loop estimator's step on the
+    /// row's own measurements and helm signals (so an offline run over the log equals it).
+    fn log_row(&self, st: &mut SimState, t: f64) -> Row {
+        let model = &self.model;
+        let (s, co) = st.x.eta[2].sin_cos();
+        let env = model.env_forces(co, s, &st.x.nu, &st.w.input);
+        let total = [
+            env.wind[0] + env.wave[0] + env.current[0],
+            env.wind[1] + env.wave[1] + env.current[1],
+            env.wind[2] + env.wave[2] + env.current[2],
+        ];
+        let w = &st.w;
+        let mut row = Row {
+            time_s: t,
+            measured: st.sample,
+            cmd: st.cmd,
+            angle_rad: st.angle,
+            setpoint: st.setpoint,
+            demand: st.demand,
+            saturated: st.saturated,
+            est: [f64::NAN; 7],
+            truth: st.x,
+            tau: model.tau_thrusters(&st.x.thrust_n, &st.input.alpha_dir),
+            env: [env.wind, env.wave, env.current, total],
+            heading_cs: (co, s),
+            weather: [
+                w.wind_speed_mps,
+                w.wind_from_rad,
+                w.current_speed_mps,
+                w.current_to_rad,
+                w.wave_force_n,
+                w.wave_from_rad,
+            ],
+        };
+        if let (Some((cfg, pipe)), Some(state)) = (&self.in_loop, st.est_state.as_mut()) {
+            let sample = boat_sample(&row, &model.vessel.thrusters);
+            let est = crate::estimators::Method::update(pipe, state, &sample);
+            let log_dt = self.log_every as f64 * self.dt;
+            // the gain from the estimate's status and sigma, rate limited
+            use crate::estimators::Status;
+            let weight = match est.status {
+                Status::Ok => 1.0,
+                Status::ModelDoubt => MODEL_DOUBT_WEIGHT,
+                _ => 0.0,
+            };
+            let target = if weight > 0.0 && est.sigma_rad.is_finite() && est.force_n.is_finite() {
+                weight
+                    * ((cfg.none_above_rad - est.sigma_rad)
+                        / (cfg.none_above_rad - cfg.full_below_rad))
+                        .clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let step = cfg.gain_rate_per_s * self.log_every as f64 * self.dt;
+            st.ff_gain += (target - st.ff_gain).clamp(-step, step);
+            if !cfg.feed_forward {
+                st.ff_gain = 0.0;
+            }
+            if let Some(h) = &cfg.heading {
+                if est.status == Status::Ok
+                    && est.sigma_rad <= h.max_sigma_rad
+                    && est.weather_from_rad.is_finite()
+                {
+                    let a = (log_dt / h.smoothing_s).min(1.0);
+                    let (sn, cs) = est.weather_from_rad.sin_cos();
+                    if st.heading_mean == [0.0, 0.0] {
+                        st.heading_mean = [cs, sn];
+                    } else {
+                        st.heading_mean[0] += a * (cs - st.heading_mean[0]);
+                        st.heading_mean[1] += a * (sn - st.heading_mean[1]);
+                    }
+                    let from = st.heading_mean[1].atan2(st.heading_mean[0]);
+                    let off = crate::angle::ssa(from + h.offset_rad - st.heading_target);
+                    st.heading_turning |= off.abs() > h.dead_band_rad;
+                    if st.heading_turning {
+                        let most = h.rate_radps * self.log_every as f64 * self.dt;
+                        st.heading_target += off.clamp(-most, most);
+                        st.heading_turning = off.abs() > 0.25 * h.dead_band_rad;
+                    }
+                }
+            }
+            if est.weather_from_rad.is_finite() && est.force_n.is_finite() {
+                // where the weather pushes: away from where it comes from
+                let to = est.weather_from_rad + core::f64::consts::PI + cfg.error_rad;
+                st.ff_force_ne = [est.force_n * to.cos(), est.force_n * to.sin()];
+            }
+            row.est = [
+                deg_or_nan(est.weather_from_rad),
+                est.force_n,
+                est.sigma_rad.to_degrees(),
+                est.status as u8 as f64,
+                st.ff_gain,
+                st.ff_gain * st.ff_force_ne[0],
+                st.ff_gain * st.ff_force_ne[1],
+            ];
+        }
+        row
+    }
+}
+
+/// Runs one scenario to its end: [`Simulator::update`] over every step, each due row written
+/// through the column table ([`log_columns`]). Allocation happens only here, before the
+/// loop: every column is reserved for the whole run.
+pub fn run(scn: &Scenario) -> Result<SimLog, CoreError> {
+    let (sim, mut state) = Simulator::new(scn)?;
+    let cols = log_columns(&sim.model.vessel, scn.in_loop.is_some());
+    let n_rows = sim.rows();
+    let mut columns: Vec<Vec<f64>> = (0..cols.len())
+        .map(|_| Vec::with_capacity(n_rows))
+        .collect();
+    let thrusters = &sim.model.vessel.thrusters;
+    for _ in 0..sim.updates() {
+        if let Some(row) = sim.update(&mut state)? {
+            for (out, (_, c, i)) in columns.iter_mut().zip(&cols) {
+                let th = &thrusters[(*i).min(thrusters.len().saturating_sub(1))];
+                out.push((c.get)(&row, th, *i));
+            }
+        }
+    }
+    let names = cols.into_iter().map(|(n, _, _)| n).collect();
     let mut log = SimLog { names, columns };
     fill_weather_truth(
         &mut log,
@@ -938,30 +1253,39 @@ pub const SHARP_TRUTH_WINDOW_S: f64 = 10.0;
 /// The estimators' sample from a log row, converted exactly as an offline run converts the
 /// log's columns (degrees to radians, throttle per cent to 0..1): the in-loop estimate
 /// equals the offline one.
-fn boat_sample(row: &[f64], thrusters: &[crate::thruster::Thruster]) -> crate::estimators::Sample {
+/// What a boat has at a row, in the estimators' form: the row's measurements and helm signals
+/// through the log's own columns and back (degrees to radians, percent to a share), so the
+/// in-loop estimate equals an offline run over the log to the last bit.
+fn boat_sample(row: &Row, thrusters: &[Thruster]) -> crate::estimators::Sample {
+    let get = |name: &str, th: &Thruster, i: usize| {
+        let c = BOAT_COLUMNS
+            .iter()
+            .find(|c| c.name == name)
+            .expect("a boat column");
+        (c.get)(row, th, i)
+    };
+    let th0 = &thrusters[0];
     let mut s = crate::estimators::Sample {
-        time_s: row[0],
-        north_m: row[1],
-        east_m: row[2],
-        heading_rad: row[3].to_radians(),
-        u_mps: row[4],
-        v_mps: row[5],
-        r_radps: row[6].to_radians(),
+        time_s: get("time_s", th0, 0),
+        north_m: get("north_m", th0, 0),
+        east_m: get("east_m", th0, 0),
+        heading_rad: get("heading_deg", th0, 0).to_radians(),
+        u_mps: get("u_mps", th0, 0),
+        v_mps: get("v_mps", th0, 0),
+        r_radps: get("r_dps", th0, 0).to_radians(),
         ..Default::default()
     };
-    let mut c = 7;
     for (i, th) in thrusters.iter().enumerate() {
         if th.map.uses_throttle() {
-            s.throttle[i] = row[c] / 100.0;
-            s.gear[i] = row[c + 1];
-            c += 2;
+            s.throttle[i] = get("throttle_pct", th, i) / 100.0;
+            s.gear[i] = get("gear", th, i);
         } else {
-            s.shaft_rpm[i] = row[c];
-            c += 1;
+            s.shaft_rpm[i] = get("shaft_rpm", th, i);
         }
-        if !matches!(th.mount, Mount::Fixed { .. }) {
-            s.angle_rad[i] = row[c].to_radians();
-            c += 1;
+        match th.mount {
+            Mount::Steerable { .. } => s.angle_rad[i] = get("steering_deg", th, i).to_radians(),
+            Mount::Azimuth { .. } => s.angle_rad[i] = get("azimuth_deg", th, i).to_radians(),
+            Mount::Fixed { .. } => {}
         }
     }
     s
