@@ -64,14 +64,15 @@ def test_non_symmetric_mass_matrix_is_rejected():
     d = _vessel_data()
     d["mass"] = {"mass_kg": 5000.0, "matrix": [[5500, 0, 0], [0, 9000, 10], [0, 20, 41000]]}
     msg = _error(ww.load_vessel, d)
-    assert "mass" in msg and "not symmetric" in msg
+    assert "mass_matrix" in msg and "[0.0, 9000.0, 10.0]" in msg and "a symmetric matrix" in msg
+    assert "\n" not in msg
 
 
 def test_non_positive_definite_mass_matrix_is_rejected():
     d = _vessel_data()
     d["mass"] = {"mass_kg": 5000.0, "matrix": [[5500, 0, 0], [0, 9000, 30000], [0, 30000, 41000]]}
     msg = _error(ww.load_vessel, d)
-    assert "not positive definite" in msg
+    assert "mass_matrix" in msg and "a positive definite matrix" in msg
 
 
 def test_nan_is_rejected():

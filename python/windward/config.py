@@ -19,7 +19,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from windward import _core
@@ -67,11 +66,7 @@ class MassProperties(_Strict):
             raise ValueError("give either inertia_z_kgm2 (with the added-mass terms) or matrix")
         if self.matrix is not None and self.inertia_z_kgm2 is not None:
             raise ValueError("give inertia_z_kgm2 or matrix, not both")
-        m = np.asarray(self.mass_matrix())
-        if not np.allclose(m, m.T, rtol=1e-9, atol=0.0):
-            raise ValueError(f"mass matrix {m.tolist()} is not symmetric; expected M = M^T")
-        if np.linalg.eigvalsh(m).min() <= 0:
-            raise ValueError(f"mass matrix {m.tolist()} is not positive definite")
+        # symmetric and positive definite: the core's check (Vessel._core_checks), written once
         return self
 
     def mass_matrix(self) -> list[list[float]]:
