@@ -136,7 +136,8 @@ def test_the_plugin_in_the_server_publishes_what_windward_live_publishes(tmp_pat
     ours = [p for p in plugins if p.get("id") == "windward"] if status == 200 else []
     assert ours and ours[0]["data"]["enabled"], plugins
     # the settings page's form: the plugin's JSON schema
-    assert {"vessel", "method", "otherMethods", "rateHz", "publishAdvice"} <= set(
+    assert {"vessel", "method", "otherMethods", "rateHz", "publishAdvice", "weatherBranch",
+            "adviceBranch"} <= set(
         ours[0]["schema"]["properties"]), ours[0]["schema"]
     assert api_value[0] == 200 and api_value[1]["meta"]["units"] == "rad", api_value
 
@@ -194,3 +195,25 @@ def test_a_bad_vessel_file_is_the_plugins_error_and_the_server_runs_on(tmp_path)
         assert "nowhere.json" in json.dumps(ours) or "nowhere.json" in server.log_tail(), ours
     finally:
         server.stop()
+
+
+def test_the_branches_setting_moves_every_published_path_and_its_metadata():
+    script = """
+    const l = require(process.argv[1]);
+    const e = {weatherFromRad: 1, sigmaRad: 0.1, forceN: 100, status: 1};
+    const b = {weather: 'environment.boat.weather', advice: 'navigation.boat.advice'};
+    const d = l.deltaOf(e, false, true, 1.7e9, {baseline: e}, 20, 'w', true, b);
+    const live = l.deltaOf(e, false, true, 1.7e9, {baseline: e}, 20, 'w');
+    process.stdout.write(JSON.stringify({moved: d.updates[0], live: live.updates[0]}));
+    """
+    p = subprocess.run(["node", "-e", script, str(ROOT / "plugins/signalk/lib/live.js")],
+                       capture_output=True, text=True, check=True)
+    out = json.loads(p.stdout)
+    moved = [v["path"] for v in out["moved"]["values"]] + [m["path"] for m in
+                                                          out["moved"]["meta"]]
+    live = [v["path"] for v in out["live"]["values"]] + [m["path"] for m in out["live"]["meta"]]
+    assert len(moved) == len(live)
+    for a, b in zip(moved, live, strict=True):
+        assert a == b.replace("environment.windward", "environment.boat.weather").replace(
+            "navigation.windward", "navigation.boat.advice"), (a, b)
+    assert not any("windward" in p for p in moved)

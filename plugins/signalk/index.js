@@ -6,7 +6,7 @@
 
 const fs = require('fs')
 const path = require('path')
-const { HEADING_PATHS, SignalState, thrustersOf, sampleOf, deltaOf } = require('./lib/live')
+const { HEADING_PATHS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf } = require('./lib/live')
 
 const METHODS = ['kalman', 'kalman-ned', 'baseline', 'baseline-gain-free', 'passive-observer',
   'disturbance-velocity']
@@ -47,7 +47,19 @@ module.exports = function (app) {
         description: 'navigation.windward.bowIntoWeatherHeadingTrue and thrustSaving (advice only)',
         default: true
       },
-      source: { type: 'string', title: 'Source label of the published data', default: 'windward' }
+      source: { type: 'string', title: 'Source label of the published data', default: 'windward' },
+      weatherBranch: {
+        type: 'string',
+        title: 'Branch of the estimate\'s paths',
+        description: 'weatherFromTrue, weatherFromSigma, weatherForce, status and methods.* go under it',
+        default: 'environment.windward'
+      },
+      adviceBranch: {
+        type: 'string',
+        title: 'Branch of the advice\'s paths',
+        description: 'bowIntoWeatherHeadingTrue and thrustSaving go under it',
+        default: 'navigation.windward'
+      }
     }
   }
 
@@ -81,6 +93,20 @@ module.exports = function (app) {
     const rateHz = options.rateHz || 2
     const advice = options.publishAdvice !== false
     const source = options.source || 'windward'
+    const branch = (b) => /^[A-Za-z][A-Za-z0-9]*(\.[A-Za-z][A-Za-z0-9]*)*$/.test(b || '')
+    for (const key of ['weatherBranch', 'adviceBranch']) {
+      if (options[key] !== undefined && !branch(options[key])) {
+        app.setPluginError(`${key}: ${JSON.stringify(options[key])} is not usable; expected a ` +
+          'Signal K path such as environment.windward')
+        return
+      }
+    }
+    const branches = (options.weatherBranch || options.adviceBranch)
+      ? {
+          weather: options.weatherBranch || DEFAULT_BRANCHES.weather,
+          advice: options.adviceBranch || DEFAULT_BRANCHES.advice
+        }
+      : DEFAULT_BRANCHES
     const thrusters = thrustersOf(vessel)
     const state = new SignalState()
     let firstStamp = NaN
@@ -98,7 +124,7 @@ module.exports = function (app) {
       const others = {}
       for (const m of names.slice(1)) others[m] = last.ests[m]
       app.handleMessage(plugin.id, deltaOf(e, last.stale, !metaSent, last.stamp, others,
-        e.thrustSavingPct, source, advice))
+        e.thrustSavingPct, source, advice, branches))
       metaSent = true
       published += 1
       if (published % 50 === 1) {

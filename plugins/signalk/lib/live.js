@@ -154,9 +154,31 @@ function stamp (tS) {
   return new Date(tS * 1000).toISOString()
 }
 
+/** The default branches: where `windward live` publishes. */
+const DEFAULT_BRANCHES = { weather: 'environment.windward', advice: 'navigation.windward' }
+
+/** A path on the chosen branches (`environment.windward.x` -> `<weather>.x`). */
+function onBranch (p, branches) {
+  for (const [k, base] of Object.entries(DEFAULT_BRANCHES)) {
+    if (p.startsWith(base + '.')) return branches[k] + p.slice(base.length)
+  }
+  return p
+}
+
 /** The delta that publishes an estimate (and the metadata, the first time): live.py's
- * delta_of. `advice` false leaves out the navigation.windward paths. */
-function deltaOf (est, stale, withMeta, stampS, others, savingPct, source, advice = true) {
+ * delta_of, on the chosen branches (default: live's). `advice` false leaves out the advice. */
+function deltaOf (est, stale, withMeta, stampS, others, savingPct, source, advice = true,
+  branches = DEFAULT_BRANCHES) {
+  const d = deltaOnLiveBranches(est, stale, withMeta, stampS, others, savingPct, source, advice)
+  if (branches === DEFAULT_BRANCHES) return d
+  for (const up of d.updates) {
+    for (const v of up.values) v.path = onBranch(v.path, branches)
+    for (const m of up.meta || []) m.path = onBranch(m.path, branches)
+  }
+  return d
+}
+
+function deltaOnLiveBranches (est, stale, withMeta, stampS, others, savingPct, source, advice) {
   const status = stale ? 'stale' : STATUS[est.status]
   const vals = []
   if (Number.isFinite(est.weatherFromRad)) {
@@ -192,4 +214,7 @@ function deltaOf (est, stale, withMeta, stampS, others, savingPct, source, advic
   return { context: 'vessels.self', updates: [up] }
 }
 
-module.exports = { HEADING_PATHS, OUR_PATHS, STATUS, SignalState, thrustersOf, sampleOf, deltaOf, methodPath }
+module.exports = {
+  HEADING_PATHS, OUR_PATHS, STATUS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf,
+  methodPath
+}
