@@ -126,7 +126,9 @@ def test_uncertainty_fields_are_validated_and_default_when_left_out():
     d = BOAT.model_dump(mode="python")
     d["thrusters"][0]["uncertainty"] = {"gain_rel": 0.05, "angle_deg": 1.0}
     v = ww.load_vessel(d)
-    core = v.to_core()["thrusters"][0]["uncertainty"]
+    assert v.to_core()["thrusters"][0]["uncertainty"] == {"gain_rel": 0.05,
+                                                          "angle_rad": np.radians(1.0)}
+    core = v.thrusters[0].resolved_uncertainty()  # the rest by the core's default rule
     assert core["gain_rel"] == 0.05 and core["reverse_factor_rel"] == 0.2
     assert core["idle_ahead_n"] == pytest.approx(0.3 * v.thrusters[0].map.idle_ahead_n)
     assert core["angle_rad"] == pytest.approx(np.radians(1.0))

@@ -221,24 +221,25 @@ class ThrusterUncertainty(_Strict):
 
     ``gain_rel`` and ``reverse_factor_rel`` are shares of the gain and the reverse factor (of
     ``k_ahead`` and ``k_astern`` for a quadratic map), the idle thrusts are in newtons, the
-    angle offset in degrees. A thruster without this table has the default rule: 10 %, 20 %,
-    30 % of each idle thrust, 2 deg.
+    angle offset in degrees. A field left out, or a thruster without this table, takes the
+    default rule (15 %, 20 %, 30 % of each idle thrust, 2 deg), which lives in the core
+    alone (``ThrusterUncertainty::default_for``); :meth:`Thruster.resolved_uncertainty` gives
+    the filled-in values.
     """
 
-    gain_rel: NonNegFloat = 0.15
-    reverse_factor_rel: NonNegFloat = 0.20
+    gain_rel: NonNegFloat | None = None
+    reverse_factor_rel: NonNegFloat | None = None
     idle_ahead_n: NonNegFloat | None = None
     idle_astern_n: NonNegFloat | None = None
-    angle_deg: Annotated[float, Field(ge=0, le=90)] = 2.0
+    angle_deg: Annotated[float, Field(ge=0, le=90)] | None = None
 
     def to_core(self, map_: LinearMap | QuadraticMap | TableMap) -> dict[str, float]:
-        idle_a = getattr(map_, "idle_ahead_n", 0.0)
-        idle_s = getattr(map_, "idle_astern_n", 0.0)
-        return {"gain_rel": self.gain_rel, "reverse_factor_rel": self.reverse_factor_rel,
-                "idle_ahead_n": 0.3 * idle_a if self.idle_ahead_n is None else self.idle_ahead_n,
-                "idle_astern_n": 0.3 * idle_s if self.idle_astern_n is None
-                else self.idle_astern_n,
-                "angle_rad": math.radians(self.angle_deg)}
+        """The fields given, in the core's units; the core fills in the rest."""
+        out = {k: getattr(self, k) for k in ("gain_rel", "reverse_factor_rel", "idle_ahead_n",
+                                            "idle_astern_n") if getattr(self, k) is not None}
+        if self.angle_deg is not None:
+            out["angle_rad"] = math.radians(self.angle_deg)
+        return out
 
 
 #: A thruster whose map is known exactly (a simulator's own model of its boat).
@@ -259,6 +260,14 @@ class Thruster(_Strict):
     #: what the logged shaft speed is (rpm maps): the helm's command, which the thrust follows
     #: through ``time_constant_s``, or the measured shaft speed, which it follows at once
     rpm_source: Literal["commanded", "measured"] = "commanded"
+
+    def resolved_uncertainty(self) -> dict[str, float]:
+        """The uncertainty the estimators use, in the core's units (``gain_rel``,
+        ``reverse_factor_rel``, ``idle_ahead_n``, ``idle_astern_n``, ``angle_rad``): as given,
+        the default rule filled in by the core."""
+        import json
+
+        return dict(_core.resolved_uncertainty(json.dumps(self.to_core())))
 
     @property
     def uses_throttle(self) -> bool:

@@ -224,10 +224,11 @@ pub struct Thruster {
     pub map: ThrustMap,
     /// First-order lag from commanded to produced thrust.
     pub time_constant_s: f64,
-    /// 1-sigma uncertainty of the thrust map and the angle (None: the default rule of
-    /// [`ThrusterUncertainty::default_for`]).
+    /// 1-sigma uncertainty of the thrust map and the angle, as the vessel gives it: a field
+    /// left out (or no table at all) takes the default rule of
+    /// [`ThrusterUncertainty::default_for`], here and only here ([`Thruster::uncertainty`]).
     #[serde(default)]
-    pub uncertainty: Option<ThrusterUncertainty>,
+    pub uncertainty: Option<UncertaintySpec>,
     /// what the logged shaft speed is, for an rpm map
     #[serde(default)]
     pub rpm_source: RpmSource,
@@ -249,9 +250,47 @@ pub struct ThrusterUncertainty {
     pub angle_rad: f64,
 }
 
+/// The uncertainty as a vessel file gives it: each field optional, the rest by the default
+/// rule ([`ThrusterUncertainty::default_for`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintySpec {
+    pub gain_rel: Option<f64>,
+    pub reverse_factor_rel: Option<f64>,
+    pub idle_ahead_n: Option<f64>,
+    pub idle_astern_n: Option<f64>,
+    pub angle_rad: Option<f64>,
+}
+
+impl UncertaintySpec {
+    /// Every field given, default-filled where it is not.
+    pub fn resolve(&self, map: &ThrustMap) -> ThrusterUncertainty {
+        let d = ThrusterUncertainty::default_for(map);
+        ThrusterUncertainty {
+            gain_rel: self.gain_rel.unwrap_or(d.gain_rel),
+            reverse_factor_rel: self.reverse_factor_rel.unwrap_or(d.reverse_factor_rel),
+            idle_ahead_n: self.idle_ahead_n.unwrap_or(d.idle_ahead_n),
+            idle_astern_n: self.idle_astern_n.unwrap_or(d.idle_astern_n),
+            angle_rad: self.angle_rad.unwrap_or(d.angle_rad),
+        }
+    }
+}
+
+impl From<ThrusterUncertainty> for UncertaintySpec {
+    fn from(u: ThrusterUncertainty) -> Self {
+        UncertaintySpec {
+            gain_rel: Some(u.gain_rel),
+            reverse_factor_rel: Some(u.reverse_factor_rel),
+            idle_ahead_n: Some(u.idle_ahead_n),
+            idle_astern_n: Some(u.idle_astern_n),
+            angle_rad: Some(u.angle_rad),
+        }
+    }
+}
+
 impl ThrusterUncertainty {
-    /// The default rule (docs/vessels.md): a drive's thrust at a given throttle is known to
-    /// 10 % (propeller, trim, load and fouling move it by that much between boats of one
+    /// The default rule (docs/vessels.md), written once, here: a drive's thrust at a given
+    /// throttle is known to 15 % (propeller, trim, load and fouling move it by that much between boats of one
     /// type), its reverse thrust to 20 % (thesis App. A: astern thrust is the least known
     /// part of the map), its idle thrusts to 30 % of their values, and its angle to 2 deg
     /// (the zero of a steering sensor).
@@ -301,10 +340,10 @@ pub struct ThrusterCommand {
 }
 
 impl Thruster {
-    /// The thruster's 1-sigma uncertainty: as given, or the default rule.
+    /// The thruster's 1-sigma uncertainty: each field as given, or by the default rule.
+    #[inline]
     pub fn uncertainty(&self) -> ThrusterUncertainty {
-        self.uncertainty
-            .unwrap_or_else(|| ThrusterUncertainty::default_for(&self.map))
+        self.uncertainty.unwrap_or_default().resolve(&self.map)
     }
 
     /// Sensitivities of the thrust (N) to each uncertain parameter at one command, each

@@ -53,13 +53,16 @@ fn the_force_covariance_is_the_sum_of_each_parameters_share() {
 fn a_model_known_exactly_adds_nothing() {
     let mut v = vessel();
     for t in v.thrusters.iter_mut() {
-        t.uncertainty = Some(windward_core::thruster::ThrusterUncertainty {
-            gain_rel: 0.0,
-            reverse_factor_rel: 0.0,
-            idle_ahead_n: 0.0,
-            idle_astern_n: 0.0,
-            angle_rad: 0.0,
-        });
+        t.uncertainty = Some(
+            windward_core::thruster::ThrusterUncertainty {
+                gain_rel: 0.0,
+                reverse_factor_rel: 0.0,
+                idle_ahead_n: 0.0,
+                idle_astern_n: 0.0,
+                angle_rad: 0.0,
+            }
+            .into(),
+        );
     }
     let act = ActuatorModel::new(&v, false);
     let (st, _) = act
@@ -107,4 +110,22 @@ fn the_direction_spread_is_first_order_for_a_small_ellipse_and_pi_around_the_ori
         direction_sigma_rad(1.0, 0.0, [[f64::MAX, 0.0], [0.0, 1.0]]),
         PI
     );
+}
+
+#[test]
+fn a_field_left_out_takes_the_default_rule_and_only_that_field() {
+    let mut v = vessel();
+    let map = v.thrusters[0].map.clone();
+    let rule = windward_core::thruster::ThrusterUncertainty::default_for(&map);
+    v.thrusters[0].uncertainty = Some(windward_core::thruster::UncertaintySpec {
+        gain_rel: Some(0.05),
+        ..Default::default()
+    });
+    let u = v.thrusters[0].uncertainty();
+    assert_eq!(u.gain_rel, 0.05);
+    assert_eq!(u.reverse_factor_rel, rule.reverse_factor_rel);
+    assert_eq!(u.idle_ahead_n, rule.idle_ahead_n);
+    assert_eq!(u.angle_rad, rule.angle_rad);
+    v.thrusters[0].uncertainty = None;
+    assert_eq!(v.thrusters[0].uncertainty(), rule);
 }

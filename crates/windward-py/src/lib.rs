@@ -522,6 +522,21 @@ fn force_balance<'py>(
     Ok(d)
 }
 
+/// A thruster's uncertainty with the default rule filled in where its table leaves a field
+/// out (the rule lives in the core alone: `ThrusterUncertainty::default_for`).
+#[pyfunction]
+fn resolved_uncertainty<'py>(py: Python<'py>, thruster_json: &str) -> PyResult<Bound<'py, PyDict>> {
+    let t: windward_core::thruster::Thruster = parse("thruster", thruster_json)?;
+    let u = t.uncertainty();
+    let d = PyDict::new(py);
+    d.set_item("gain_rel", u.gain_rel)?;
+    d.set_item("reverse_factor_rel", u.reverse_factor_rel)?;
+    d.set_item("idle_ahead_n", u.idle_ahead_n)?;
+    d.set_item("idle_astern_n", u.idle_astern_n)?;
+    d.set_item("angle_rad", u.angle_rad)?;
+    Ok(d)
+}
+
 /// The actuator force [X, Y, N] (body) the estimators' thruster model gives for a log.
 #[pyfunction]
 fn actuator_tau<'py>(
@@ -738,6 +753,7 @@ impl Estimator {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate, m)?)?;
     m.add_function(wrap_pyfunction!(actuator_tau, m)?)?;
+    m.add_function(wrap_pyfunction!(resolved_uncertainty, m)?)?;
     m.add_function(wrap_pyfunction!(force_balance, m)?)?;
     m.add_function(wrap_pyfunction!(advise, m)?)?;
     m.add_function(wrap_pyfunction!(trial_response, m)?)?;

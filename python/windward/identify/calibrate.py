@@ -185,7 +185,7 @@ def _params(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
     prior, prior_std = [], []
     hint = "a sweep of the heading while holding station"
     for i, t in enumerate(v.thrusters):
-        u = t.to_core()["uncertainty"]
+        u = t.resolved_uncertainty()
         m = t.map
         if m.kind == "linear":
             for key, lower, std in (("gain_n", 1e-6, u["gain_rel"] * m.gain_n),

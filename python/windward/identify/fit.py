@@ -222,7 +222,7 @@ def _held_knots_keep_their_doubt(v: Vessel, base: Vessel, held: list[str]) -> Ve
     d = v.model_dump(mode="python")
     for t, tb in zip(d["thrusters"], base.thrusters, strict=True):
         u = dict(t.get("uncertainty") or {})
-        ub = tb.to_core()["uncertainty"]  # the base's, its default rule filled in
+        ub = tb.resolved_uncertainty()  # the base's, its default rule filled in
         for side, key in (("ahead", "gain_rel"), ("astern", "reverse_factor_rel")):
             if side in sides:
                 u[key] = max(float(u.get(key) or 0.0), float(ub[key]))
