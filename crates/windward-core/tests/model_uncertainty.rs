@@ -115,7 +115,7 @@ fn the_direction_spread_is_first_order_for_a_small_ellipse_and_pi_around_the_ori
 #[test]
 fn a_field_left_out_takes_the_default_rule_and_only_that_field() {
     let mut v = vessel();
-    let map = v.thrusters[0].map.clone();
+    let map = v.thrusters[0].map;
     let rule = windward_core::thruster::ThrusterUncertainty::default_for(&map);
     v.thrusters[0].uncertainty = Some(windward_core::thruster::UncertaintySpec {
         gain_rel: Some(0.05),
