@@ -6,6 +6,7 @@ import copy
 import tomllib
 from importlib import resources
 
+import numpy as np
 import pytest
 
 import windward as ww
@@ -125,3 +126,19 @@ def test_broken_toml_is_a_config_error(tmp_path):
     p = tmp_path / "bad.toml"
     p.write_text("name = \n")
     assert "not valid TOML" in _error(ww.load_scenario, p)
+
+
+def test_sections_reach_the_core_by_the_units_in_their_names():
+    from windward.config import WindConfig, core_form
+
+    w = core_form(WindConfig(speed_mps=5.0, from_deg=90.0, direction_std_deg=10.0))
+    assert w["from_rad"] == pytest.approx(np.pi / 2) and w["speed_mps"] == 5.0
+    assert w["direction_std_rad"] == pytest.approx(np.radians(10.0))
+    assert not any(k.endswith(("_deg", "_dps")) for k in w)
+    # the core knows every field it is given: a whole scenario passes its check
+    scn = ww.load_scenario("thesis-quarter-turn")
+    core = scn.to_core()
+    assert set(core["initial"]) == {"north_m", "east_m", "heading_rad", "u_mps", "v_mps",
+                                    "r_radps"}
+    assert core["vessel"]["thrusters"][0]["mount"]["kind"] == "steerable"
+    assert "max_steering_rad" in core["vessel"]["thrusters"][0]["mount"]

@@ -125,6 +125,31 @@ class Windage(_Strict):
     c_n: float = 0.10
 
 
+#: The file format's angle units and the core's: degrees in files, radians inside the core.
+_CORE_UNITS = {"_deg": "_rad", "_dps": "_radps"}
+
+
+def core_form(section: BaseModel) -> dict[str, Any]:
+    """A section whose fields the core's struct has under the same names, into the core's
+    form by the units in the names alone: ``x_deg`` becomes ``x_rad`` and ``x_dps``
+    ``x_radps`` (in radians), a nested section likewise, every other field as it is. This
+    is the one rule that joins such a section to the core (the core refuses a field it does
+    not know, and checks the values): a new field is declared here and there, and needs no
+    mapping."""
+    out: dict[str, Any] = {}
+    for name in type(section).model_fields:
+        value = getattr(section, name)
+        for unit, core in _CORE_UNITS.items():
+            if name.endswith(unit):
+                name, value = name.removesuffix(unit) + core, math.radians(value)
+                break
+        else:
+            if isinstance(value, BaseModel):
+                value = core_form(value)
+        out[name] = value
+    return out
+
+
 class SteerableMount(_Strict):
     """Outboard or sterndrive: steering angle within +-max, rate-limited."""
 
@@ -284,16 +309,7 @@ class Thruster(_Strict):
         return self
 
     def to_core(self) -> dict[str, Any]:
-        mount: dict[str, Any]
-        if isinstance(self.mount, SteerableMount):
-            mount = {"kind": "steerable",
-                     "max_steering_rad": math.radians(self.mount.max_steering_deg),
-                     "steering_rate_radps": math.radians(self.mount.steering_rate_dps)}
-        elif isinstance(self.mount, AzimuthMount):
-            mount = {"kind": "azimuth",
-                     "azimuth_rate_radps": math.radians(self.mount.azimuth_rate_dps)}
-        else:
-            mount = {"kind": "fixed", "angle_rad": math.radians(self.mount.angle_deg)}
+        mount = core_form(self.mount)
         unc = (self.uncertainty or ThrusterUncertainty()).to_core(self.map)
         core_map = self.map.to_core() if isinstance(self.map, TableMap) else \
             self.map.model_dump()
@@ -731,32 +747,16 @@ class Scenario(_Strict):
             "name": self.name,
             "vessel": self.vessel.to_core(),
             "weather": {
-                "wind": {"speed_mps": w.speed_mps, "from_rad": math.radians(w.from_deg),
-                         "gust_std_mps": w.gust_std_mps,
-                         "gust_time_constant_s": w.gust_time_constant_s,
-                         "direction_std_rad": math.radians(w.direction_std_deg),
-                         "direction_time_constant_s": w.direction_time_constant_s,
-                         "air_density_kgpm3": w.air_density_kgpm3},
-                "waves": {"mean_force_n": v.mean_force_n, "from_rad": math.radians(v.from_deg),
-                          "oscillation_std_n": v.oscillation_std_n,
-                          "peak_frequency_radps": v.peak_frequency_radps,
-                          "damping_ratio": v.damping_ratio,
-                          "slow_std_n_per_sqrt_s": v.slow_std_n_per_sqrt_s,
-                          "slow_bound_n": v.slow_bound_n, "yaw_coefficient": v.yaw_coefficient},
-                "current": {"speed_mps": c.speed_mps, "to_rad": math.radians(c.to_deg),
-                            "speed_std_mps": c.speed_std_mps,
-                            "speed_time_constant_s": c.speed_time_constant_s,
-                            "direction_std_rad": math.radians(c.direction_std_deg),
-                            "direction_time_constant_s": c.direction_time_constant_s},
+                "wind": core_form(w),
+                "waves": core_form(v),
+                "current": core_form(c),
                 "change_time_s": self.weather_change.time_s if self.weather_change else 0.0,
                 "change_rad": math.radians(self.weather_change.turn_deg)
                 if self.weather_change else 0.0,
             },
             "control": control,
             "sensors": self.sensors.to_core(),
-            "initial": {"north_m": i.north_m, "east_m": i.east_m,
-                        "heading_rad": math.radians(i.heading_deg), "u_mps": i.u_mps,
-                        "v_mps": i.v_mps, "r_radps": math.radians(i.r_dps)},
+            "initial": core_form(i),
             "duration_s": self.duration_s,
             "dt_s": self.dt_s,
             "seed": self.seed,
