@@ -54,7 +54,10 @@ impl Advisor {
         })
     }
 
-    /// Summed |thrust| the allocation needs to hold the force (NED, where it pushes) at psi.
+    /// Summed |thrust| the allocation needs to hold the force (NED, where it pushes) at psi;
+    /// NaN where the thrusters cannot give it (the allocation falls short by more than 1 %:
+    /// a boat without a sway force held beam-on), since a thrust that does not hold the
+    /// boat is no figure to compare with.
     pub fn thrust_to_hold_n(&self, force_ne: [f64; 2], heading_rad: f64) -> f64 {
         let (s, c) = heading_rad.sin_cos();
         let fx = c * force_ne[0] + s * force_ne[1];
@@ -62,6 +65,10 @@ impl Advisor {
         let a = self
             .alloc
             .allocate(&self.model, &[-fx, -fy, 0.0], &[0.0; MAX_THRUSTERS]);
+        let short = ((a.achieved[0] + fx).powi(2) + (a.achieved[1] + fy).powi(2)).sqrt();
+        if short > 0.01 * (fx * fx + fy * fy).sqrt() + 1e-9 {
+            return f64::NAN;
+        }
         a.thrust_n[..self.model.n_thrusters]
             .iter()
             .map(|t| t.abs())
@@ -98,8 +105,10 @@ impl Advisor {
             thrust_suggested_n: there,
             thrust_saving_pct: if now > 0.0 {
                 100.0 * (1.0 - there / now)
-            } else {
+            } else if now == 0.0 {
                 0.0
+            } else {
+                f64::NAN // the boat cannot hold the force at its heading: no saving to say
             },
         }
     }

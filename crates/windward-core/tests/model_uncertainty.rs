@@ -129,3 +129,23 @@ fn a_field_left_out_takes_the_default_rule_and_only_that_field() {
     v.thrusters[0].uncertainty = None;
     assert_eq!(v.thrusters[0].uncertainty(), rule);
 }
+
+#[test]
+fn the_advice_says_no_saving_where_the_thrusters_cannot_hold_the_force() {
+    use windward_core::advice::Advisor;
+    use windward_core::estimators::{Estimate, Status};
+    let v = vessel();
+    let adv = Advisor::new(&v, 0.0).unwrap();
+    let est = |force_n: f64| Estimate {
+        weather_from_rad: 0.0,
+        force_n,
+        status: Status::Ok,
+        ..Estimate::default()
+    };
+    // held beam-on: holdable at a modest force, with a saving to say
+    let a = adv.advise(&est(500.0), std::f64::consts::FRAC_PI_2);
+    assert!(a.thrust_now_n.is_finite() && a.thrust_saving_pct > 0.0, "{a:?}");
+    // a force the drives cannot give abeam: the thrust there is no figure, nor the saving
+    let a = adv.advise(&est(1e6), std::f64::consts::FRAC_PI_2);
+    assert!(a.thrust_now_n.is_nan() && a.thrust_saving_pct.is_nan(), "{a:?}");
+}
