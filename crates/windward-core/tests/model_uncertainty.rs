@@ -144,8 +144,14 @@ fn the_advice_says_no_saving_where_the_thrusters_cannot_hold_the_force() {
     };
     // held beam-on: holdable at a modest force, with a saving to say
     let a = adv.advise(&est(500.0), std::f64::consts::FRAC_PI_2);
-    assert!(a.thrust_now_n.is_finite() && a.thrust_saving_pct > 0.0, "{a:?}");
+    assert!(
+        a.thrust_now_n.is_finite() && a.thrust_saving_pct > 0.0,
+        "{a:?}"
+    );
     // a force the drives cannot give abeam: the thrust there is no figure, nor the saving
     let a = adv.advise(&est(1e6), std::f64::consts::FRAC_PI_2);
-    assert!(a.thrust_now_n.is_nan() && a.thrust_saving_pct.is_nan(), "{a:?}");
+    assert!(
+        a.thrust_now_n.is_nan() && a.thrust_saving_pct.is_nan(),
+        "{a:?}"
+    );
 }
