@@ -76,13 +76,16 @@ class Watcher:
                             continue
                         for up in msg.get("updates", []):
                             for v in up.get("values", []):
-                                self.seen.append((time.monotonic(), up.get("timestamp"),
-                                                  v["path"], v["value"]))
+                                self.record(up, v)
             except (OSError, TimeoutError, websockets.WebSocketException):
                 await asyncio.sleep(0.3)
 
     def stop(self) -> None:
         self._stop = True
+
+    def record(self, update: dict, value: dict) -> None:
+        self.seen.append((time.monotonic(), update.get("timestamp"), value["path"],
+                          value["value"]))
 
 
 def in_thread(coro_fn):

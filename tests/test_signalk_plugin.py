@@ -7,7 +7,6 @@ equal sample for sample (they step on the same heading updates), with the same m
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 import shutil
@@ -18,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from signalk_server import SignalKServer
-from test_signalk_e2e import in_thread, wait_for, windward_cmd
+from test_signalk_e2e import Watcher, in_thread, wait_for, windward_cmd
 
 import windward as ww
 
@@ -52,38 +51,13 @@ def install_plugin(config_dir: Path, configuration: dict) -> Path:
     return dest
 
 
-class SourceWatcher:
-    """Records what the server relays on windward's paths, with each update's source."""
+class SourceWatcher(Watcher):
+    """A :class:`Watcher` that records each value with its update's source:
+    (source, stamp, path, value)."""
 
-    def __init__(self, url: str) -> None:
-        self.url = url
-        self.seen: list[tuple[str, str, str, object]] = []  # (source, stamp, path, value)
-        self.meta: dict[str, dict] = {}
-        self._stop = False
-
-    async def run(self) -> None:
-        while not self._stop:
-            try:
-                async with websockets.connect(self.url + "/signalk/v1/stream?subscribe=none",
-                                              open_timeout=3) as ws:
-                    await ws.send(json.dumps({"context": "vessels.self", "subscribe": [
-                        {"path": "environment.windward.*", "policy": "instant"},
-                        {"path": "navigation.windward.*", "policy": "instant"}]}))
-                    while not self._stop:
-                        try:
-                            msg = json.loads(await asyncio.wait_for(ws.recv(), 0.5))
-                        except TimeoutError:
-                            continue
-                        for up in msg.get("updates", []):
-                            src = up.get("$source") or (up.get("source") or {}).get("label")
-                            for v in up.get("values", []):
-                                self.seen.append((src, up.get("timestamp"), v["path"],
-                                                  v["value"]))
-            except (OSError, TimeoutError, websockets.WebSocketException):
-                await asyncio.sleep(0.3)
-
-    def stop(self) -> None:
-        self._stop = True
+    def record(self, update: dict, value: dict) -> None:
+        src = update.get("$source") or (update.get("source") or {}).get("label")
+        self.seen.append((src, update.get("timestamp"), value["path"], value["value"]))
 
     def by_stamp(self, source: str) -> dict[str, dict[str, object]]:
         """Per data time, the first value of each path: the estimate as published when its

@@ -346,6 +346,22 @@ fn deg_or_nan(rad: f64) -> f64 {
         f64::NAN
     }
 }
+// The boat's columns that the in-loop estimator reads back ([`boat_sample`]), by name.
+fn heading_deg(r: &Row, _: &Thruster, _: usize) -> f64 {
+    deg_or_nan(r.measured[4])
+}
+fn r_dps(r: &Row, _: &Thruster, _: usize) -> f64 {
+    r.measured[5].to_degrees()
+}
+fn throttle_pct(r: &Row, _: &Thruster, i: usize) -> f64 {
+    100.0 * r.cmd[i].throttle
+}
+fn gear(r: &Row, _: &Thruster, i: usize) -> f64 {
+    r.cmd[i].gear as f64
+}
+fn angle_deg(r: &Row, _: &Thruster, i: usize) -> f64 {
+    r.angle_rad[i].to_degrees()
+}
 fn helm_rpm(r: &Row, th: &Thruster, i: usize) -> f64 {
     if th.rpm_source == crate::thruster::RpmSource::Measured {
         // the shaft speed the produced thrust needs: what a tachometer reads
@@ -422,15 +438,15 @@ pub const BOAT_COLUMNS: Group = &[
     col!("time_s", "s", "sample time; need not be evenly spaced in real logs", |r, _, _| r.time_s),
     col!("north_m", "m", "GNSS position north, in the local NED frame", |r, _, _| r.measured[0]),
     col!("east_m", "m", "GNSS position east, in the local NED frame", |r, _, _| r.measured[1]),
-    col!("heading_deg", "deg", "compass heading, true, [0, 360)", |r, _, _| deg_or_nan(r.measured[4])),
+    col!("heading_deg", "deg", "compass heading, true, [0, 360)", heading_deg),
     col!("u_mps", "m/s", "surge velocity over ground (GNSS velocity and heading)", |r, _, _| r.measured[2]),
     col!("v_mps", "m/s", "sway velocity over ground", |r, _, _| r.measured[3]),
-    col!("r_dps", "deg/s", "yaw rate, if the boat has a rate sensor", |r, _, _| r.measured[5].to_degrees()),
-    col!("throttle_pct", "%", "throttle of drive `<id>` (linear thrust map, or a throttle table), 0-100", Has::Throttle, |r, _, i| 100.0 * r.cmd[i].throttle),
-    col!("gear", "-", "−1 astern, 0 neutral, +1 ahead (int8)", Has::Throttle, |r, _, i| r.cmd[i].gear as f64),
+    col!("r_dps", "deg/s", "yaw rate, if the boat has a rate sensor", r_dps),
+    col!("throttle_pct", "%", "throttle of drive `<id>` (linear thrust map, or a throttle table), 0-100", Has::Throttle, throttle_pct),
+    col!("gear", "-", "−1 astern, 0 neutral, +1 ahead (int8)", Has::Throttle, gear),
     col!("shaft_rpm", "rpm", "signed shaft speed (quadratic thrust map, or a shaft-speed table): the command, or with `rpm_source = \"measured\"` what a tachometer reads", Has::Rpm, helm_rpm),
-    col!("steering_deg", "deg", "measured steering angle of a steerable drive (rudder convention; after its rate limit)", Has::Steering, |r, _, i| r.angle_rad[i].to_degrees()),
-    col!("azimuth_deg", "deg", "azimuth angle (= thrust direction)", Has::Azimuth, |r, _, i| r.angle_rad[i].to_degrees()),
+    col!("steering_deg", "deg", "measured steering angle of a steerable drive (rudder convention; after its rate limit)", Has::Steering, angle_deg),
+    col!("azimuth_deg", "deg", "azimuth angle (= thrust direction)", Has::Azimuth, angle_deg),
 ];
 
 /// The station keeper's setpoint and demand.
@@ -1257,35 +1273,26 @@ pub const SHARP_TRUTH_WINDOW_S: f64 = 10.0;
 /// through the log's own columns and back (degrees to radians, percent to a share), so the
 /// in-loop estimate equals an offline run over the log to the last bit.
 fn boat_sample(row: &Row, thrusters: &[Thruster]) -> crate::estimators::Sample {
-    let get = |name: &str, th: &Thruster, i: usize| {
-        let c = BOAT_COLUMNS
-            .iter()
-            .find(|c| c.name == name)
-            .expect("a boat column");
-        (c.get)(row, th, i)
-    };
     let th0 = &thrusters[0];
     let mut s = crate::estimators::Sample {
-        time_s: get("time_s", th0, 0),
-        north_m: get("north_m", th0, 0),
-        east_m: get("east_m", th0, 0),
-        heading_rad: get("heading_deg", th0, 0).to_radians(),
-        u_mps: get("u_mps", th0, 0),
-        v_mps: get("v_mps", th0, 0),
-        r_radps: get("r_dps", th0, 0).to_radians(),
+        time_s: row.time_s,
+        north_m: row.measured[0],
+        east_m: row.measured[1],
+        heading_rad: heading_deg(row, th0, 0).to_radians(),
+        u_mps: row.measured[2],
+        v_mps: row.measured[3],
+        r_radps: r_dps(row, th0, 0).to_radians(),
         ..Default::default()
     };
     for (i, th) in thrusters.iter().enumerate() {
         if th.map.uses_throttle() {
-            s.throttle[i] = get("throttle_pct", th, i) / 100.0;
-            s.gear[i] = get("gear", th, i);
+            s.throttle[i] = throttle_pct(row, th, i) / 100.0;
+            s.gear[i] = gear(row, th, i);
         } else {
-            s.shaft_rpm[i] = get("shaft_rpm", th, i);
+            s.shaft_rpm[i] = helm_rpm(row, th, i);
         }
-        match th.mount {
-            Mount::Steerable { .. } => s.angle_rad[i] = get("steering_deg", th, i).to_radians(),
-            Mount::Azimuth { .. } => s.angle_rad[i] = get("azimuth_deg", th, i).to_radians(),
-            Mount::Fixed { .. } => {}
+        if !matches!(th.mount, Mount::Fixed { .. }) {
+            s.angle_rad[i] = angle_deg(row, th, i).to_radians();
         }
     }
     s

@@ -264,7 +264,24 @@ pub struct UncertaintySpec {
 
 impl UncertaintySpec {
     /// Every field given, default-filled where it is not.
+    #[inline]
     pub fn resolve(&self, map: &ThrustMap) -> ThrusterUncertainty {
+        if let (Some(g), Some(r), Some(ia), Some(is), Some(a)) = (
+            self.gain_rel,
+            self.reverse_factor_rel,
+            self.idle_ahead_n,
+            self.idle_astern_n,
+            self.angle_rad,
+        ) {
+            // every field given (as the estimators' copies are): no rule to evaluate
+            return ThrusterUncertainty {
+                gain_rel: g,
+                reverse_factor_rel: r,
+                idle_ahead_n: ia,
+                idle_astern_n: is,
+                angle_rad: a,
+            };
+        }
         let d = ThrusterUncertainty::default_for(map);
         ThrusterUncertainty {
             gain_rel: self.gain_rel.unwrap_or(d.gain_rel),

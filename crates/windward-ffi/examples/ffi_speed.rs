@@ -14,24 +14,7 @@ fn main() {
     scn.duration_s = 3600.0;
     let log = windward_core::sim::run(&scn).expect("runs");
     let samples = log.samples(&scn.vessel).expect("columns");
-    let c_samples: Vec<WwSample> = samples
-        .iter()
-        .map(|s| WwSample {
-            time_s: s.time_s,
-            north_m: s.north_m,
-            east_m: s.east_m,
-            heading_rad: s.heading_rad,
-            u_mps: s.u_mps,
-            v_mps: s.v_mps,
-            r_radps: s.r_radps,
-            wind_north_mps: s.wind_north_mps,
-            wind_east_mps: s.wind_east_mps,
-            throttle: s.throttle,
-            gear: s.gear,
-            shaft_rpm: s.shaft_rpm,
-            angle_rad: s.angle_rad,
-        })
-        .collect();
+    let c_samples: Vec<WwSample> = samples.iter().map(WwSample::from).collect();
     let v: serde_json::Value = serde_json::from_str(text).expect("json");
     let vessel = CString::new(v["vessel"].to_string()).expect("text");
     let n = samples.len() as f64;

@@ -124,6 +124,50 @@ pub struct WwSample {
     pub angle_rad: [f64; WW_MAX_THRUSTERS],
 }
 
+impl WwSample {
+    /// The core's sample of the first `n` thrusters.
+    fn to_core(self, n: usize) -> Sample {
+        let mut core = Sample {
+            time_s: self.time_s,
+            north_m: self.north_m,
+            east_m: self.east_m,
+            heading_rad: self.heading_rad,
+            u_mps: self.u_mps,
+            v_mps: self.v_mps,
+            r_radps: self.r_radps,
+            wind_north_mps: self.wind_north_mps,
+            wind_east_mps: self.wind_east_mps,
+            ..Sample::default()
+        };
+        core.throttle[..n].copy_from_slice(&self.throttle[..n]);
+        core.gear[..n].copy_from_slice(&self.gear[..n]);
+        core.shaft_rpm[..n].copy_from_slice(&self.shaft_rpm[..n]);
+        core.angle_rad[..n].copy_from_slice(&self.angle_rad[..n]);
+        core
+    }
+}
+
+/// The core's sample as the ABI's (for Rust callers, the tests and the benchmark).
+impl From<&Sample> for WwSample {
+    fn from(s: &Sample) -> Self {
+        WwSample {
+            time_s: s.time_s,
+            north_m: s.north_m,
+            east_m: s.east_m,
+            heading_rad: s.heading_rad,
+            u_mps: s.u_mps,
+            v_mps: s.v_mps,
+            r_radps: s.r_radps,
+            wind_north_mps: s.wind_north_mps,
+            wind_east_mps: s.wind_east_mps,
+            throttle: s.throttle,
+            gear: s.gear,
+            shaft_rpm: s.shaft_rpm,
+            angle_rad: s.angle_rad,
+        }
+    }
+}
+
 /// What the estimator says at a sample.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -381,23 +425,7 @@ pub unsafe extern "C" fn ww_estimator_update(
         return WwResult::Internal;
     }
     let step = catch_unwind(AssertUnwindSafe(|| {
-        let n = e.thrusters.len();
-        let mut core = Sample {
-            time_s: s.time_s,
-            north_m: s.north_m,
-            east_m: s.east_m,
-            heading_rad: s.heading_rad,
-            u_mps: s.u_mps,
-            v_mps: s.v_mps,
-            r_radps: s.r_radps,
-            wind_north_mps: s.wind_north_mps,
-            wind_east_mps: s.wind_east_mps,
-            ..Sample::default()
-        };
-        core.throttle[..n].copy_from_slice(&s.throttle[..n]);
-        core.gear[..n].copy_from_slice(&s.gear[..n]);
-        core.shaft_rpm[..n].copy_from_slice(&s.shaft_rpm[..n]);
-        core.angle_rad[..n].copy_from_slice(&s.angle_rad[..n]);
+        let core = s.to_core(e.thrusters.len());
         let est = e.pipe.update(&mut e.state, &core);
         let (suggested, saving) = if !e.thrust_advice {
             (e.advisor.suggest(&est, s.heading_rad), f64::NAN)

@@ -68,21 +68,7 @@ fn new(vessel: &CString, method: &str) -> Result<*mut WwEstimator, (WwResult, St
 }
 
 fn c_sample(s: &windward_core::estimators::Sample) -> WwSample {
-    let mut c = std::mem::MaybeUninit::<WwSample>::uninit();
-    unsafe { ww_sample_init(c.as_mut_ptr()) };
-    let mut c = unsafe { c.assume_init() };
-    c.time_s = s.time_s;
-    c.north_m = s.north_m;
-    c.east_m = s.east_m;
-    c.heading_rad = s.heading_rad;
-    c.u_mps = s.u_mps;
-    c.v_mps = s.v_mps;
-    c.r_radps = s.r_radps;
-    c.throttle = s.throttle;
-    c.gear = s.gear;
-    c.shaft_rpm = s.shaft_rpm;
-    c.angle_rad = s.angle_rad;
-    c
+    WwSample::from(s)
 }
 
 fn same(a: f64, b: f64) -> bool {

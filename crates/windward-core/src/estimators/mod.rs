@@ -416,9 +416,10 @@ impl ActuatorModel {
     pub fn new(vessel: &Vessel, gain_free: bool) -> Self {
         let mut thrusters: [Option<ThrusterSpec>; MAX_THRUSTERS] = Default::default();
         for (slot, t) in thrusters.iter_mut().zip(&vessel.thrusters) {
-            *slot = Some(ThrusterSpec {
-                thruster: t.clone(),
-            });
+            // the uncertainty resolved once here, not on every sample
+            let mut thruster = t.clone();
+            thruster.uncertainty = Some(t.uncertainty().into());
+            *slot = Some(ThrusterSpec { thruster });
         }
         ActuatorModel {
             thrusters,
