@@ -13,7 +13,7 @@ of settings and prints per setting, for the worst vessel, the median over its ce
 and the ±1σ coverage before the turn over all cells (against the 60 s truth; exact model:
 the simulator's vessel, known exactly),
 
-and the setting chosen: the smallest p95 after the turn (then the shortest settle time, then
+and the setting chosen: the smallest p95 after the turn (ties: the shortest settle time, then
 the coverage nearest 68 %) among those whose coverage lies within 0.50-0.86 (the tests'
 band) and whose steady median is within 0.3 deg of the best;
 then ``sigma_scale``, the factor on the filter's own sigma that brings the coverage on these
@@ -111,8 +111,7 @@ def main() -> None:
     best_steady = min(r[1]["steady"] for r in rows)
     ok = [r for r in rows if 0.50 <= r[1]["coverage"] <= 0.86
           and r[1]["steady"] <= best_steady + 0.3]
-    pick = min(ok or rows, key=lambda r: (round(r[1]["p95_after"], 1),
-                                          round(r[1]["settle_s"]),
+    pick = min(ok or rows, key=lambda r: (r[1]["p95_after"], r[1]["settle_s"],
                                           abs(r[1]["coverage"] - 0.68)))
     print("chosen:", json.dumps(pick[0]), json.dumps(pick[1]))
 

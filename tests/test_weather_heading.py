@@ -103,3 +103,52 @@ def test_the_hysteresis_holds_under_gusts(seed):
     starts = int(np.sum(moving[1:] & ~moving[:-1]))
     minutes = (f["time_s"][late].iloc[-1] - 240.0) / 60.0
     assert starts / minutes <= 1.0, (starts, minutes)
+
+
+def wide_sigma_boat() -> dict:
+    """The thesis boat told a wide idle-thrust uncertainty (3 % of each drive's largest
+    thrust): holding beam-on its two drives push against each other in opposite gears, so the
+    estimate's sigma is wider than the 30 deg of `ok` and its status `unobservable`."""
+    d = calibrated_boat()
+    for t in d["thrusters"]:
+        top = ww.load_vessel("thesis-30ft").thrusters[0].map.max_thrust_ahead_n
+        t["uncertainty"] |= {"idle_ahead_n": 0.03 * top, "idle_astern_n": 0.03 * top}
+    return d
+
+
+@pytest.mark.parametrize("seed", [51, 52, 53])
+def test_an_estimate_wide_only_by_its_sigma_still_turns_the_bow(seed):
+    """The heading follows an estimate whose sigma is wide (up to heading_max_sigma_deg)
+    though its status is not ok: the first turn on it is what puts the drives to work
+    together; a gate on `ok` alone left this boat beam-on for good."""
+    d = beam_on(seed, "weather-optimal").model_dump(mode="python")
+    d["vessel"] = wide_sigma_boat()
+    f = ww.simulate(ww.load_scenario(d)).frame
+    # the path under test: the setpoint turns on estimates that are unobservable by their
+    # sigma (wider than 30 deg), by tens of degrees
+    sp = f["setpoint_heading_deg"].to_numpy()
+    step = np.abs(circular_error_deg(sp[1:], sp[:-1]))
+    wide = ((f["est_status"] == 2) & (f["est_sigma_deg"] > 30.0)).to_numpy()[1:]
+    assert step[wide].sum() > 20.0, step[wide].sum()
+    late = f["time_s"] >= 300.0
+    off = circular_error_deg(f["true_heading_deg"][late].to_numpy(),
+                             f["true_weather_from_deg"][late].to_numpy())
+    assert np.median(np.abs(off)) < 45.0, np.median(np.abs(off))
+    d["controller"] = {}
+    fixed = ww.simulate(ww.load_scenario(d))
+    assert summed_thrust_n(ww.Log(f), 300.0) < 0.6 * summed_thrust_n(fixed, 300.0)
+
+
+def test_no_weather_no_turn():
+    """In calm water the estimated force is below the vessel's smallest meaningful one (its
+    direction means nothing): the heading setpoint stays where it was."""
+    d = beam_on(61, "weather-optimal").model_dump(mode="python")
+    d["wind"]["speed_mps"] = 0.0
+    d["wind"]["gust_std_mps"] = 0.0
+    d["current"]["speed_mps"] = 0.0
+    d["waves"]["mean_force_n"] = 0.0
+    d["waves"]["oscillation_std_n"] = 0.0
+    d["duration_s"] = 200.0
+    f = ww.simulate(ww.load_scenario(d)).frame
+    sp = f["setpoint_heading_deg"].to_numpy()
+    assert np.max(np.abs(circular_error_deg(sp, np.full_like(sp, 320.0)))) < 1e-9

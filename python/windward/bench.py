@@ -198,7 +198,13 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
 
 
 PAYOFF_MODES = ("fixed", "feed-forward", "weather-optimal")
-PAYOFF_CHANGE_S = 240.0
+#: the weather veers by 60° half way through a payoff run, long enough for the slowest
+#: turner (the supply vessel, 0.42°/s) to bring its bow round and hold before and after
+PAYOFF_DURATION_S = 960.0
+PAYOFF_CHANGE_S = 480.0
+#: the steady holds in which the hold's thrust is taken: the last 120 s before the veer and
+#: the last 120 s of the run (each after the heading has come round)
+PAYOFF_HOLD_S = 120.0
 #: the uncertainty the in-loop estimator is told in the payoff runs: a calibrated boat's
 CALIBRATED_UNCERTAINTY = {"gain_rel": 0.03, "reverse_factor_rel": 0.05, "idle_ahead_n": 0.0,
                           "idle_astern_n": 0.0, "angle_deg": 0.5}
@@ -207,8 +213,8 @@ CALIBRATED_UNCERTAINTY = {"gain_rel": 0.03, "reverse_factor_rel": 0.05, "idle_ah
 def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: int
                     ) -> dict[str, Any]:
     """A payoff run: the vessel starts beam-on to its nominal weather, which veers by 60°
-    at 240 s; the station keeper holds a fixed heading, feeds the Kalman filter's force
-    forward, or turns the bow into the weather. The in-loop estimator is told the
+    at 480 s (960 s in all); the station keeper holds a fixed heading, feeds the Kalman
+    filter's force forward, or turns the bow into the weather. The in-loop estimator is told the
     uncertainty of a calibrated boat (3 % gain, 5 % reverse factor, 0.5° steering; idle
     thrusts 3 % of each drive's largest thrust); the boat itself is the preset."""
     d = scenario_of(Cell(vessel, weather, 90.0, seed), base_seed)
@@ -217,7 +223,8 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
         top = th.map.max_thrust_ahead_n
         t["uncertainty"] = CALIBRATED_UNCERTAINTY | {"idle_ahead_n": 0.03 * top,
                                                      "idle_astern_n": 0.03 * top}
-    d.update(name=f"{vessel}-{weather}-payoff-{mode}-{seed}", vessel=v, duration_s=480.0,
+    d.update(name=f"{vessel}-{weather}-payoff-{mode}-{seed}", vessel=v,
+             duration_s=PAYOFF_DURATION_S,
              weather_change={"time_s": PAYOFF_CHANGE_S, "turn_deg": 60.0})
     d["controller"] = {"feed_forward": "kalman"} if mode == "feed-forward" else (
         {"heading_mode": "weather-optimal"} if mode == "weather-optimal" else {})
@@ -227,9 +234,10 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
 def payoff_metrics(log: Log) -> dict[str, float]:
     """From the truth: the 95 % hold radius (from 60 s on), the worst excursion in the 120 s
     after the weather veers, the recovery time (until the distance stays within the hold's
-    p95 before the veer), mean summed |thrust|, a fuel proxy (mean of the summed
-    |thrust|^1.5, N^1.5: a propeller's power goes as thrust^1.5 at zero speed), and the time
-    the allocation spent saturated."""
+    p95 before the veer), mean summed |thrust| over the whole run and in the steady holds
+    (the last :data:`PAYOFF_HOLD_S` before the veer and at the end), a fuel proxy (mean of
+    the summed |thrust|^1.5, N^1.5: a propeller's power goes as thrust^1.5 at zero speed),
+    and the time the allocation spent saturated."""
     f = log.frame
     t = f["time_s"].to_numpy()
     dist = np.hypot(f["true_north_m"], f["true_east_m"]).to_numpy()
@@ -238,11 +246,14 @@ def payoff_metrics(log: Log) -> dict[str, float]:
     before = dist[(t >= 60.0) & (t < PAYOFF_CHANGE_S)]
     after = (t >= PAYOFF_CHANGE_S) & (t < PAYOFF_CHANGE_S + 120.0)
     bound = float(np.percentile(before, 95))
+    hold = (((t >= PAYOFF_CHANGE_S - PAYOFF_HOLD_S) & (t < PAYOFF_CHANGE_S))
+            | (t >= t[-1] - PAYOFF_HOLD_S))
     bad = np.flatnonzero((t >= PAYOFF_CHANGE_S) & (dist > bound))
     return {"hold_p95_m": float(np.percentile(dist[t >= 60.0], 95)),
             "worst_after_change_m": float(dist[after].max()),
             "recovery_s": 0.0 if len(bad) == 0 else float(t[bad[-1]] - PAYOFF_CHANGE_S),
             "thrust_mean_n": float(thrust.sum(axis=1).mean()),
+            "thrust_hold_n": float(thrust.sum(axis=1)[hold].mean()),
             "fuel_proxy": float((thrust ** 1.5).sum(axis=1).mean()),
             "saturated_share": float(f["alloc_saturated"].mean())}
 
@@ -262,7 +273,7 @@ def payoff_table(base_seed: int, quick: bool, workers: int | None = None) -> pd.
     t = pd.DataFrame(rows).groupby(["vessel", "weather", "mode"], sort=False).median(
         numeric_only=True).drop(columns="seed")
     fixed = t.xs("fixed", level="mode")
-    for col in ("hold_p95_m", "worst_after_change_m", "thrust_mean_n"):
+    for col in ("hold_p95_m", "worst_after_change_m", "thrust_mean_n", "thrust_hold_n"):
         t[f"{col} / fixed"] = [t.loc[i, col] / fixed.loc[i[:2], col] for i in t.index]
     return t
 
@@ -590,17 +601,20 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
     if payoff is not None:
         lines += ["", "## Payoff: fixed heading, feed-forward, weather-optimal heading", "",
                   "Each vessel that can turn freely starts beam-on to its nominal weather "
-                  "(aligned, or the wind 90° from the current), which veers by 60° at 240 s; "
-                  "480 s, medians over the seeds. The station keeper holds the heading "
+                  "(aligned, or the wind 90° from the current), which veers by 60° at 480 s; "
+                  "960 s, medians over the seeds. The station keeper holds the heading "
                   "(`fixed`), feeds the Kalman filter's force forward (`feed-forward`), or "
                   "turns the bow into it (`weather-optimal`); the in-loop estimator is told a "
                   "calibrated boat's uncertainty (`bench.payoff_scenario`). From the truth: "
                   "the 95 % hold radius, the worst excursion in the 120 s after the veer, the "
                   "recovery time (until the distance stays within the hold's p95 before it), "
-                  "mean summed |thrust|, a fuel proxy (mean summed |thrust|^1.5), the share "
-                  "of time saturated, and the first three as a ratio to `fixed`. Targets: "
-                  "feed-forward hold p95 and worst excursion ≤ 0.7 × fixed; weather-optimal "
-                  "thrust ≤ 0.5 × fixed with a hold p95 no worse. Data: `payoff.csv`.", "",
+                  "mean summed |thrust| over the run and in the steady holds (`thrust_hold_n`: "
+                  "the 120 s before the veer and the last 120 s, once the heading has come "
+                  "round; the whole run's mean also pays for the turns), a fuel proxy (mean "
+                  "summed |thrust|^1.5), the share of time saturated, and ratios to `fixed`. "
+                  "Targets: feed-forward hold p95 and worst excursion ≤ 0.7 × fixed; "
+                  "weather-optimal thrust in the holds ≤ 0.5 × fixed with a hold p95 no "
+                  "worse. Data: `payoff.csv`.", "",
                   _md(payoff.reset_index().assign(
                       row=lambda d: d["vessel"] + " / " + d["weather"] + " / " + d["mode"])
                       .set_index("row").drop(columns=["vessel", "weather", "mode"]),

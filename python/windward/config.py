@@ -486,10 +486,11 @@ class ControllerConfig(_Strict):
     #: the heading setpoint's largest rate, deg/s; none = the vessel's own
     #: (:func:`weather_heading_rate_dps`: yaw damping taking a tenth of its yaw authority)
     heading_rate_dps: PositiveFloat | None = None
-    #: follow only an ok estimate with sigma at or below this, deg (30: any ok one; the
-    #: sigma shrinks as the bow comes into the weather, so a first turn on a rough estimate
-    #: is what sharpens it)
-    heading_max_sigma_deg: PositiveFloat = 30.0
+    #: follow an estimate with sigma at or below this, deg: one that is ok, or wide only by
+    #: its sigma (drives pushing against each other beam-on give a wide one, and it narrows
+    #: as the bow comes round, so a first turn on a rough estimate is what sharpens it), or
+    #: in model-doubt at half the rate; never one too small to mean anything or converging
+    heading_max_sigma_deg: PositiveFloat = 60.0
     #: the estimated direction followed through an exponential mean over this time, s
     heading_smoothing_s: PositiveFloat = 30.0
 

@@ -123,7 +123,7 @@ pub const MODEL_DOUBT_WEIGHT: f64 = 0.5;
 /// [`MODEL_DOUBT_WEIGHT`] of that gain: the data contradict the model, yet most doubt comes
 /// while the filter follows a change of the weather, when feeding it forward helps most;
 /// half of it keeps most of that help and halves what a wrong one costs (the integral takes
-/// the rest). The weather-optimal heading follows `ok` estimates only.
+/// the rest). The weather-optimal heading ([`WeatherHeading`]) has its own gate.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InLoop {
@@ -150,7 +150,10 @@ pub struct InLoop {
 
 /// Weather-optimal heading (issue 12, after Fossen & Strand 2001): the heading setpoint turns
 /// the bow (`offset_rad` 0) or the stern (pi) into where the estimated weather comes from. It
-/// follows only an `ok` estimate with sigma at or below `max_sigma_rad`; it starts turning when
+/// follows an estimate with sigma at or below `max_sigma_rad` that is `ok`, or `unobservable`
+/// by its sigma alone (its force above the vessel's smallest meaningful one: drives that push
+/// against each other beam-on give a wide sigma, which narrows once the bow comes round), or
+/// in `model-doubt` at [`MODEL_DOUBT_WEIGHT`] of the rate; it starts turning when
 /// the target is off by more than `dead_band_rad` and keeps turning until within a quarter of
 /// it (hysteresis), at no more than `rate_radps`, and it follows the estimate's direction
 /// smoothed over `smoothing_s`, so it does not chase gusts nor its own turns. The position
@@ -782,6 +785,8 @@ pub struct Simulator<'a> {
     setpoints: &'a [Setpoint],
     segments: &'a [Segment],
     in_loop: Option<(&'a InLoop, crate::estimators::Pipeline)>,
+    /// the smallest force whose direction means anything ([`crate::estimators::Scale`])
+    min_force_n: f64,
 }
 
 /// Everything a run changes: the clocks, the random generators, the weather processes, the
@@ -957,6 +962,7 @@ impl<'a> Simulator<'a> {
                 setpoints,
                 segments,
                 in_loop,
+                min_force_n: crate::estimators::Scale::of(&scn.vessel).min_force_n,
             },
             state,
         ))
@@ -1191,7 +1197,16 @@ impl<'a> Simulator<'a> {
                 st.ff_gain = 0.0;
             }
             if let Some(h) = &cfg.heading {
-                if est.status == Status::Ok
+                // ok, or wide only by its sigma (not a force too small to mean anything), or
+                // in doubt at the doubt's weight: the sigma of drives that push against each
+                // other beam-on is wide, and it narrows as the bow comes round
+                let share = match est.status {
+                    Status::Ok => 1.0,
+                    Status::Unobservable if est.force_n >= self.min_force_n => 1.0,
+                    Status::ModelDoubt => MODEL_DOUBT_WEIGHT,
+                    _ => 0.0,
+                };
+                if share > 0.0
                     && est.sigma_rad <= h.max_sigma_rad
                     && est.weather_from_rad.is_finite()
                 {
@@ -1207,7 +1222,7 @@ impl<'a> Simulator<'a> {
                     let off = crate::angle::ssa(from + h.offset_rad - st.heading_target);
                     st.heading_turning |= off.abs() > h.dead_band_rad;
                     if st.heading_turning {
-                        let most = h.rate_radps * self.log_every as f64 * self.dt;
+                        let most = share * h.rate_radps * self.log_every as f64 * self.dt;
                         st.heading_target += off.clamp(-most, most);
                         st.heading_turning = off.abs() > 0.25 * h.dead_band_rad;
                     }
