@@ -197,7 +197,9 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
     return out
 
 
-PAYOFF_MODES = ("fixed", "feed-forward", "weather-optimal")
+#: `exact feed-forward` is a reference, not a mode a boat has: the simulator's own
+#: environmental force fed forward at full gain (what perfect knowledge of the weather gives)
+PAYOFF_MODES = ("fixed", "feed-forward", "exact feed-forward", "weather-optimal")
 #: the weather veers by 60° half way through a payoff run, long enough for the slowest
 #: turner (the supply vessel, 0.42°/s) to bring its bow round and hold before and after
 PAYOFF_DURATION_S = 960.0
@@ -226,8 +228,10 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     d.update(name=f"{vessel}-{weather}-payoff-{mode}-{seed}", vessel=v,
              duration_s=PAYOFF_DURATION_S,
              weather_change={"time_s": PAYOFF_CHANGE_S, "turn_deg": 60.0})
-    d["controller"] = {"feed_forward": "kalman"} if mode == "feed-forward" else (
-        {"heading_mode": "weather-optimal"} if mode == "weather-optimal" else {})
+    d["controller"] = {
+        "feed-forward": {"feed_forward": "kalman"},
+        "exact feed-forward": {"feed_forward": "kalman", "feed_forward_exact": True},
+        "weather-optimal": {"heading_mode": "weather-optimal"}}.get(mode, {})
     return d
 
 
@@ -604,8 +608,11 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "(aligned, or the wind 90° from the current), which veers by 60° at 480 s; "
                   "960 s, medians over the seeds. The station keeper holds the heading "
                   "(`fixed`), feeds the Kalman filter's force forward (`feed-forward`), or "
-                  "turns the bow into it (`weather-optimal`); the in-loop estimator is told a "
-                  "calibrated boat's uncertainty (`bench.payoff_scenario`). From the truth: "
+                  "turns the bow into it (`weather-optimal`); `exact feed-forward` is a "
+                  "reference no boat has, the simulator's own environmental force fed "
+                  "forward at full gain (what perfect knowledge of the weather gives); the "
+                  "in-loop estimator is told a calibrated boat's uncertainty "
+                  "(`bench.payoff_scenario`). From the truth: "
                   "the 95 % hold radius, the worst excursion in the 120 s after the veer, the "
                   "recovery time (until the distance stays within the hold's p95 before it), "
                   "mean summed |thrust| over the run and in the steady holds (`thrust_hold_n`: "

@@ -1,10 +1,18 @@
-"""Vessel and scenario descriptions: the one place where their schemas live.
+"""Vessel and scenario descriptions: the file format's schemas.
 
 Files are TOML. Each schema is a pydantic model that rejects unknown keys, NaN and
 infinities, and physically impossible values; every error becomes a one-line
 :class:`~windward.errors.ConfigError` naming the field, the value and what was expected.
 Degrees in files, radians in the core: :meth:`Vessel.to_core` and :meth:`Scenario.to_core`
 convert at this edge and produce the JSON the Rust core reads.
+
+The sections that are the core's own structs under the same names (``[wind]``,
+``[waves]``, ``[current]``, ``[initial]``, ``[windage]``) are not declared here: their
+models are built from the core's schemas (:func:`core_section`, from
+``windward_core::schema``), fields, documentation, ranges and defaults, so a new field of
+theirs is written once, in the Rust struct. The rest (names, presets, per-vessel defaults,
+the damping's and mass's named terms, the controller's derived settings) is what the file
+format adds, declared here.
 
 Frames and signs are those of ``docs/conventions.md``.
 """
@@ -19,7 +27,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_validator
 
 from windward import _core
 from windward.errors import ConfigError
@@ -115,18 +123,45 @@ class DampingCoefficients(_Strict):
         }
 
 
-class Windage(_Strict):
-    """Wind areas and coefficients (eq. 3.11-3.14; Blendermann 1994)."""
-
-    frontal_area_m2: NonNegFloat
-    lateral_area_m2: NonNegFloat
-    c_x: NonNegFloat = 0.55
-    c_y: NonNegFloat = 0.90
-    c_n: float = 0.10
-
-
 #: The file format's angle units and the core's: degrees in files, radians inside the core.
 _CORE_UNITS = {"_deg": "_rad", "_dps": "_radps"}
+_SCHEMAS: dict[str, dict[str, Any]] = json.loads(_core.file_sections())
+_JSON_TYPES: dict[str, type] = {"number": float, "integer": int, "boolean": bool,
+                                "string": str}
+
+
+def core_section(table: str, class_name: str,
+                 schema: dict[str, Any] | None = None) -> type[BaseModel]:
+    """The file model of a section declared by a core struct (``windward_core::schema``):
+    each field of the struct under its file name (``x_rad`` as ``x_deg``, ``x_radps`` as
+    ``x_dps``, unless the schema keeps the file in rad/s), in degrees where the core has
+    radians, with the struct's documentation, ranges and defaults converted alike. The
+    inverse of :func:`core_form`, which turns such a model back into the core's form.
+    ``schema`` replaces the core's (for tests of the rule)."""
+    schema = _SCHEMAS[table] if schema is None else schema
+    required = set(schema.get("required", []))
+    fields: dict[str, Any] = {}
+    for core_name, prop in schema["properties"].items():
+        name, scale = core_name, 1.0
+        keep = prop.get("x-file-unit") == "rad/s"
+        for unit, core in _CORE_UNITS.items():
+            if core_name.endswith(core) and not keep:
+                name, scale = core_name.removesuffix(core) + unit, math.degrees(1.0)
+                break
+        limits = {key: prop[js] * scale for js, key in (
+            ("minimum", "ge"), ("maximum", "le"), ("exclusiveMinimum", "gt"),
+            ("exclusiveMaximum", "lt")) if js in prop}
+        kind = _JSON_TYPES[prop["type"]]
+        default = ... if core_name in required else (
+            prop["default"] * scale if kind is float else prop["default"])
+        fields[name] = (Annotated[kind, Field(**limits, description=prop.get("description"))],
+                        default)
+    doc = schema.get("description", "").split("\n\n")[0]
+    return create_model(class_name, __base__=_Strict, __doc__=doc, __module__=__name__,
+                        **fields)
+
+
+Windage = core_section("windage", "Windage")
 
 
 def core_form(section: BaseModel) -> dict[str, Any]:
@@ -134,8 +169,9 @@ def core_form(section: BaseModel) -> dict[str, Any]:
     form by the units in the names alone: ``x_deg`` becomes ``x_rad`` and ``x_dps``
     ``x_radps`` (in radians), a nested section likewise, every other field as it is. This
     is the one rule that joins such a section to the core (the core refuses a field it does
-    not know, and checks the values): a new field is declared here and there, and needs no
-    mapping."""
+    not know, and checks the values). The sections built by :func:`core_section` are
+    declared in the core alone; the mounts are still declared on both sides (a tagged
+    union), joined by this rule with no mapping."""
     out: dict[str, Any] = {}
     for name in type(section).model_fields:
         value = getattr(section, name)
@@ -375,49 +411,10 @@ class Vessel(_Strict):
 # ----------------------------------------------------------------------------- scenario
 
 
-class Initial(_Strict):
-    north_m: float = 0.0
-    east_m: float = 0.0
-    heading_deg: float = 0.0
-    u_mps: float = 0.0
-    v_mps: float = 0.0
-    r_dps: float = 0.0
-
-
-class WindConfig(_Strict):
-    """Mean wind from ``from_deg`` with Gauss-Markov gusts and direction changes."""
-
-    speed_mps: Annotated[float, Field(ge=0, le=100)] = 0.0  # beyond the strongest gusts
-    from_deg: float = 0.0
-    gust_std_mps: NonNegFloat = 0.0
-    gust_time_constant_s: PositiveFloat = 10.0
-    direction_std_deg: NonNegFloat = 0.0
-    direction_time_constant_s: PositiveFloat = 120.0
-    air_density_kgpm3: PositiveFloat = 1.224
-
-
-class WavesConfig(_Strict):
-    """Second-order wave drift (thesis eq. 3.10) from ``from_deg``."""
-
-    mean_force_n: float = 0.0
-    from_deg: float = 0.0
-    oscillation_std_n: NonNegFloat = 0.0
-    peak_frequency_radps: PositiveFloat = 0.8
-    damping_ratio: PositiveFloat = 0.1
-    slow_std_n_per_sqrt_s: NonNegFloat = 0.0
-    slow_bound_n: NonNegFloat = 0.0
-    yaw_coefficient: float = 0.05
-
-
-class CurrentConfig(_Strict):
-    """Current flowing *to* ``to_deg`` (its set), with Gauss-Markov variations."""
-
-    speed_mps: Annotated[float, Field(ge=0, le=10)] = 0.0  # beyond the fastest tidal races
-    to_deg: float = 0.0
-    speed_std_mps: NonNegFloat = 0.0
-    speed_time_constant_s: PositiveFloat = 300.0
-    direction_std_deg: NonNegFloat = 0.0
-    direction_time_constant_s: PositiveFloat = 300.0
+Initial = core_section("initial", "Initial")
+WindConfig = core_section("wind", "WindConfig")
+WavesConfig = core_section("waves", "WavesConfig")
+CurrentConfig = core_section("current", "CurrentConfig")
 
 
 class WeatherChange(_Strict):

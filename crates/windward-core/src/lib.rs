@@ -16,6 +16,7 @@ pub mod error;
 pub mod estimators;
 pub mod identification;
 pub mod model;
+pub mod schema;
 pub mod sensors;
 pub mod sim;
 pub mod thruster;

@@ -38,15 +38,41 @@ pub struct Damping {
     pub yaw_quadratic: f64,
 }
 
-/// Windage of the hull above water (Fossen 2021 §10.1).
-#[derive(Debug, Clone, Copy, Deserialize)]
+/// Wind areas and coefficients (eq. 3.11-3.14; Blendermann 1994).
+///
+/// The vessel file's `[windage]` table is generated from this struct ([`crate::schema`]).
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Windage {
+    /// projected area seen from ahead, m^2 (A_F)
+    #[schemars(range(min = 0.0))]
     pub frontal_area_m2: f64,
+    /// projected area seen from abeam, m^2 (A_L)
+    #[schemars(range(min = 0.0))]
     pub lateral_area_m2: f64,
+    /// surge coefficient
+    #[serde(default = "Windage::default_c_x")]
+    #[schemars(range(min = 0.0))]
     pub c_x: f64,
+    /// sway coefficient
+    #[serde(default = "Windage::default_c_y")]
+    #[schemars(range(min = 0.0))]
     pub c_y: f64,
+    /// yaw coefficient
+    #[serde(default = "Windage::default_c_n")]
     pub c_n: f64,
+}
+
+impl Windage {
+    fn default_c_x() -> f64 {
+        0.55
+    }
+    fn default_c_y() -> f64 {
+        0.90
+    }
+    fn default_c_n() -> f64 {
+        0.10
+    }
 }
 
 /// A vessel in the core's form: every number SI, the mass matrix assembled.

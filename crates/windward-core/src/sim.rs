@@ -77,15 +77,23 @@ pub enum Control {
     },
 }
 
-/// Initial pose and velocity.
-#[derive(Debug, Clone, Copy, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+/// Initial pose and velocity (NED position, heading, body velocities).
+///
+/// The scenario file's `[initial]` table is generated from this struct ([`crate::schema`]).
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize, schemars::JsonSchema, Default)]
+#[serde(deny_unknown_fields, default)]
 pub struct Initial {
+    /// north of the origin, m
     pub north_m: f64,
+    /// east of the origin, m
     pub east_m: f64,
+    /// heading, clockwise from true north
     pub heading_rad: f64,
+    /// surge velocity, m/s
     pub u_mps: f64,
+    /// sway velocity, m/s
     pub v_mps: f64,
+    /// yaw rate
     pub r_radps: f64,
 }
 

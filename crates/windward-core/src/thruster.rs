@@ -15,18 +15,33 @@
 use serde::Deserialize;
 
 /// How the thruster's thrust direction can move.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+///
+/// The vessel file's `mount` tables are generated from this enum ([`crate::schema`]).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Mount {
     /// Outboard or sterndrive: steering angle within +-max, rate-limited.
     Steerable {
+        /// the largest steering angle either way (at most 90 deg)
+        #[schemars(extend("exclusiveMinimum" = 0.0, "maximum" = core::f64::consts::FRAC_PI_2))]
         max_steering_rad: f64,
+        /// the steering's largest rate
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         steering_rate_radps: f64,
     },
     /// Full-circle azimuth thruster, rate-limited.
-    Azimuth { azimuth_rate_radps: f64 },
-    /// Fixed direction alpha in the body frame (main propeller 0, tunnel thruster pi/2).
-    Fixed { angle_rad: f64 },
+    Azimuth {
+        /// the azimuth's largest rate
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
+        azimuth_rate_radps: f64,
+    },
+    /// Fixed thrust direction in the body frame: 0 for a main propeller, 90 deg for a tunnel
+    /// thruster.
+    Fixed {
+        /// the thrust direction alpha, clockwise from the bow
+        #[serde(default)]
+        angle_rad: f64,
+    },
 }
 
 /// Map from the helm's command to thrust.

@@ -13,45 +13,136 @@
 use crate::model::WeatherInput;
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
-/// Mean wind and its variability.
-#[derive(Debug, Clone, Copy, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+/// Mean wind from a compass direction, with Gauss-Markov gusts and direction changes.
+///
+/// The scenario file's `[wind]` table is generated from this struct ([`crate::schema`]):
+/// its fields, their documentation, ranges and defaults are declared here once.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema, Default)]
+#[serde(deny_unknown_fields, default = "Wind::file_default")]
 pub struct Wind {
+    /// mean wind speed, m/s (at most 100: beyond the strongest gusts)
+    #[schemars(range(min = 0.0, max = 100.0))]
     pub speed_mps: f64,
+    /// compass direction the wind comes from
     pub from_rad: f64,
+    /// standard deviation of the gusts, m/s
+    #[schemars(range(min = 0.0))]
     pub gust_std_mps: f64,
+    /// the gusts' time constant, s
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub gust_time_constant_s: f64,
+    /// standard deviation of the wind's direction about `from`
+    #[schemars(range(min = 0.0))]
     pub direction_std_rad: f64,
+    /// the direction changes' time constant, s
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub direction_time_constant_s: f64,
+    /// air density, kg/m^3
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub air_density_kgpm3: f64,
 }
 
-/// Second-order wave drift (eq. 3.10).
-#[derive(Debug, Clone, Copy, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+impl Wind {
+    /// What a scenario file's `[wind]` gives for a field it leaves out: calm air.
+    pub fn file_default() -> Self {
+        Wind {
+            speed_mps: 0.0,
+            from_rad: 0.0,
+            gust_std_mps: 0.0,
+            gust_time_constant_s: 10.0,
+            direction_std_rad: 0.0,
+            direction_time_constant_s: 120.0,
+            air_density_kgpm3: 1.224,
+        }
+    }
+}
+
+/// Second-order wave drift (thesis eq. 3.10) from a compass direction.
+///
+/// The scenario file's `[waves]` table is generated from this struct ([`crate::schema`]).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema, Default)]
+#[serde(deny_unknown_fields, default = "Waves::file_default")]
 pub struct Waves {
+    /// mean drift force, N
     pub mean_force_n: f64,
+    /// compass direction the waves come from
     pub from_rad: f64,
+    /// standard deviation of the force's oscillation about its mean, N
+    #[schemars(range(min = 0.0))]
     pub oscillation_std_n: f64,
+    /// peak frequency of the oscillation (omega_e of eq. 3.10), rad/s (a frequency: files
+    /// keep it in rad/s, not deg/s)
+    #[schemars(extend("exclusiveMinimum" = 0.0, "x-file-unit" = "rad/s"))]
     pub peak_frequency_radps: f64,
+    /// damping ratio of the oscillation (lambda of eq. 3.10)
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub damping_ratio: f64,
+    /// the slow change's random walk, N per sqrt(s)
+    #[schemars(range(min = 0.0))]
     pub slow_std_n_per_sqrt_s: f64,
+    /// bound of the slow change, N
+    #[schemars(range(min = 0.0))]
     pub slow_bound_n: f64,
+    /// yaw moment per force and length (the sin(2 gamma) shape of the wind's moment)
     pub yaw_coefficient: f64,
 }
 
-/// Current, by the direction it flows to (its set).
-#[derive(Debug, Clone, Copy, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+impl Waves {
+    /// What a scenario file's `[waves]` gives for a field it leaves out: no waves.
+    pub fn file_default() -> Self {
+        Waves {
+            mean_force_n: 0.0,
+            from_rad: 0.0,
+            oscillation_std_n: 0.0,
+            peak_frequency_radps: 0.8,
+            damping_ratio: 0.1,
+            slow_std_n_per_sqrt_s: 0.0,
+            slow_bound_n: 0.0,
+            yaw_coefficient: 0.05,
+        }
+    }
+}
+
+/// Current flowing *to* a compass direction (its set), with Gauss-Markov variations.
+///
+/// The scenario file's `[current]` table is generated from this struct ([`crate::schema`]).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema, Default)]
+#[serde(deny_unknown_fields, default = "Current::file_default")]
 pub struct Current {
+    /// mean speed, m/s (at most 10: beyond the fastest tidal races)
+    #[schemars(range(min = 0.0, max = 10.0))]
     pub speed_mps: f64,
+    /// compass direction the current flows to
     pub to_rad: f64,
+    /// standard deviation of the speed, m/s
+    #[schemars(range(min = 0.0))]
     pub speed_std_mps: f64,
+    /// the speed's time constant, s
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub speed_time_constant_s: f64,
+    /// standard deviation of the direction
+    #[schemars(range(min = 0.0))]
     pub direction_std_rad: f64,
+    /// the direction's time constant, s
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub direction_time_constant_s: f64,
+}
+
+impl Current {
+    /// What a scenario file's `[current]` gives for a field it leaves out: slack water.
+    pub fn file_default() -> Self {
+        Current {
+            speed_mps: 0.0,
+            to_rad: 0.0,
+            speed_std_mps: 0.0,
+            speed_time_constant_s: 300.0,
+            direction_std_rad: 0.0,
+            direction_time_constant_s: 300.0,
+        }
+    }
 }
 
 /// All weather of a scenario.

@@ -1,7 +1,8 @@
 //! PyO3 bindings of windward-core, imported in Python as `windward._core`.
 //!
 //! Scenarios and vessels cross the boundary as JSON in the core's form, produced by the
-//! Python configuration layer (the one place where the schema and its validation live).
+//! Python configuration layer; the sections that are the core's own structs come with their
+//! schemas ([`file_sections`]), from which that layer builds its file models.
 //! Long runs release the GIL.
 use numpy::{IntoPyArray, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
@@ -83,6 +84,17 @@ fn allocate<'py>(
     d.set_item("achieved", a.achieved.to_vec())?;
     d.set_item("saturated", a.saturated)?;
     Ok(d)
+}
+
+/// The JSON Schemas of the file sections declared by the core's structs
+/// (`windward_core::schema::file_sections`), as one JSON object {table: schema}.
+#[pyfunction]
+fn file_sections() -> PyResult<String> {
+    let map: serde_json::Map<String, serde_json::Value> = windward_core::schema::file_sections()
+        .into_iter()
+        .map(|(name, schema)| (name.to_string(), schema.to_value()))
+        .collect();
+    serde_json::to_string(&map).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
 /// Checks a vessel (core-form JSON) the way the simulator does; raises ValueError.
@@ -769,6 +781,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(allocate, m)?)?;
     m.add_function(wrap_pyfunction!(check_vessel, m)?)?;
     m.add_function(wrap_pyfunction!(check_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(file_sections, m)?)?;
     m.add("MAX_THRUSTERS", MAX_THRUSTERS)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

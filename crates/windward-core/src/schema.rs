@@ -1,0 +1,24 @@
+//! The file format's sections that are the core's own structs, as JSON Schemas.
+//!
+//! A section whose fields map to a core struct by the units in their names alone (`x_rad` in
+//! the core is `x_deg` in a file, `x_radps` is `x_dps`; every other field as it is) is
+//! declared once, as that struct: its fields, their documentation (the doc comments), their
+//! ranges (`#[schemars(range(..))]`, `exclusiveMinimum`) and the defaults a file may leave
+//! out (`#[serde(default ..)]`). [`file_sections`] gives their schemas (draft 2020-12, made
+//! by schemars from the structs); the Python package builds its file models from them
+//! (`windward.config`), so a new field is written here and nowhere else.
+use schemars::{schema_for, Schema};
+
+/// (file table, core struct) of every section generated from the core: the scenario's
+/// `[wind]`, `[waves]`, `[current]` and `[initial]`, the vessel's `[windage]` and each
+/// thruster's `mount` (a tagged union: one schema per `kind`).
+pub fn file_sections() -> Vec<(&'static str, Schema)> {
+    vec![
+        ("wind", schema_for!(crate::weather::Wind)),
+        ("waves", schema_for!(crate::weather::Waves)),
+        ("current", schema_for!(crate::weather::Current)),
+        ("initial", schema_for!(crate::sim::Initial)),
+        ("windage", schema_for!(crate::model::Windage)),
+        ("mount", schema_for!(crate::thruster::Mount)),
+    ]
+}

@@ -1,0 +1,62 @@
+//! The file sections declared by the core's structs: their schemas' defaults are what serde
+//! gives for a field left out, every field is in the schema, and unknown fields are refused.
+use windward_core::schema::file_sections;
+use windward_core::sim::Initial;
+use windward_core::weather::{Current, Waves, Wind};
+
+fn defaults(table: &str) -> serde_json::Map<String, serde_json::Value> {
+    let (_, schema) = file_sections()
+        .into_iter()
+        .find(|(t, _)| *t == table)
+        .unwrap();
+    let v = schema.to_value();
+    assert_eq!(
+        v["additionalProperties"],
+        serde_json::json!(false),
+        "{table}"
+    );
+    v["properties"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, p)| (k.clone(), p["default"].clone()))
+        .collect()
+}
+
+fn check<T: serde::de::DeserializeOwned + serde::Serialize>(table: &str) {
+    // a section left empty takes every default, and those are the schema's, field by field
+    let empty: T = serde_json::from_str("{}").unwrap();
+    let got = serde_json::to_value(&empty).unwrap();
+    let want = defaults(table);
+    assert_eq!(got.as_object().unwrap().len(), want.len(), "{table}");
+    for (k, v) in &want {
+        assert_eq!(&got[k], v, "{table}.{k}");
+    }
+    assert!(serde_json::from_str::<T>(r#"{"bogus": 1.0}"#).is_err());
+}
+
+#[test]
+fn defaults_are_one_declaration() {
+    check::<Wind>("wind");
+    check::<Waves>("waves");
+    check::<Current>("current");
+    check::<Initial>("initial");
+    assert_eq!(
+        serde_json::to_value(Wind::file_default()).unwrap()["gust_time_constant_s"],
+        serde_json::json!(10.0)
+    );
+}
+
+#[test]
+fn windage_needs_its_areas_and_defaults_its_coefficients() {
+    let d = defaults("windage");
+    assert!(d["frontal_area_m2"].is_null() && d["lateral_area_m2"].is_null());
+    let w: windward_core::model::Windage =
+        serde_json::from_str(r#"{"frontal_area_m2": 2.0, "lateral_area_m2": 5.0}"#).unwrap();
+    assert_eq!((w.c_x, w.c_y, w.c_n), (0.55, 0.90, 0.10));
+    assert_eq!(serde_json::json!(w.c_x), d["c_x"]);
+    assert!(
+        serde_json::from_str::<windward_core::model::Windage>(r#"{"frontal_area_m2": 2.0}"#)
+            .is_err()
+    );
+}

@@ -1,0 +1,101 @@
+"""The file sections that are the core's own structs are declared once, in Rust (issue 16):
+the Python models are built from the core's schemas, and the two forms meet by the unit rule
+of docs/conventions.md alone."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from pydantic import ValidationError
+
+import windward as ww
+from windward import _core
+from windward.config import (
+    CurrentConfig,
+    Initial,
+    WavesConfig,
+    Windage,
+    WindConfig,
+    core_form,
+    core_section,
+)
+from windward.errors import ConfigError
+
+SCHEMAS = json.loads(_core.file_sections())
+MODELS = {"wind": WindConfig, "waves": WavesConfig, "current": CurrentConfig,
+          "initial": Initial, "windage": Windage}
+
+
+@pytest.mark.parametrize("table", sorted(MODELS))
+def test_every_core_field_is_a_file_field_and_back(table):
+    schema, model = SCHEMAS[table], MODELS[table]
+    required = {k: 1.0 for k in schema.get("required", [])}
+    # a model from the core's defaults (and 1 for what has none) in the core's form
+    core = core_form(model(**{k: v for k, v in required.items()}))
+    assert list(core) == list(schema["properties"])
+    for name, prop in schema["properties"].items():
+        expected = required.get(name, prop.get("default"))
+        assert core[name] == pytest.approx(expected, abs=1e-15), name
+    # documentation and ranges come along
+    for name, field in model.model_fields.items():
+        assert field.description, name
+
+
+def test_angles_are_degrees_in_files_and_a_frequency_stays_in_radians():
+    assert "from_deg" in WindConfig.model_fields and "from_rad" not in WindConfig.model_fields
+    assert "r_dps" in Initial.model_fields and "heading_deg" in Initial.model_fields
+    assert "peak_frequency_radps" in WavesConfig.model_fields
+    assert core_form(Initial(heading_deg=90.0, r_dps=2.0)) == pytest.approx(
+        {"north_m": 0.0, "east_m": 0.0, "heading_rad": math.pi / 2, "u_mps": 0.0,
+         "v_mps": 0.0, "r_radps": math.radians(2.0)})
+
+
+def test_a_new_core_field_needs_no_python():
+    """The rule on a schema the core does not have: a field `tilt_rad` with a default and a
+    lower bound appears as `tilt_deg` in degrees, bounded and defaulted in degrees, and goes
+    back to the core's name and radians."""
+    schema = {"description": "A test section.\n\nMore.", "required": ["size_m"],
+              "properties": {
+                  "size_m": {"type": "number", "exclusiveMinimum": 0.0, "description": "s"},
+                  "tilt_rad": {"type": "number", "default": 0.1, "minimum": -0.2,
+                               "description": "t"},
+                  "spin_radps": {"type": "number", "default": 0.0, "description": "r"},
+                  "count": {"type": "integer", "default": 3, "description": "n"}}}
+    m = core_section("test", "TestSection", schema)
+    assert m.__doc__ == "A test section."
+    assert list(m.model_fields) == ["size_m", "tilt_deg", "spin_dps", "count"]
+    x = m(size_m=2.0)
+    assert x.tilt_deg == pytest.approx(math.degrees(0.1))
+    assert core_form(x) == pytest.approx({"size_m": 2.0, "tilt_rad": 0.1, "spin_radps": 0.0,
+                                          "count": 3})
+    with pytest.raises(ValidationError):
+        m(size_m=0.0)
+    with pytest.raises(ValidationError):
+        m(size_m=1.0, tilt_deg=-12.0)  # below -0.2 rad = -11.46 deg
+    with pytest.raises(ValidationError):
+        m(size_m=1.0, bogus=1.0)
+
+
+@pytest.mark.parametrize(("table", "field", "value", "expected"), [
+    ("wind", "speed_mps", 120.0, "less than or equal to 100"),
+    ("wind", "gust_std_mps", -1.0, "greater than or equal to 0"),
+    ("current", "speed_time_constant_s", 0.0, "greater than 0"),
+    ("waves", "oscillation_std_n", -5.0, "greater than or equal to 0"),
+])
+def test_the_core_ranges_refuse_a_scenario_in_one_line(table, field, value, expected):
+    d = {"name": "bad", "vessel": "thesis-30ft", "duration_s": 10.0, "controller": {},
+         "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": 0.0}],
+         table: {field: value}}
+    with pytest.raises(ConfigError) as e:
+        ww.load_scenario(d)
+    msg = str(e.value)
+    assert "\n" not in msg and f"{table}.{field}" in msg and expected in msg, msg
+
+
+def test_a_vessel_windage_without_its_areas_is_refused_by_name():
+    d = ww.load_vessel("thesis-30ft").model_dump(mode="json", exclude_none=True)
+    del d["windage"]["lateral_area_m2"]
+    with pytest.raises(ConfigError, match="windage.lateral_area_m2"):
+        ww.load_vessel(d)
