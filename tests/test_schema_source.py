@@ -13,8 +13,11 @@ from pydantic import ValidationError
 import windward as ww
 from windward import _core
 from windward.config import (
+    AzimuthMount,
     CurrentConfig,
+    FixedMount,
     Initial,
+    SteerableMount,
     WavesConfig,
     Windage,
     WindConfig,
@@ -26,6 +29,7 @@ from windward.errors import ConfigError
 SCHEMAS = json.loads(_core.file_sections())
 MODELS = {"wind": WindConfig, "waves": WavesConfig, "current": CurrentConfig,
           "initial": Initial, "windage": Windage}
+MOUNTS = {"steerable": SteerableMount, "azimuth": AzimuthMount, "fixed": FixedMount}
 
 
 @pytest.mark.parametrize("table", sorted(MODELS))
@@ -98,4 +102,25 @@ def test_a_vessel_windage_without_its_areas_is_refused_by_name():
     d = ww.load_vessel("thesis-30ft").model_dump(mode="json", exclude_none=True)
     del d["windage"]["lateral_area_m2"]
     with pytest.raises(ConfigError, match="windage.lateral_area_m2"):
+        ww.load_vessel(d)
+
+
+def test_the_mounts_are_the_core_enum_variant_by_variant():
+    variants = {v["properties"]["kind"]["const"]: v for v in SCHEMAS["mount"]["oneOf"]}
+    assert set(variants) == set(MOUNTS)
+    for kind, model in MOUNTS.items():
+        props = variants[kind]["properties"]
+        given = {k: 0.5 for k in variants[kind]["required"] if k != "kind"}
+        core = core_form(model(kind=kind, **{k.replace("_radps", "_dps").replace("_rad", "_deg"):
+                                            v for k, v in given.items()}))
+        assert list(core) == list(props)
+        for k, v in given.items():
+            assert core[k] == pytest.approx(math.radians(v)), (kind, k)
+    assert FixedMount(kind="fixed").angle_deg == 0.0
+    with pytest.raises(ValidationError):
+        SteerableMount(kind="steerable", max_steering_deg=95.0, steering_rate_dps=30.0)
+    d = ww.load_vessel("thesis-30ft").model_dump(mode="json", exclude_none=True)
+    d["thrusters"][0]["mount"] = {"kind": "azimuth", "azimuth_rate_dps": 10.0,
+                                  "max_steering_deg": 30.0}
+    with pytest.raises(ConfigError, match="max_steering_deg"):
         ww.load_vessel(d)

@@ -7,12 +7,12 @@ Degrees in files, radians in the core: :meth:`Vessel.to_core` and :meth:`Scenari
 convert at this edge and produce the JSON the Rust core reads.
 
 The sections that are the core's own structs under the same names (``[wind]``,
-``[waves]``, ``[current]``, ``[initial]``, ``[windage]``) are not declared here: their
-models are built from the core's schemas (:func:`core_section`, from
-``windward_core::schema``), fields, documentation, ranges and defaults, so a new field of
-theirs is written once, in the Rust struct. The rest (names, presets, per-vessel defaults,
-the damping's and mass's named terms, the controller's derived settings) is what the file
-format adds, declared here.
+``[waves]``, ``[current]``, ``[initial]``, ``[windage]`` and each thruster's ``mount``) are
+not declared here: their models are built from the core's schemas (:func:`core_section`,
+:func:`core_union`, from ``windward_core::schema``), fields, documentation, ranges and
+defaults, so a new field of theirs is written once, in the Rust struct. The rest (names,
+presets, per-vessel defaults, the damping's and mass's named terms, the controller's derived
+settings) is what the file format adds, declared here.
 
 Frames and signs are those of ``docs/conventions.md``.
 """
@@ -135,30 +135,44 @@ def core_section(table: str, class_name: str,
     """The file model of a section declared by a core struct (``windward_core::schema``):
     each field of the struct under its file name (``x_rad`` as ``x_deg``, ``x_radps`` as
     ``x_dps``, unless the schema keeps the file in rad/s), in degrees where the core has
-    radians, with the struct's documentation, ranges and defaults converted alike. The
-    inverse of :func:`core_form`, which turns such a model back into the core's form.
-    ``schema`` replaces the core's (for tests of the rule)."""
+    radians, with the struct's documentation, ranges and defaults converted alike; a
+    constant field (an enum's tag) as its literal. The inverse of :func:`core_form`, which
+    turns such a model back into the core's form. ``schema`` replaces the core's (for tests
+    of the rule)."""
     schema = _SCHEMAS[table] if schema is None else schema
     required = set(schema.get("required", []))
     fields: dict[str, Any] = {}
     for core_name, prop in schema["properties"].items():
-        name, scale = core_name, 1.0
+        name, conv = core_name, float
         keep = prop.get("x-file-unit") == "rad/s"
         for unit, core in _CORE_UNITS.items():
             if core_name.endswith(core) and not keep:
-                name, scale = core_name.removesuffix(core) + unit, math.degrees(1.0)
+                name, conv = core_name.removesuffix(core) + unit, math.degrees
                 break
-        limits = {key: prop[js] * scale for js, key in (
+        if "const" in prop:
+            fields[name] = (Literal[prop["const"]], ...)
+            continue
+        limits = {key: conv(prop[js]) for js, key in (
             ("minimum", "ge"), ("maximum", "le"), ("exclusiveMinimum", "gt"),
             ("exclusiveMaximum", "lt")) if js in prop}
         kind = _JSON_TYPES[prop["type"]]
         default = ... if core_name in required else (
-            prop["default"] * scale if kind is float else prop["default"])
+            conv(prop["default"]) if kind is float else prop["default"])
         fields[name] = (Annotated[kind, Field(**limits, description=prop.get("description"))],
                         default)
-    doc = schema.get("description", "").split("\n\n")[0]
+    doc = schema.get("description", "").split("\n\n")[0].replace("\n", " ")
     return create_model(class_name, __base__=_Strict, __doc__=doc, __module__=__name__,
                         **fields)
+
+
+def core_union(table: str, class_names: dict[str, str]) -> tuple[type[BaseModel], ...]:
+    """The file models of a core enum tagged by ``kind`` (one :func:`core_section` per
+    variant, named by ``class_names[kind]``), for a union discriminated by ``kind``."""
+    out = []
+    for variant in _SCHEMAS[table]["oneOf"]:
+        kind = variant["properties"]["kind"]["const"]
+        out.append(core_section(table, class_names[kind], variant))
+    return tuple(out)
 
 
 Windage = core_section("windage", "Windage")
@@ -170,8 +184,7 @@ def core_form(section: BaseModel) -> dict[str, Any]:
     ``x_radps`` (in radians), a nested section likewise, every other field as it is. This
     is the one rule that joins such a section to the core (the core refuses a field it does
     not know, and checks the values). The sections built by :func:`core_section` are
-    declared in the core alone; the mounts are still declared on both sides (a tagged
-    union), joined by this rule with no mapping."""
+    declared in the core alone."""
     out: dict[str, Any] = {}
     for name in type(section).model_fields:
         value = getattr(section, name)
@@ -186,26 +199,8 @@ def core_form(section: BaseModel) -> dict[str, Any]:
     return out
 
 
-class SteerableMount(_Strict):
-    """Outboard or sterndrive: steering angle within +-max, rate-limited."""
-
-    kind: Literal["steerable"]
-    max_steering_deg: Annotated[float, Field(gt=0, le=90)]
-    steering_rate_dps: PositiveFloat
-
-
-class AzimuthMount(_Strict):
-    """Full-circle azimuth thruster."""
-
-    kind: Literal["azimuth"]
-    azimuth_rate_dps: PositiveFloat
-
-
-class FixedMount(_Strict):
-    """Fixed thrust direction: 0 for a main propeller, 90 for a tunnel thruster."""
-
-    kind: Literal["fixed"]
-    angle_deg: float = 0.0
+SteerableMount, AzimuthMount, FixedMount = core_union(
+    "mount", {"steerable": "SteerableMount", "azimuth": "AzimuthMount", "fixed": "FixedMount"})
 
 
 class LinearMap(_Strict):

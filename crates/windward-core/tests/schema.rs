@@ -60,3 +60,28 @@ fn windage_needs_its_areas_and_defaults_its_coefficients() {
             .is_err()
     );
 }
+
+#[test]
+fn a_fixed_mount_defaults_to_dead_ahead_and_the_others_need_their_fields() {
+    use windward_core::thruster::Mount;
+    let m: Mount = serde_json::from_str(r#"{"kind": "fixed"}"#).unwrap();
+    assert_eq!(m, Mount::Fixed { angle_rad: 0.0 });
+    assert!(serde_json::from_str::<Mount>(r#"{"kind": "azimuth"}"#).is_err());
+    assert!(serde_json::from_str::<Mount>(r#"{"kind": "fixed", "bogus": 1}"#).is_err());
+    let (_, schema) = file_sections()
+        .into_iter()
+        .find(|(t, _)| *t == "mount")
+        .unwrap();
+    let kinds: Vec<String> = schema.to_value()["oneOf"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| {
+            v["properties"]["kind"]["const"]
+                .as_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    assert_eq!(kinds, ["steerable", "azimuth", "fixed"]);
+}
