@@ -17,7 +17,11 @@ from windward.config import (
     CurrentConfig,
     FixedMount,
     Initial,
+    LinearMap,
+    QuadraticMap,
     SteerableMount,
+    Thruster,
+    ThrusterUncertainty,
     WavesConfig,
     Windage,
     WindConfig,
@@ -60,7 +64,8 @@ def test_a_new_core_field_needs_no_python():
     """The rule on a schema the core does not have: a field `tilt_rad` with a default and a
     lower bound appears as `tilt_deg` in degrees, bounded and defaulted in degrees, and goes
     back to the core's name and radians."""
-    schema = {"description": "A test section.\n\nMore.", "required": ["size_m"],
+    schema = {"description": "A test section.\n\nMore,\nwrapped.\n\nThe file's table is "
+                             "generated from this struct.", "required": ["size_m"],
               "properties": {
                   "size_m": {"type": "number", "exclusiveMinimum": 0.0, "description": "s"},
                   "tilt_rad": {"type": "number", "default": 0.1, "minimum": -0.2,
@@ -68,7 +73,7 @@ def test_a_new_core_field_needs_no_python():
                   "spin_radps": {"type": "number", "default": 0.0, "description": "r"},
                   "count": {"type": "integer", "default": 3, "description": "n"}}}
     m = core_section("test", "TestSection", schema)
-    assert m.__doc__ == "A test section."
+    assert m.__doc__ == "A test section.\n\nMore, wrapped."
     assert list(m.model_fields) == ["size_m", "tilt_deg", "spin_dps", "count"]
     x = m(size_m=2.0)
     assert x.tilt_deg == pytest.approx(math.degrees(0.1))
@@ -124,3 +129,47 @@ def test_the_mounts_are_the_core_enum_variant_by_variant():
                                   "max_steering_deg": 30.0}
     with pytest.raises(ConfigError, match="max_steering_deg"):
         ww.load_vessel(d)
+
+
+def test_the_linear_and_quadratic_maps_and_the_uncertainty_are_the_core_s():
+    variants = {v["properties"]["kind"]["const"]: v for v in SCHEMAS["thrust_map"]["oneOf"]}
+    # the table map has a file form of its own (throttle in per cent): not generated
+    assert set(variants) == {"linear", "quadratic", "table"}
+    for kind, model in (("linear", LinearMap), ("quadratic", QuadraticMap)):
+        props = variants[kind]["properties"]
+        assert list(model.model_fields) == list(props)
+        given = {k: 0.5 for k in props if k != "kind"}
+        assert core_form(model(kind=kind, **given)) == {"kind": kind, **given}
+    lin = LinearMap(kind="linear", gain_n=1000.0, reverse_factor=0.6, idle_ahead_n=50.0,
+                    idle_astern_n=40.0)
+    assert lin.max_thrust_ahead_n == 1050.0  # what the file format adds: its methods
+    with pytest.raises(ValidationError):
+        LinearMap(kind="linear", gain_n=1000.0, reverse_factor=1.6, idle_ahead_n=0.0,
+                  idle_astern_n=0.0)
+    props = SCHEMAS["uncertainty"]["properties"]
+    u = ThrusterUncertainty()
+    assert list(core_form(u)) == list(props)
+    assert all(v is None for v in core_form(u).values())
+    assert ThrusterUncertainty(angle_deg=2.0, gain_rel=0.1).to_core(lin) == pytest.approx(
+        {"gain_rel": 0.1, "angle_rad": math.radians(2.0)})
+    with pytest.raises(ValidationError):
+        ThrusterUncertainty(angle_deg=91.0)
+    with pytest.raises(ValidationError):
+        ThrusterUncertainty(idle_ahead_n=-1.0)
+
+
+def test_the_thruster_is_the_core_s_struct_with_the_file_format_s_rules():
+    props = SCHEMAS["thruster"]["properties"]
+    assert list(Thruster.model_fields) == list(props)
+    d = {"id": "port", "x_m": -1.0, "y_m": 0.5,
+         "mount": {"kind": "fixed"},
+         "map": {"kind": "linear", "gain_n": 1000.0, "reverse_factor": 0.6,
+                 "idle_ahead_n": 0.0, "idle_astern_n": 0.0}}
+    t = Thruster(**d)
+    assert t.time_constant_s == props["time_constant_s"]["default"] == 0.5
+    assert t.rpm_source == props["rpm_source"]["default"] == "commanded"
+    assert t.to_core()["mount"] == {"kind": "fixed", "angle_rad": 0.0}
+    with pytest.raises(ValidationError):
+        Thruster(**d, rpm_source="guessed")
+    with pytest.raises(ValidationError, match="column-safe"):
+        Thruster(**(d | {"id": "Port Engine"}))

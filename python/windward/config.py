@@ -7,12 +7,14 @@ Degrees in files, radians in the core: :meth:`Vessel.to_core` and :meth:`Scenari
 convert at this edge and produce the JSON the Rust core reads.
 
 The sections that are the core's own structs under the same names (``[wind]``,
-``[waves]``, ``[current]``, ``[initial]``, ``[windage]`` and each thruster's ``mount``) are
-not declared here: their models are built from the core's schemas (:func:`core_section`,
-:func:`core_union`, from ``windward_core::schema``), fields, documentation, ranges and
-defaults, so a new field of theirs is written once, in the Rust struct. The rest (names,
+``[waves]``, ``[current]``, ``[initial]``, ``[windage]``, ``[[thrusters]]`` with their
+``mount``, linear and quadratic ``map`` and ``uncertainty``) are not declared here: their
+models are built from the core's schemas (:func:`core_section`, :func:`core_union`, from
+``windward_core::schema``), fields, documentation, ranges and defaults, so a new field of
+theirs is written once, in the Rust struct. The rest (names,
 presets, per-vessel defaults, the damping's and mass's named terms, the controller's derived
-settings) is what the file format adds, declared here.
+settings, the table map's per-cent throttle, a thruster id's rule) is what the file format
+adds, declared here.
 
 Frames and signs are those of ``docs/conventions.md``.
 """
@@ -130,19 +132,33 @@ _JSON_TYPES: dict[str, type] = {"number": float, "integer": int, "boolean": bool
                                 "string": str}
 
 
-def core_section(table: str, class_name: str,
-                 schema: dict[str, Any] | None = None) -> type[BaseModel]:
+def core_section(table: str, class_name: str, schema: dict[str, Any] | None = None,
+                 base: type[BaseModel] | None = None,
+                 composite: dict[str, tuple[Any, Any]] | None = None) -> type[BaseModel]:
     """The file model of a section declared by a core struct (``windward_core::schema``):
     each field of the struct under its file name (``x_rad`` as ``x_deg``, ``x_radps`` as
     ``x_dps``, unless the schema keeps the file in rad/s), in degrees where the core has
     radians, with the struct's documentation, ranges and defaults converted alike; a
     constant field (an enum's tag) as its literal. The inverse of :func:`core_form`, which
-    turns such a model back into the core's form. ``schema`` replaces the core's (for tests
-    of the rule)."""
+    turns such a model back into the core's form. An optional field (``Option`` in the
+    core) is ``None`` when left out, an enum of names their literals. ``schema`` replaces
+    the core's (for tests of the rule); ``base`` adds what the file format adds (methods,
+    cross-field checks) to the model; ``composite`` gives the (annotation, default) of the
+    fields that are sections of their own (the models built for them), in the struct's
+    order."""
     schema = _SCHEMAS[table] if schema is None else schema
     required = set(schema.get("required", []))
+    defs = schema.get("$defs", {})
     fields: dict[str, Any] = {}
     for core_name, prop in schema["properties"].items():
+        if composite and core_name in composite:
+            fields[core_name] = composite[core_name]
+            continue
+        if "$ref" in prop:  # an enum of names
+            names = [v["const"] for v in defs[prop["$ref"].rsplit("/", 1)[1]]["oneOf"]]
+            fields[core_name] = (Literal[tuple(names)], Field(
+                prop.get("default", ...), description=prop.get("description")))
+            continue
         name, conv = core_name, float
         keep = prop.get("x-file-unit") == "rad/s"
         for unit, core in _CORE_UNITS.items():
@@ -155,24 +171,31 @@ def core_section(table: str, class_name: str,
         limits = {key: conv(prop[js]) for js, key in (
             ("minimum", "ge"), ("maximum", "le"), ("exclusiveMinimum", "gt"),
             ("exclusiveMaximum", "lt")) if js in prop}
-        kind = _JSON_TYPES[prop["type"]]
+        types = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
+        kind = _JSON_TYPES[next(t for t in types if t != "null")]
+        value = prop.get("default")
         default = ... if core_name in required else (
-            conv(prop["default"]) if kind is float else prop["default"])
-        fields[name] = (Annotated[kind, Field(**limits, description=prop.get("description"))],
-                        default)
-    doc = schema.get("description", "").split("\n\n")[0].replace("\n", " ")
-    return create_model(class_name, __base__=_Strict, __doc__=doc, __module__=__name__,
-                        **fields)
+            conv(value) if kind is float and value is not None else value)
+        annotated: Any = Annotated[kind, Field(**limits)]
+        if "null" in types:
+            annotated = annotated | None
+        fields[name] = (annotated, Field(default, description=prop.get("description")))
+    # the struct's documentation, without the paragraph that says it is generated
+    doc = "\n\n".join(p.replace("\n", " ") for p in schema.get("description", "").split("\n\n")
+                      if "generated from" not in p)
+    return create_model(class_name, __base__=base or _Strict, __doc__=doc,
+                        __module__=__name__, **fields)
 
 
-def core_union(table: str, class_names: dict[str, str]) -> tuple[type[BaseModel], ...]:
+def core_union(table: str, class_names: dict[str, str],
+               bases: dict[str, type[BaseModel]] | None = None) -> tuple[type[BaseModel], ...]:
     """The file models of a core enum tagged by ``kind`` (one :func:`core_section` per
-    variant, named by ``class_names[kind]``), for a union discriminated by ``kind``."""
-    out = []
-    for variant in _SCHEMAS[table]["oneOf"]:
-        kind = variant["properties"]["kind"]["const"]
-        out.append(core_section(table, class_names[kind], variant))
-    return tuple(out)
+    variant, named by ``class_names[kind]``, on ``bases[kind]`` where given), for a union
+    discriminated by ``kind``, in ``class_names``' order; a variant not named there has a
+    file form of its own, declared here."""
+    variants = {v["properties"]["kind"]["const"]: v for v in _SCHEMAS[table]["oneOf"]}
+    return tuple(core_section(table, name, variants[kind], (bases or {}).get(kind))
+                 for kind, name in class_names.items())
 
 
 Windage = core_section("windage", "Windage")
@@ -190,7 +213,8 @@ def core_form(section: BaseModel) -> dict[str, Any]:
         value = getattr(section, name)
         for unit, core in _CORE_UNITS.items():
             if name.endswith(unit):
-                name, value = name.removesuffix(unit) + core, math.radians(value)
+                name = name.removesuffix(unit) + core
+                value = None if value is None else math.radians(value)
                 break
         else:
             if isinstance(value, BaseModel):
@@ -203,31 +227,21 @@ SteerableMount, AzimuthMount, FixedMount = core_union(
     "mount", {"steerable": "SteerableMount", "azimuth": "AzimuthMount", "fixed": "FixedMount"})
 
 
-class LinearMap(_Strict):
-    """Thesis eq. 3.15: ahead idle + gain * throttle; astern -(idle + reverse * gain * throttle)."""
-
-    kind: Literal["linear"]
-    gain_n: PositiveFloat
-    reverse_factor: Annotated[float, Field(gt=0, le=1.5)]
-    idle_ahead_n: NonNegFloat
-    idle_astern_n: NonNegFloat
-
+class _LinearMapRules(_Strict):
     @property
     def max_thrust_ahead_n(self) -> float:
         return self.idle_ahead_n + self.gain_n
 
 
-class QuadraticMap(_Strict):
-    """T = k n|n| with n the shaft speed in rpm; separate k ahead and astern."""
-
-    kind: Literal["quadratic"]
-    k_ahead_n_per_rpm2: PositiveFloat
-    k_astern_n_per_rpm2: PositiveFloat
-    max_rpm: PositiveFloat
-
+class _QuadraticMapRules(_Strict):
     @property
     def max_thrust_ahead_n(self) -> float:
         return self.k_ahead_n_per_rpm2 * self.max_rpm ** 2
+
+
+LinearMap, QuadraticMap = core_union(
+    "thrust_map", {"linear": "LinearMap", "quadratic": "QuadraticMap"},
+    {"linear": _LinearMapRules, "quadratic": _QuadraticMapRules})
 
 
 class TableMap(_Strict):
@@ -272,30 +286,16 @@ class TableMap(_Strict):
 THRUSTER_ID = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
-class ThrusterUncertainty(_Strict):
-    """1-sigma uncertainty of a thruster's map and angle (docs/vessels.md, "Uncertainty").
-
-    ``gain_rel`` and ``reverse_factor_rel`` are shares of the gain and the reverse factor (of
-    ``k_ahead`` and ``k_astern`` for a quadratic map), the idle thrusts are in newtons, the
-    angle offset in degrees. A field left out, or a thruster without this table, takes the
-    default rule (15 %, 20 %, 30 % of each idle thrust, 2 deg), which lives in the core
-    alone (``ThrusterUncertainty::default_for``); :meth:`Thruster.resolved_uncertainty` gives
-    the filled-in values.
-    """
-
-    gain_rel: NonNegFloat | None = None
-    reverse_factor_rel: NonNegFloat | None = None
-    idle_ahead_n: NonNegFloat | None = None
-    idle_astern_n: NonNegFloat | None = None
-    angle_deg: Annotated[float, Field(ge=0, le=90)] | None = None
-
+class _UncertaintyRules(_Strict):
     def to_core(self, map_: LinearMap | QuadraticMap | TableMap) -> dict[str, float]:
-        """The fields given, in the core's units; the core fills in the rest."""
-        out = {k: getattr(self, k) for k in ("gain_rel", "reverse_factor_rel", "idle_ahead_n",
-                                            "idle_astern_n") if getattr(self, k) is not None}
-        if self.angle_deg is not None:
-            out["angle_rad"] = math.radians(self.angle_deg)
-        return out
+        """The fields given, in the core's units; the core fills in the rest by the default
+        rule, which lives in the core alone (``ThrusterUncertainty::default_for``);
+        :meth:`Thruster.resolved_uncertainty` gives the filled-in values."""
+        return {k: v for k, v in core_form(self).items() if v is not None}
+
+
+ThrusterUncertainty = core_section("uncertainty", "ThrusterUncertainty",
+                                   base=_UncertaintyRules)
 
 
 #: A thruster whose map is known exactly (a simulator's own model of its boat).
@@ -303,19 +303,8 @@ EXACT = ThrusterUncertainty(gain_rel=0.0, reverse_factor_rel=0.0, idle_ahead_n=0
                             idle_astern_n=0.0, angle_deg=0.0)
 
 
-class Thruster(_Strict):
-    """One thruster: where it sits (body frame), how it turns, how its command maps to thrust."""
-
-    id: str
-    x_m: float
-    y_m: float
-    mount: Annotated[SteerableMount | AzimuthMount | FixedMount, Field(discriminator="kind")]
-    map: Annotated[LinearMap | QuadraticMap | TableMap, Field(discriminator="kind")]
-    time_constant_s: PositiveFloat = 0.5
-    uncertainty: ThrusterUncertainty | None = None
-    #: what the logged shaft speed is (rpm maps): the helm's command, which the thrust follows
-    #: through ``time_constant_s``, or the measured shaft speed, which it follows at once
-    rpm_source: Literal["commanded", "measured"] = "commanded"
+class _ThrusterRules(_Strict):
+    """What the file format adds to the core's thruster: the id's rule and the methods."""
 
     def resolved_uncertainty(self) -> dict[str, float]:
         """The uncertainty the estimators use, in the core's units (``gain_rel``,
@@ -332,7 +321,7 @@ class Thruster(_Strict):
         return self.map.kind == "linear" or getattr(self.map, "input", "") == "throttle_pct"
 
     @model_validator(mode="after")
-    def _id_ok(self) -> Thruster:
+    def _id_ok(self) -> _ThrusterRules:
         if not THRUSTER_ID.match(self.id):
             raise ValueError(
                 f"id {self.id!r} is not a column-safe name; expected lower case letters, "
@@ -340,13 +329,19 @@ class Thruster(_Strict):
         return self
 
     def to_core(self) -> dict[str, Any]:
-        mount = core_form(self.mount)
-        unc = (self.uncertainty or ThrusterUncertainty()).to_core(self.map)
-        core_map = self.map.to_core() if isinstance(self.map, TableMap) else \
-            self.map.model_dump()
-        return {"id": self.id, "x_m": self.x_m, "y_m": self.y_m, "mount": mount,
-                "map": core_map, "time_constant_s": self.time_constant_s,
-                "uncertainty": unc, "rpm_source": self.rpm_source}
+        core = core_form(self)
+        core["uncertainty"] = (self.uncertainty or ThrusterUncertainty()).to_core(self.map)
+        if isinstance(self.map, TableMap):
+            core["map"] = self.map.to_core()
+        return core
+
+
+#: A thruster: the core's struct, its mount, map and uncertainty the sections built above
+Thruster = core_section("thruster", "Thruster", base=_ThrusterRules, composite={
+    "mount": (Annotated[SteerableMount | AzimuthMount | FixedMount,
+                        Field(discriminator="kind")], ...),
+    "map": (Annotated[LinearMap | QuadraticMap | TableMap, Field(discriminator="kind")], ...),
+    "uncertainty": (ThrusterUncertainty | None, None)})
 
 
 class Vessel(_Strict):

@@ -10,8 +10,9 @@
 use schemars::{schema_for, Schema};
 
 /// (file table, core struct) of every section generated from the core: the scenario's
-/// `[wind]`, `[waves]`, `[current]` and `[initial]`, the vessel's `[windage]` and each
-/// thruster's `mount` (a tagged union: one schema per `kind`).
+/// `[wind]`, `[waves]`, `[current]` and `[initial]`, the vessel's `[windage]`, and each
+/// thruster's `mount` and `map` (tagged unions: one schema per `kind`; the table map's file
+/// form is the Python layer's) and `uncertainty`, and the thruster's own fields.
 pub fn file_sections() -> Vec<(&'static str, Schema)> {
     vec![
         ("wind", schema_for!(crate::weather::Wind)),
@@ -20,5 +21,8 @@ pub fn file_sections() -> Vec<(&'static str, Schema)> {
         ("initial", schema_for!(crate::sim::Initial)),
         ("windage", schema_for!(crate::model::Windage)),
         ("mount", schema_for!(crate::thruster::Mount)),
+        ("thrust_map", schema_for!(crate::thruster::ThrustMap)),
+        ("uncertainty", schema_for!(crate::thruster::UncertaintySpec)),
+        ("thruster", schema_for!(crate::thruster::Thruster)),
     ]
 }

@@ -45,7 +45,11 @@ pub enum Mount {
 }
 
 /// Map from the helm's command to thrust.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+///
+/// The vessel file's linear and quadratic `map` tables are generated from this enum
+/// ([`crate::schema`]); a table map's file form differs (throttle in per cent) and is the
+/// Python layer's.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 #[allow(
     clippy::large_enum_variant,
@@ -55,25 +59,39 @@ pub enum ThrustMap {
     /// Thesis eq. 3.15: ahead `T = idle_ahead + gain kappa`, astern
     /// `T = -(idle_astern + reverse_factor gain kappa)`, neutral 0; throttle kappa in [0, 1].
     Linear {
+        /// thrust per unit throttle ahead, N (the gain of eq. 3.15)
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         gain_n: f64,
+        /// astern gain as a share of the gain ahead (at most 1.5)
+        #[schemars(extend("exclusiveMinimum" = 0.0, "maximum" = 1.5))]
         reverse_factor: f64,
+        /// thrust in gear ahead at zero throttle, N
+        #[schemars(range(min = 0.0))]
         idle_ahead_n: f64,
+        /// thrust in gear astern at zero throttle (its magnitude), N
+        #[schemars(range(min = 0.0))]
         idle_astern_n: f64,
     },
     /// `T = k n|n|` with separate k ahead and astern, n the shaft speed in rpm.
     Quadratic {
+        /// k ahead, N/rpm^2
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         k_ahead_n_per_rpm2: f64,
+        /// k astern, N/rpm^2
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         k_astern_n_per_rpm2: f64,
+        /// the largest shaft speed either way, rpm
+        #[schemars(extend("exclusiveMinimum" = 0.0))]
         max_rpm: f64,
     },
     /// Thrust tabulated against throttle (with the gear) or shaft speed, ahead and astern
     /// apart (thesis App. A suggests a table for the reverse factor), interpolated linearly
     /// between the knots and held beyond the last.
-    Table(ThrustTable),
+    Table(#[schemars(with = "TableSpec")] ThrustTable),
 }
 
 /// What a table's first column is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum TableInput {
     /// Throttle 0..1, the gear giving the sign (ahead, neutral, astern).
@@ -177,8 +195,9 @@ pub struct ThrustTable {
     pub astern: Knots,
 }
 
-/// A thrust table as a file gives it: `[[x, thrust_n], ...]` per direction.
-#[derive(Debug, Clone, Deserialize)]
+/// A thrust table in the core's form: `[[x, thrust_n], ...]` per direction, x a throttle
+/// 0..1 or |rpm|.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TableSpec {
     pub input: TableInput,
@@ -215,7 +234,9 @@ impl ThrustMap {
 }
 
 /// What a drive's logged shaft speed is (rpm maps only; issue 10 part 4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, serde::Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum RpmSource {
     /// the helm's or the DP's rpm command: the thrust follows it through the drive's lag
@@ -228,25 +249,43 @@ pub enum RpmSource {
     Measured,
 }
 
-/// A thruster of the vessel.
-#[derive(Debug, Clone, Deserialize)]
+/// One thruster: where it sits (body frame), how it turns, how its command maps to thrust.
+///
+/// The vessel file's `[[thrusters]]` tables are generated from this struct
+/// ([`crate::schema`]); the Python layer adds the id's rule (a column-safe name) and the
+/// table map's file form.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Thruster {
+    /// the thruster's name, the prefix of its log columns
     pub id: String,
+    /// position ahead of the body origin, m
     pub x_m: f64,
+    /// position to starboard of the body origin, m
     pub y_m: f64,
+    /// how its thrust direction can move
     pub mount: Mount,
+    /// how its command maps to thrust
     pub map: ThrustMap,
-    /// First-order lag from commanded to produced thrust.
+    /// first-order lag from commanded to produced thrust, s
+    #[serde(default = "Thruster::default_time_constant_s")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub time_constant_s: f64,
     /// 1-sigma uncertainty of the thrust map and the angle, as the vessel gives it: a field
     /// left out (or no table at all) takes the default rule of
     /// [`ThrusterUncertainty::default_for`], here and only here ([`Thruster::uncertainty`]).
     #[serde(default)]
     pub uncertainty: Option<UncertaintySpec>,
-    /// what the logged shaft speed is, for an rpm map
+    /// what the logged shaft speed is (rpm maps): the helm's command, which the thrust
+    /// follows through `time_constant_s`, or the measured shaft speed, which it follows at once
     #[serde(default)]
     pub rpm_source: RpmSource,
+}
+
+impl Thruster {
+    fn default_time_constant_s() -> f64 {
+        0.5
+    }
 }
 
 /// How well a thruster's map is known: the 1-sigma of each parameter that shapes its force.
@@ -265,15 +304,37 @@ pub struct ThrusterUncertainty {
     pub angle_rad: f64,
 }
 
-/// The uncertainty as a vessel file gives it: each field optional, the rest by the default
-/// rule ([`ThrusterUncertainty::default_for`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
+/// 1-sigma uncertainty of a thruster's map and angle (docs/vessels.md, "Uncertainty").
+///
+/// `gain_rel` and `reverse_factor_rel` are shares of the gain and the reverse factor (of
+/// `k_ahead` and `k_astern` for a quadratic map), the idle thrusts in newtons, the angle an
+/// offset. A field left out, or a thruster without this table, takes the default rule
+/// (15 %, 20 %, 30 % of each idle thrust, 2 deg), which lives in the core alone
+/// ([`ThrusterUncertainty::default_for`]).
+///
+/// The vessel file's `uncertainty` table is generated from this struct ([`crate::schema`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct UncertaintySpec {
+    /// share of the gain (of k ahead)
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
     pub gain_rel: Option<f64>,
+    /// share of the reverse factor (of k astern)
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
     pub reverse_factor_rel: Option<f64>,
+    /// idle thrust ahead, N
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
     pub idle_ahead_n: Option<f64>,
+    /// idle thrust astern, N
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
     pub idle_astern_n: Option<f64>,
+    /// offset of the steering or azimuth angle (or a fixed mount's direction), at most 90 deg
+    #[serde(default)]
+    #[schemars(range(min = 0.0, max = core::f64::consts::FRAC_PI_2))]
     pub angle_rad: Option<f64>,
 }
 
