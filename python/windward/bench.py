@@ -236,12 +236,12 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
 
 
 def payoff_metrics(log: Log) -> dict[str, float]:
-    """From the truth: the 95 % hold radius (from 60 s on), the worst excursion in the 120 s
-    after the weather veers, the recovery time (until the distance stays within the hold's
-    p95 before the veer), mean summed |thrust| over the whole run and in the steady holds
-    (the last :data:`PAYOFF_HOLD_S` before the veer and at the end), a fuel proxy (mean of
-    the summed |thrust|^1.5, N^1.5: a propeller's power goes as thrust^1.5 at zero speed),
-    and the time the allocation spent saturated."""
+    """From the truth: the 95 % hold radius (from 60 s on, and in the steady holds), the
+    worst excursion in the 120 s after the weather veers, the recovery time (until the
+    distance stays within the hold's p95 before the veer), mean summed |thrust| over the
+    whole run and in the steady holds (the last :data:`PAYOFF_HOLD_S` before the veer and at
+    the end), a fuel proxy (mean of the summed |thrust|^1.5, N^1.5: a propeller's power
+    goes as thrust^1.5 at zero speed), and the time the allocation spent saturated."""
     f = log.frame
     t = f["time_s"].to_numpy()
     dist = np.hypot(f["true_north_m"], f["true_east_m"]).to_numpy()
@@ -254,6 +254,7 @@ def payoff_metrics(log: Log) -> dict[str, float]:
             | (t >= t[-1] - PAYOFF_HOLD_S))
     bad = np.flatnonzero((t >= PAYOFF_CHANGE_S) & (dist > bound))
     return {"hold_p95_m": float(np.percentile(dist[t >= 60.0], 95)),
+            "hold_p95_steady_m": float(np.percentile(dist[hold], 95)),
             "worst_after_change_m": float(dist[after].max()),
             "recovery_s": 0.0 if len(bad) == 0 else float(t[bad[-1]] - PAYOFF_CHANGE_S),
             "thrust_mean_n": float(thrust.sum(axis=1).mean()),
@@ -277,7 +278,8 @@ def payoff_table(base_seed: int, quick: bool, workers: int | None = None) -> pd.
     t = pd.DataFrame(rows).groupby(["vessel", "weather", "mode"], sort=False).median(
         numeric_only=True).drop(columns="seed")
     fixed = t.xs("fixed", level="mode")
-    for col in ("hold_p95_m", "worst_after_change_m", "thrust_mean_n", "thrust_hold_n"):
+    for col in ("hold_p95_m", "hold_p95_steady_m", "worst_after_change_m", "thrust_mean_n",
+                "thrust_hold_n"):
         t[f"{col} / fixed"] = [t.loc[i, col] / fixed.loc[i[:2], col] for i in t.index]
     return t
 
@@ -613,7 +615,8 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "forward at full gain (what perfect knowledge of the weather gives); the "
                   "in-loop estimator is told a calibrated boat's uncertainty "
                   "(`bench.payoff_scenario`). From the truth: "
-                  "the 95 % hold radius, the worst excursion in the 120 s after the veer, the "
+                  "the 95 % hold radius (from 60 s on, and in the steady holds: "
+                  "`hold_p95_steady_m`), the worst excursion in the 120 s after the veer, the "
                   "recovery time (until the distance stays within the hold's p95 before it), "
                   "mean summed |thrust| over the run and in the steady holds (`thrust_hold_n`: "
                   "the 120 s before the veer and the last 120 s, once the heading has come "
