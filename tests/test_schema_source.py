@@ -173,3 +173,27 @@ def test_the_thruster_is_the_core_s_struct_with_the_file_format_s_rules():
         Thruster(**d, rpm_source="guessed")
     with pytest.raises(ValidationError, match="column-safe"):
         Thruster(**(d | {"id": "Port Engine"}))
+
+
+def test_the_vessel_s_and_the_scenario_s_own_numbers_are_the_core_s():
+    """The core's top-level fields are the files' too, with the core's ranges and
+    defaults; what the file adds (notes, the vessel by name, named mass and damping terms,
+    the weather's and the controller's tables) comes beside them."""
+    for table, model, own in (
+            ("vessel", ww.Vessel, {"description", "beam_m", "mass", "damping", "sources"}),
+            ("scenario", ww.Scenario, {"description", "vessel", "wind", "waves", "current",
+                                       "weather_change", "controller", "setpoints",
+                                       "open_loop", "sensors"})):
+        props = SCHEMAS[table]["properties"]
+        assert set(model.model_fields) == set(props) | own, table
+        for name, prop in props.items():
+            if "default" in prop and not isinstance(prop["default"], dict):
+                assert model.model_fields[name].default == prop["default"], (table, name)
+    s = ww.load_scenario({"name": "x", "vessel": "thesis-30ft", "duration_s": 5.0,
+                          "controller": {}})
+    assert (s.dt_s, s.seed, s.truth_window_s) == (0.02, 0, 60.0)
+    for bad, field in (({"dt_s": 0.6}, "dt_s"), ({"seed": -1}, "seed"),
+                       ({"duration_s": 0.0}, "duration_s")):
+        with pytest.raises(ConfigError, match=field):
+            ww.load_scenario({"name": "x", "vessel": "thesis-30ft", "duration_s": 5.0,
+                              "controller": {}} | bad)

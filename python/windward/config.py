@@ -8,13 +8,14 @@ convert at this edge and produce the JSON the Rust core reads.
 
 The sections that are the core's own structs under the same names (``[wind]``,
 ``[waves]``, ``[current]``, ``[initial]``, ``[windage]``, ``[[thrusters]]`` with their
-``mount``, linear and quadratic ``map`` and ``uncertainty``) are not declared here: their
-models are built from the core's schemas (:func:`core_section`, :func:`core_union`, from
-``windward_core::schema``), fields, documentation, ranges and defaults, so a new field of
-theirs is written once, in the Rust struct. The rest (names,
-presets, per-vessel defaults, the damping's and mass's named terms, the controller's derived
-settings, the table map's per-cent throttle, a thruster id's rule) is what the file format
-adds, declared here.
+``mount``, linear and quadratic ``map`` and ``uncertainty``, and the scenario's and the
+vessel's own numbers) are not declared here: their models are built from the core's
+schemas (:func:`core_section`, :func:`core_union`, from ``windward_core::schema``), fields,
+documentation, ranges and defaults, so a new field of theirs is written once, in the Rust
+struct. The rest (notes, presets and the vessel by name, per-vessel defaults, the damping's
+and mass's named terms, the controller's derived settings, the table map's per-cent
+throttle, a thruster id's rule, the checks across fields) is what the file format adds,
+declared here.
 
 Frames and signs are those of ``docs/conventions.md``.
 """
@@ -134,7 +135,9 @@ _JSON_TYPES: dict[str, type] = {"number": float, "integer": int, "boolean": bool
 
 def core_section(table: str, class_name: str, schema: dict[str, Any] | None = None,
                  base: type[BaseModel] | None = None,
-                 composite: dict[str, tuple[Any, Any]] | None = None) -> type[BaseModel]:
+                 composite: dict[str, tuple[Any, Any]] | None = None,
+                 file_only: dict[str, tuple[Any, Any]] | None = None,
+                 order: list[str] | None = None, doc: str | None = None) -> type[BaseModel]:
     """The file model of a section declared by a core struct (``windward_core::schema``):
     each field of the struct under its file name (``x_rad`` as ``x_deg``, ``x_radps`` as
     ``x_dps``, unless the schema keeps the file in rad/s), in degrees where the core has
@@ -145,14 +148,20 @@ def core_section(table: str, class_name: str, schema: dict[str, Any] | None = No
     the core's (for tests of the rule); ``base`` adds what the file format adds (methods,
     cross-field checks) to the model; ``composite`` gives the (annotation, default) of the
     fields that are sections of their own (the models built for them), in the struct's
-    order."""
+    order; ``file_only`` those the core's struct does not have (the file format's own:
+    notes, a vessel by name, named terms the core gets assembled), placed by ``order``;
+    ``doc`` replaces the struct's documentation where the file's section is more than it."""
     schema = _SCHEMAS[table] if schema is None else schema
     required = set(schema.get("required", []))
     defs = schema.get("$defs", {})
     fields: dict[str, Any] = {}
     for core_name, prop in schema["properties"].items():
         if composite and core_name in composite:
-            fields[core_name] = composite[core_name]
+            ann, default = composite[core_name]
+            limits = {key: prop[js] for js, key in (("minItems", "min_length"),
+                                                    ("maxItems", "max_length")) if js in prop}
+            fields[core_name] = (Annotated[ann, Field(**limits)] if limits else ann,
+                                 Field(default, description=prop.get("description")))
             continue
         if "$ref" in prop:  # an enum of names
             names = [v["const"] for v in defs[prop["$ref"].rsplit("/", 1)[1]]["oneOf"]]
@@ -168,23 +177,37 @@ def core_section(table: str, class_name: str, schema: dict[str, Any] | None = No
         if "const" in prop:
             fields[name] = (Literal[prop["const"]], ...)
             continue
+        types = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
+        kind = _JSON_TYPES[next(t for t in types if t != "null")]
+        if kind is not float:  # an integer's bounds and default as they are
+            conv = _same
         limits = {key: conv(prop[js]) for js, key in (
             ("minimum", "ge"), ("maximum", "le"), ("exclusiveMinimum", "gt"),
             ("exclusiveMaximum", "lt")) if js in prop}
-        types = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
-        kind = _JSON_TYPES[next(t for t in types if t != "null")]
+        limits |= {key: prop[js] for js, key in (("minItems", "min_length"),
+                                                 ("maxItems", "max_length")) if js in prop}
         value = prop.get("default")
         default = ... if core_name in required else (
-            conv(value) if kind is float and value is not None else value)
+            conv(value) if value is not None else value)
         annotated: Any = Annotated[kind, Field(**limits)]
         if "null" in types:
             annotated = annotated | None
         fields[name] = (annotated, Field(default, description=prop.get("description")))
     # the struct's documentation, without the paragraph that says it is generated
-    doc = "\n\n".join(p.replace("\n", " ") for p in schema.get("description", "").split("\n\n")
-                      if "generated from" not in p)
+    if doc is None:
+        doc = "\n\n".join(p.replace("\n", " ") for p in
+                          schema.get("description", "").split("\n\n")
+                          if "generated from" not in p)
+    fields |= file_only or {}
+    if order is not None:
+        assert sorted(order) == sorted(fields), (class_name, set(order) ^ set(fields))
+        fields = {k: fields[k] for k in order}
     return create_model(class_name, __base__=base or _Strict, __doc__=doc,
                         __module__=__name__, **fields)
+
+
+def _same(x: Any) -> Any:
+    return x
 
 
 def core_union(table: str, class_names: dict[str, str],
@@ -344,18 +367,9 @@ Thruster = core_section("thruster", "Thruster", base=_ThrusterRules, composite={
     "uncertainty": (ThrusterUncertainty | None, None)})
 
 
-class Vessel(_Strict):
-    """A vessel description (the schema of the files in ``presets/vessels``)."""
-
-    name: str
-    description: str = ""
-    length_m: PositiveFloat = Field(description="length overall, L_oa")
-    beam_m: PositiveFloat | None = None
-    mass: MassProperties
-    damping: DampingCoefficients
-    windage: Windage
-    thrusters: Annotated[list[Thruster], Field(min_length=1, max_length=8)]
-    sources: dict[str, str] = Field(default_factory=dict)
+class _VesselRules(_Strict):
+    """What the vessel file adds to the core's vessel: unique thruster ids, the core's
+    checks when a file is loaded, the exact copy and the core's form."""
 
     @model_validator(mode="after")
     def _unique_ids(self) -> Vessel:
@@ -396,6 +410,20 @@ class Vessel(_Strict):
 
     def to_core_json(self) -> str:
         return json.dumps(self.to_core())
+
+
+#: A vessel description (the schema of the files in ``presets/vessels``): the core's
+#: ``name``, ``length_m``, ``[windage]`` and ``[[thrusters]]``, and the file's own notes,
+#: beam, ``[mass]`` and ``[damping]`` (named terms) and ``[sources]``
+Vessel = core_section(
+    "vessel", "Vessel", base=_VesselRules,
+    doc="A vessel description (the schema of the files in ``presets/vessels``).",
+    composite={"windage": (Windage, ...), "thrusters": (list[Thruster], ...)},
+    file_only={"description": (str, ""), "beam_m": (PositiveFloat | None, None),
+               "mass": (MassProperties, ...), "damping": (DampingCoefficients, ...),
+               "sources": (dict[str, str], Field(default_factory=dict))},
+    order=["name", "description", "length_m", "beam_m", "mass", "damping", "windage",
+           "thrusters", "sources"])
 
 
 # ----------------------------------------------------------------------------- scenario
@@ -631,8 +659,7 @@ class SensorsConfig(_Strict):
         }
 
 
-class Scenario(_Strict):
-    """A scenario (the schema of the files in ``presets/scenarios``).
+_SCENARIO_DOC = """A scenario (the schema of the files in ``presets/scenarios``).
 
     ``vessel`` is a preset name or a path to a vessel TOML (relative to the scenario file),
     or an inline vessel table. A ``controller`` table means station keeping (with
@@ -640,22 +667,10 @@ class Scenario(_Strict):
     give the helm commands directly. One of the two, not both.
     """
 
-    name: str
-    description: str = ""
-    vessel: Vessel
-    duration_s: PositiveFloat
-    dt_s: Annotated[float, Field(gt=0, le=0.5)] = 0.02
-    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
-    truth_window_s: PositiveFloat = 60.0
-    initial: Initial = Initial()
-    wind: WindConfig = WindConfig()
-    waves: WavesConfig = WavesConfig()
-    current: CurrentConfig = CurrentConfig()
-    weather_change: WeatherChange | None = None
-    controller: ControllerConfig | None = None
-    setpoints: list[SetpointConfig] = Field(default_factory=list)
-    open_loop: list[SegmentConfig] | None = None
-    sensors: SensorsConfig = SensorsConfig()
+
+class _ScenarioRules(_Strict):
+    """What the scenario file adds to the core's scenario: the vessel by name, the
+    consistency of control and setpoints, the core's checks, and the core's form."""
 
     @model_validator(mode="before")
     @classmethod
@@ -760,6 +775,25 @@ class Scenario(_Strict):
         for k, val in changes.items():
             data[k] = val.model_dump() if isinstance(val, BaseModel) else val
         return _validate(Scenario, data, f"scenario {self.name!r}")
+
+
+#: The core's ``name``, ``duration_s``, ``dt_s``, ``seed``, ``truth_window_s`` and
+#: ``[initial]``, and the file's own tables: the vessel (by name, path or inline), the
+#: weather's, the controller's and setpoints or open-loop segments, the sensors'
+Scenario = core_section(
+    "scenario", "Scenario", base=_ScenarioRules, doc=_SCENARIO_DOC,
+    composite={"initial": (Initial, Initial())},
+    file_only={"description": (str, ""), "vessel": (Vessel, ...),
+               "wind": (WindConfig, WindConfig()), "waves": (WavesConfig, WavesConfig()),
+               "current": (CurrentConfig, CurrentConfig()),
+               "weather_change": (WeatherChange | None, None),
+               "controller": (ControllerConfig | None, None),
+               "setpoints": (list[SetpointConfig], Field(default_factory=list)),
+               "open_loop": (list[SegmentConfig] | None, None),
+               "sensors": (SensorsConfig, SensorsConfig())},
+    order=["name", "description", "vessel", "duration_s", "dt_s", "seed", "truth_window_s",
+           "initial", "wind", "waves", "current", "weather_change", "controller",
+           "setpoints", "open_loop", "sensors"])
 
 
 # ----------------------------------------------------------------------------- loading

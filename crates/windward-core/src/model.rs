@@ -76,17 +76,31 @@ impl Windage {
 }
 
 /// A vessel in the core's form: every number SI, the mass matrix assembled.
-#[derive(Debug, Clone, Deserialize)]
+///
+/// The vessel file's `name`, `length_m`, `[windage]` and `[[thrusters]]` are generated from
+/// this struct ([`crate::schema`]); the mass and the damping have a file form of their own
+/// (named terms, from which the Python layer assembles these), as have the file's notes.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Vessel {
+    /// the vessel's name
     pub name: String,
+    /// length overall, L_oa, m
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub length_m: f64,
+    #[schemars(skip)]
     pub mass_kg: f64,
+    #[schemars(skip)]
     pub x_g_m: f64,
     /// Rigid-body plus added mass, eq. 3.5 (row-major).
+    #[schemars(skip)]
     pub mass_matrix: [[f64; 3]; 3],
+    #[schemars(skip)]
     pub damping: Damping,
+    /// wind areas and coefficients
     pub windage: Windage,
+    /// the thrusters, 1 to [`crate::MAX_THRUSTERS`]
+    #[schemars(length(min = 1, max = 8))]
     pub thrusters: Vec<Thruster>,
 }
 

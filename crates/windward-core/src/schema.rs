@@ -12,7 +12,8 @@ use schemars::{schema_for, Schema};
 /// (file table, core struct) of every section generated from the core: the scenario's
 /// `[wind]`, `[waves]`, `[current]` and `[initial]`, the vessel's `[windage]`, and each
 /// thruster's `mount` and `map` (tagged unions: one schema per `kind`; the table map's file
-/// form is the Python layer's) and `uncertainty`, and the thruster's own fields.
+/// form is the Python layer's) and `uncertainty`, the thruster's own fields, and the
+/// vessel's and the scenario's own numbers (their other parts have a file form of their own).
 pub fn file_sections() -> Vec<(&'static str, Schema)> {
     vec![
         ("wind", schema_for!(crate::weather::Wind)),
@@ -24,5 +25,7 @@ pub fn file_sections() -> Vec<(&'static str, Schema)> {
         ("thrust_map", schema_for!(crate::thruster::ThrustMap)),
         ("uncertainty", schema_for!(crate::thruster::UncertaintySpec)),
         ("thruster", schema_for!(crate::thruster::Thruster)),
+        ("vessel", schema_for!(crate::model::Vessel)),
+        ("scenario", schema_for!(crate::sim::Scenario)),
     ]
 }

@@ -98,23 +98,56 @@ pub struct Initial {
 }
 
 /// A scenario in the core's form (SI, radians), as the Python configuration compiles it.
-#[derive(Debug, Clone, Deserialize)]
+///
+/// The scenario file's own numbers (`name`, `duration_s`, `dt_s`, `seed`,
+/// `truth_window_s`) and its `[initial]` are generated from this struct ([`crate::schema`]);
+/// the rest has a file form of its own (the vessel by name, the weather's tables, the
+/// controller and its setpoints, the sensors), the Python layer's.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// the run's name
     pub name: String,
+    #[schemars(skip)]
     pub vessel: Vessel,
+    #[schemars(skip)]
     pub weather: Weather,
+    #[schemars(skip)]
     pub control: Control,
+    #[schemars(skip)]
     pub sensors: Sensors,
+    /// initial pose and velocity
+    #[serde(default)]
     pub initial: Initial,
+    /// simulated time, s
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub duration_s: f64,
+    /// integration step, s (at most 0.5)
+    #[serde(default = "Scenario::default_dt_s")]
+    #[schemars(extend("exclusiveMinimum" = 0.0, "maximum" = 0.5))]
     pub dt_s: f64,
+    /// seed of the weather's and the sensors' random generators
+    #[serde(default)]
+    #[schemars(range(max = 9_223_372_036_854_775_807u64))]
     pub seed: u64,
+    /// window of the centred moving average that makes `true_weather_from_deg`, s
+    #[serde(default = "Scenario::default_truth_window_s")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub truth_window_s: f64,
     /// an estimator in the loop, whose force the station keeper may feed forward and whose
     /// direction it may turn the bow into; none = off
     #[serde(default)]
+    #[schemars(skip)]
     pub in_loop: Option<InLoop>,
+}
+
+impl Scenario {
+    fn default_dt_s() -> f64 {
+        0.02
+    }
+    fn default_truth_window_s() -> f64 {
+        60.0
+    }
 }
 
 /// Share of the feed-forward gain given to an estimate in `model-doubt` ([`InLoop`]).
