@@ -15,9 +15,11 @@ from windward import _core
 from windward.config import (
     AzimuthMount,
     CurrentConfig,
+    DampingCoefficients,
     FixedMount,
     Initial,
     LinearMap,
+    MassProperties,
     QuadraticMap,
     SteerableMount,
     Thruster,
@@ -32,7 +34,7 @@ from windward.errors import ConfigError
 
 SCHEMAS = json.loads(_core.file_sections())
 MODELS = {"wind": WindConfig, "waves": WavesConfig, "current": CurrentConfig,
-          "initial": Initial, "windage": Windage}
+          "initial": Initial, "windage": Windage, "damping": DampingCoefficients}
 MOUNTS = {"steerable": SteerableMount, "azimuth": AzimuthMount, "fixed": FixedMount}
 
 
@@ -197,3 +199,27 @@ def test_the_vessel_s_and_the_scenario_s_own_numbers_are_the_core_s():
         with pytest.raises(ConfigError, match=field):
             ww.load_scenario({"name": "x", "vessel": "thesis-30ft", "duration_s": 5.0,
                               "controller": {}} | bad)
+
+
+def test_the_mass_and_the_damping_are_assembled_by_the_core():
+    """The file's named terms are the core's (``MassTerms``, ``DampingTerms``), and so is
+    their assembly into M and D_L: one form of the mass or the other, refused in one line."""
+    assert list(MassProperties.model_fields) == list(SCHEMAS["mass"]["properties"])
+    m = MassProperties(mass_kg=1000.0, x_g_m=0.5, inertia_z_kgm2=4000.0,
+                       added_mass_surge_kg=50.0, added_mass_sway_kg=300.0,
+                       added_mass_sway_yaw_kgm=20.0, added_mass_yaw_kgm2=600.0)
+    assert m.mass_matrix() == [[1050.0, 0.0, 0.0], [0.0, 1300.0, 520.0],
+                               [0.0, 520.0, 4600.0]]
+    full = [[1.0, 0.0, 0.0], [0.0, 2.0, 0.1], [0.0, 0.1, 3.0]]
+    assert MassProperties(mass_kg=1.0, matrix=full).mass_matrix() == full
+    with pytest.raises(ValidationError, match="give either inertia_z_kgm2"):
+        MassProperties(mass_kg=1000.0)
+    with pytest.raises(ValidationError, match="not both"):
+        MassProperties(mass_kg=1.0, inertia_z_kgm2=2.0, matrix=full)
+    d = DampingCoefficients(surge_linear_ahead=1.0, surge_linear_astern=2.0, sway_linear=3.0,
+                            yaw_linear=4.0, sway_yaw_linear=5.0, yaw_sway_linear=6.0)
+    assert d.to_core()["linear"] == [[1.0, 0.0, 0.0], [0.0, 3.0, 5.0], [0.0, 6.0, 4.0]]
+    assert d.to_core()["surge_linear_astern"] == 2.0
+    with pytest.raises(ValidationError):
+        DampingCoefficients(surge_linear_ahead=-1.0, surge_linear_astern=2.0, sway_linear=3.0,
+                            yaw_linear=4.0)

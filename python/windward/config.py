@@ -7,15 +7,16 @@ Degrees in files, radians in the core: :meth:`Vessel.to_core` and :meth:`Scenari
 convert at this edge and produce the JSON the Rust core reads.
 
 The sections that are the core's own structs under the same names (``[wind]``,
-``[waves]``, ``[current]``, ``[initial]``, ``[windage]``, ``[[thrusters]]`` with their
-``mount``, linear and quadratic ``map`` and ``uncertainty``, and the scenario's and the
-vessel's own numbers) are not declared here: their models are built from the core's
-schemas (:func:`core_section`, :func:`core_union`, from ``windward_core::schema``), fields,
-documentation, ranges and defaults, so a new field of theirs is written once, in the Rust
-struct. The rest (notes, presets and the vessel by name, per-vessel defaults, the damping's
-and mass's named terms, the controller's derived settings, the table map's per-cent
-throttle, a thruster id's rule, the checks across fields) is what the file format adds,
-declared here.
+``[waves]``, ``[current]``, ``[initial]``, ``[mass]``, ``[damping]``, ``[windage]``,
+``[[thrusters]]`` with their ``mount``, linear and quadratic ``map`` and ``uncertainty``,
+and the scenario's and the vessel's own numbers) are not declared here: their models are
+built from the core's schemas (:func:`core_section`, :func:`core_union`, from
+``windward_core::schema``), fields, documentation, ranges and defaults, so a new field of
+theirs is written once, in the Rust struct (and so is the assembly of M and D_L from the
+named terms). The rest (notes,
+presets and the vessel by name, per-vessel defaults, the controller's derived settings, the
+table map's per-cent throttle, a thruster id's rule, the checks across fields) is what the
+file format adds, declared here.
 
 Frames and signs are those of ``docs/conventions.md``.
 """
@@ -51,79 +52,6 @@ class _Strict(BaseModel):
 
 
 # ----------------------------------------------------------------------------- vessel
-
-
-class MassProperties(_Strict):
-    """Rigid-body and added mass (thesis eq. 3.5).
-
-    Either the physical parameters (``inertia_z_kgm2`` and the added-mass terms, all given
-    as positive magnitudes of -X_udot, -Y_vdot, -Y_rdot, -N_rdot) or a full ``matrix``.
-    ``mass_kg`` and ``x_g_m`` are needed in both cases: they set C_RB (eq. 3.6).
-    """
-
-    mass_kg: PositiveFloat
-    x_g_m: float = 0.0
-    inertia_z_kgm2: PositiveFloat | None = Field(
-        None, description="yaw inertia about the body origin")
-    added_mass_surge_kg: NonNegFloat = 0.0
-    added_mass_sway_kg: NonNegFloat = 0.0
-    added_mass_sway_yaw_kgm: float = 0.0
-    added_mass_yaw_kgm2: NonNegFloat = 0.0
-    matrix: Matrix3 | None = Field(None, description="full M, rigid body plus added mass")
-
-    @model_validator(mode="after")
-    def _one_form(self) -> MassProperties:
-        if self.matrix is None and self.inertia_z_kgm2 is None:
-            raise ValueError("give either inertia_z_kgm2 (with the added-mass terms) or matrix")
-        if self.matrix is not None and self.inertia_z_kgm2 is not None:
-            raise ValueError("give inertia_z_kgm2 or matrix, not both")
-        # symmetric and positive definite: the core's check (Vessel._core_checks), written once
-        return self
-
-    def mass_matrix(self) -> list[list[float]]:
-        """M of eq. 3.5."""
-        if self.matrix is not None:
-            return [list(r) for r in self.matrix]
-        m, xg = self.mass_kg, self.x_g_m
-        c = m * xg + self.added_mass_sway_yaw_kgm
-        return [
-            [m + self.added_mass_surge_kg, 0.0, 0.0],
-            [0.0, m + self.added_mass_sway_kg, c],
-            [0.0, c, self.inertia_z_kgm2 + self.added_mass_yaw_kgm2],
-        ]
-
-
-class DampingCoefficients(_Strict):
-    """Linear plus quadratic damping (eq. 3.8 in Fossen's form), positive magnitudes.
-
-    Units: linear surge and sway N/(m/s), linear yaw N m/(rad/s), cross terms accordingly;
-    quadratic surge and sway N/(m/s)^2, yaw N m/(rad/s)^2.
-    """
-
-    surge_linear_ahead: NonNegFloat
-    surge_linear_astern: NonNegFloat
-    sway_linear: NonNegFloat
-    yaw_linear: NonNegFloat
-    sway_yaw_linear: float = 0.0
-    yaw_sway_linear: float = 0.0
-    surge_quadratic_ahead: NonNegFloat = 0.0
-    surge_quadratic_astern: NonNegFloat = 0.0
-    sway_quadratic: NonNegFloat = 0.0
-    yaw_quadratic: NonNegFloat = 0.0
-
-    def to_core(self) -> dict[str, Any]:
-        return {
-            "linear": [
-                [self.surge_linear_ahead, 0.0, 0.0],
-                [0.0, self.sway_linear, self.sway_yaw_linear],
-                [0.0, self.yaw_sway_linear, self.yaw_linear],
-            ],
-            "surge_linear_astern": self.surge_linear_astern,
-            "surge_quadratic_ahead": self.surge_quadratic_ahead,
-            "surge_quadratic_astern": self.surge_quadratic_astern,
-            "sway_quadratic": self.sway_quadratic,
-            "yaw_quadratic": self.yaw_quadratic,
-        }
 
 
 #: The file format's angle units and the core's: degrees in files, radians inside the core.
@@ -222,6 +150,29 @@ def core_union(table: str, class_names: dict[str, str],
 
 
 Windage = core_section("windage", "Windage")
+
+
+class _MassRules(_Strict):
+    @model_validator(mode="after")
+    def _one_form(self) -> _MassRules:
+        self.mass_matrix()  # one of the two forms: the core's rule, written once
+        # symmetric and positive definite: the core's check (Vessel._core_checks)
+        return self
+
+    def mass_matrix(self) -> list[list[float]]:
+        """M of eq. 3.5, assembled by the core (``MassTerms::mass_matrix``)."""
+        return [list(r) for r in _core.mass_matrix_from_terms(json.dumps(core_form(self)))]
+
+
+class _DampingRules(_Strict):
+    def to_core(self) -> dict[str, Any]:
+        """The core's damping, assembled by the core (``DampingTerms::damping``)."""
+        return json.loads(_core.damping_from_terms(json.dumps(core_form(self))))
+
+
+MassProperties = core_section("mass", "MassProperties", base=_MassRules, composite={
+    "matrix": (Matrix3 | None, None)})
+DampingCoefficients = core_section("damping", "DampingCoefficients", base=_DampingRules)
 
 
 def core_form(section: BaseModel) -> dict[str, Any]:

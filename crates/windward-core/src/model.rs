@@ -25,7 +25,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::Deserialize;
 
 /// Linear-plus-quadratic damping, all coefficients positive (force opposes motion).
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Damping {
     /// Linear damping D_L (row-major); element [0][0] is the surge coefficient ahead.
@@ -36,6 +36,131 @@ pub struct Damping {
     pub surge_quadratic_astern: f64,
     pub sway_quadratic: f64,
     pub yaw_quadratic: f64,
+}
+
+/// Linear plus quadratic damping (eq. 3.8 in Fossen's form) by its named terms, positive
+/// magnitudes: linear surge and sway N/(m/s), linear yaw N m/(rad/s), the cross terms
+/// accordingly; quadratic surge and sway N/(m/s)^2, yaw N m/(rad/s)^2.
+///
+/// The vessel file's `[damping]` table is generated from this struct ([`crate::schema`]);
+/// [`DampingTerms::damping`] assembles the core's [`Damping`] from it.
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DampingTerms {
+    /// -X_u, surge ahead
+    #[schemars(range(min = 0.0))]
+    pub surge_linear_ahead: f64,
+    /// -X_u, surge astern
+    #[schemars(range(min = 0.0))]
+    pub surge_linear_astern: f64,
+    /// -Y_v
+    #[schemars(range(min = 0.0))]
+    pub sway_linear: f64,
+    /// -N_r
+    #[schemars(range(min = 0.0))]
+    pub yaw_linear: f64,
+    /// -Y_r, sway from the yaw rate
+    #[serde(default)]
+    pub sway_yaw_linear: f64,
+    /// -N_v, yaw from the sway velocity
+    #[serde(default)]
+    pub yaw_sway_linear: f64,
+    /// -X_|u|u ahead
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
+    pub surge_quadratic_ahead: f64,
+    /// -X_|u|u astern
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
+    pub surge_quadratic_astern: f64,
+    /// -Y_|v|v
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
+    pub sway_quadratic: f64,
+    /// -N_|r|r
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
+    pub yaw_quadratic: f64,
+}
+
+impl DampingTerms {
+    /// The core's damping: D_L from the linear terms, the rest as they are.
+    pub fn damping(&self) -> Damping {
+        Damping {
+            linear: [
+                [self.surge_linear_ahead, 0.0, 0.0],
+                [0.0, self.sway_linear, self.sway_yaw_linear],
+                [0.0, self.yaw_sway_linear, self.yaw_linear],
+            ],
+            surge_linear_astern: self.surge_linear_astern,
+            surge_quadratic_ahead: self.surge_quadratic_ahead,
+            surge_quadratic_astern: self.surge_quadratic_astern,
+            sway_quadratic: self.sway_quadratic,
+            yaw_quadratic: self.yaw_quadratic,
+        }
+    }
+}
+
+/// Rigid-body and added mass (thesis eq. 3.5) as a vessel file gives it: either the physical
+/// parameters (`inertia_z_kgm2` and the added-mass terms, positive magnitudes of -X_udot,
+/// -Y_vdot, -Y_rdot, -N_rdot) or a full `matrix`. `mass_kg` and `x_g_m` are needed in both
+/// cases: they set C_RB (eq. 3.6).
+///
+/// The vessel file's `[mass]` table is generated from this struct ([`crate::schema`]);
+/// [`MassTerms::mass_matrix`] assembles M from it.
+#[derive(Debug, Clone, Copy, Deserialize, serde::Serialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MassTerms {
+    /// mass, kg
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    pub mass_kg: f64,
+    /// centre of gravity ahead of the body origin, m
+    #[serde(default)]
+    pub x_g_m: f64,
+    /// yaw inertia about the body origin, kg m^2
+    #[serde(default)]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    pub inertia_z_kgm2: Option<f64>,
+    /// -X_udot, kg
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
+    pub added_mass_surge_kg: f64,
+    /// -Y_vdot, kg
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
+    pub added_mass_sway_kg: f64,
+    /// -Y_rdot, kg m
+    #[serde(default)]
+    pub added_mass_sway_yaw_kgm: f64,
+    /// -N_rdot, kg m^2
+    #[serde(default)]
+    #[schemars(range(min = 0.0))]
+    pub added_mass_yaw_kgm2: f64,
+    /// full M, rigid body plus added mass (row-major)
+    #[serde(default)]
+    pub matrix: Option<[[f64; 3]; 3]>,
+}
+
+impl MassTerms {
+    /// M of eq. 3.5; the one form given, or the one-line reason.
+    pub fn mass_matrix(&self) -> Result<[[f64; 3]; 3], String> {
+        match (self.matrix, self.inertia_z_kgm2) {
+            (Some(m), None) => Ok(m),
+            (None, Some(iz)) => {
+                let (m, xg) = (self.mass_kg, self.x_g_m);
+                let c = m * xg + self.added_mass_sway_yaw_kgm;
+                Ok([
+                    [m + self.added_mass_surge_kg, 0.0, 0.0],
+                    [0.0, m + self.added_mass_sway_kg, c],
+                    [0.0, c, iz + self.added_mass_yaw_kgm2],
+                ])
+            }
+            (None, None) => {
+                Err("give either inertia_z_kgm2 (with the added-mass terms) or matrix".into())
+            }
+            (Some(_), Some(_)) => Err("give inertia_z_kgm2 or matrix, not both".into()),
+        }
+    }
 }
 
 /// Wind areas and coefficients (eq. 3.11-3.14; Blendermann 1994).
@@ -78,8 +203,8 @@ impl Windage {
 /// A vessel in the core's form: every number SI, the mass matrix assembled.
 ///
 /// The vessel file's `name`, `length_m`, `[windage]` and `[[thrusters]]` are generated from
-/// this struct ([`crate::schema`]); the mass and the damping have a file form of their own
-/// (named terms, from which the Python layer assembles these), as have the file's notes.
+/// this struct ([`crate::schema`]); the mass and the damping come by their named terms
+/// ([`MassTerms`], [`DampingTerms`], assembled here), and the file's notes are its own.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Vessel {

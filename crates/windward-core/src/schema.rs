@@ -10,7 +10,8 @@
 use schemars::{schema_for, Schema};
 
 /// (file table, core struct) of every section generated from the core: the scenario's
-/// `[wind]`, `[waves]`, `[current]` and `[initial]`, the vessel's `[windage]`, and each
+/// `[wind]`, `[waves]`, `[current]` and `[initial]`, the vessel's `[windage]`, `[damping]`
+/// and `[mass]` (by their named terms, which the core assembles), and each
 /// thruster's `mount` and `map` (tagged unions: one schema per `kind`; the table map's file
 /// form is the Python layer's) and `uncertainty`, the thruster's own fields, and the
 /// vessel's and the scenario's own numbers (their other parts have a file form of their own).
@@ -21,6 +22,8 @@ pub fn file_sections() -> Vec<(&'static str, Schema)> {
         ("current", schema_for!(crate::weather::Current)),
         ("initial", schema_for!(crate::sim::Initial)),
         ("windage", schema_for!(crate::model::Windage)),
+        ("damping", schema_for!(crate::model::DampingTerms)),
+        ("mass", schema_for!(crate::model::MassTerms)),
         ("mount", schema_for!(crate::thruster::Mount)),
         ("thrust_map", schema_for!(crate::thruster::ThrustMap)),
         ("uncertainty", schema_for!(crate::thruster::UncertaintySpec)),

@@ -85,3 +85,34 @@ fn a_fixed_mount_defaults_to_dead_ahead_and_the_others_need_their_fields() {
         .collect();
     assert_eq!(kinds, ["steerable", "azimuth", "fixed"]);
 }
+
+#[test]
+fn the_file_s_mass_and_damping_terms_assemble_the_core_s_matrices() {
+    use windward_core::model::{DampingTerms, MassTerms};
+    let m: MassTerms = serde_json::from_str(
+        r#"{"mass_kg": 1000.0, "x_g_m": 0.5, "inertia_z_kgm2": 4000.0,
+            "added_mass_sway_kg": 300.0, "added_mass_sway_yaw_kgm": 20.0}"#,
+    )
+    .unwrap();
+    assert_eq!(
+        m.mass_matrix().unwrap(),
+        [
+            [1000.0, 0.0, 0.0],
+            [0.0, 1300.0, 520.0],
+            [0.0, 520.0, 4000.0]
+        ]
+    );
+    let none: MassTerms = serde_json::from_str(r#"{"mass_kg": 1.0}"#).unwrap();
+    assert!(none.mass_matrix().unwrap_err().contains("inertia_z_kgm2"));
+    let d: DampingTerms = serde_json::from_str(
+        r#"{"surge_linear_ahead": 1.0, "surge_linear_astern": 2.0, "sway_linear": 3.0,
+            "yaw_linear": 4.0, "sway_yaw_linear": 5.0, "yaw_sway_linear": 6.0}"#,
+    )
+    .unwrap();
+    let core = d.damping();
+    assert_eq!(
+        core.linear,
+        [[1.0, 0.0, 0.0], [0.0, 3.0, 5.0], [0.0, 6.0, 4.0]]
+    );
+    assert_eq!((core.surge_linear_astern, core.yaw_quadratic), (2.0, 0.0));
+}

@@ -97,6 +97,21 @@ fn file_sections() -> PyResult<String> {
     serde_json::to_string(&map).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
+/// The core's damping (JSON) from a vessel file's `[damping]` terms (JSON).
+#[pyfunction]
+fn damping_from_terms(terms_json: &str) -> PyResult<String> {
+    let t: windward_core::model::DampingTerms = parse("damping", terms_json)?;
+    serde_json::to_string(&t.damping()).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// M of eq. 3.5 from a vessel file's `[mass]` (JSON); ValueError with the reason when the
+/// table gives neither or both of its forms.
+#[pyfunction]
+fn mass_matrix_from_terms(terms_json: &str) -> PyResult<[[f64; 3]; 3]> {
+    let t: windward_core::model::MassTerms = parse("mass", terms_json)?;
+    t.mass_matrix().map_err(PyValueError::new_err)
+}
+
 /// Checks a vessel (core-form JSON) the way the simulator does; raises ValueError.
 #[pyfunction]
 fn check_vessel(vessel_json: &str) -> PyResult<()> {
@@ -782,6 +797,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check_vessel, m)?)?;
     m.add_function(wrap_pyfunction!(check_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(file_sections, m)?)?;
+    m.add_function(wrap_pyfunction!(damping_from_terms, m)?)?;
+    m.add_function(wrap_pyfunction!(mass_matrix_from_terms, m)?)?;
     m.add("MAX_THRUSTERS", MAX_THRUSTERS)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
