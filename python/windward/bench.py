@@ -247,6 +247,7 @@ def payoff_metrics(log: Log) -> dict[str, float]:
     dist = np.hypot(f["true_north_m"], f["true_east_m"]).to_numpy()
     thrust = f[[c for c in f.columns if c.startswith("true_") and c.endswith("_thrust_n")
                 and c not in ("true_weather_force_n", "true_wave_force_n")]].abs().to_numpy()
+    summed = thrust.sum(axis=1)
     before = dist[(t >= 60.0) & (t < PAYOFF_CHANGE_S)]
     after = (t >= PAYOFF_CHANGE_S) & (t < PAYOFF_CHANGE_S + 120.0)
     bound = float(np.percentile(before, 95))
@@ -257,8 +258,8 @@ def payoff_metrics(log: Log) -> dict[str, float]:
             "hold_p95_steady_m": float(np.percentile(dist[hold], 95)),
             "worst_after_change_m": float(dist[after].max()),
             "recovery_s": 0.0 if len(bad) == 0 else float(t[bad[-1]] - PAYOFF_CHANGE_S),
-            "thrust_mean_n": float(thrust.sum(axis=1).mean()),
-            "thrust_hold_n": float(thrust.sum(axis=1)[hold].mean()),
+            "thrust_mean_n": float(summed.mean()),
+            "thrust_hold_n": float(summed[hold].mean()),
             "fuel_proxy": float((thrust ** 1.5).sum(axis=1).mean()),
             "saturated_share": float(f["alloc_saturated"].mean())}
 

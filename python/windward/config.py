@@ -86,8 +86,7 @@ def core_section(table: str, class_name: str, schema: dict[str, Any] | None = No
     for core_name, prop in schema["properties"].items():
         if composite and core_name in composite:
             ann, default = composite[core_name]
-            limits = {key: prop[js] for js, key in (("minItems", "min_length"),
-                                                    ("maxItems", "max_length")) if js in prop}
+            limits = _lengths(prop)
             fields[core_name] = (Annotated[ann, Field(**limits)] if limits else ann,
                                  Field(default, description=prop.get("description")))
             continue
@@ -112,8 +111,7 @@ def core_section(table: str, class_name: str, schema: dict[str, Any] | None = No
         limits = {key: conv(prop[js]) for js, key in (
             ("minimum", "ge"), ("maximum", "le"), ("exclusiveMinimum", "gt"),
             ("exclusiveMaximum", "lt")) if js in prop}
-        limits |= {key: prop[js] for js, key in (("minItems", "min_length"),
-                                                 ("maxItems", "max_length")) if js in prop}
+        limits |= _lengths(prop)
         value = prop.get("default")
         default = ... if core_name in required else (
             conv(value) if value is not None else value)
@@ -136,6 +134,12 @@ def core_section(table: str, class_name: str, schema: dict[str, Any] | None = No
 
 def _same(x: Any) -> Any:
     return x
+
+
+def _lengths(prop: dict[str, Any]) -> dict[str, int]:
+    """A list's bounds on its length from a schema's property."""
+    return {key: prop[js] for js, key in (("minItems", "min_length"), ("maxItems", "max_length"))
+            if js in prop}
 
 
 def core_union(table: str, class_names: dict[str, str],

@@ -1241,11 +1241,11 @@ impl<'a> Simulator<'a> {
                 // ok, or wide only by its sigma (not a force too small to mean anything), or
                 // in doubt at the doubt's weight: the sigma of drives that push against each
                 // other beam-on is wide, and it narrows as the bow comes round
-                let share = match est.status {
-                    Status::Ok => 1.0,
-                    Status::Unobservable if est.force_n >= self.min_force_n => 1.0,
-                    Status::ModelDoubt => MODEL_DOUBT_WEIGHT,
-                    _ => 0.0,
+                let share = if est.status == Status::Unobservable && est.force_n >= self.min_force_n
+                {
+                    1.0
+                } else {
+                    weight
                 };
                 if share > 0.0
                     && est.sigma_rad <= h.max_sigma_rad
