@@ -14,19 +14,29 @@ import windward as ww
 from windward import _core
 from windward.config import (
     AzimuthMount,
+    ControllerConfig,
     CurrentConfig,
     DampingCoefficients,
     FixedMount,
+    GnssConfig,
+    HeadingConfig,
     Initial,
     LinearMap,
     MassProperties,
     QuadraticMap,
+    SegmentConfig,
+    SensorsConfig,
+    SetpointConfig,
     SteerableMount,
     Thruster,
+    ThrusterCommandConfig,
     ThrusterUncertainty,
+    VelocityConfig,
     WavesConfig,
+    WeatherChange,
     Windage,
     WindConfig,
+    YawRateConfig,
     core_form,
     core_section,
 )
@@ -34,20 +44,28 @@ from windward.errors import ConfigError
 
 SCHEMAS = json.loads(_core.file_sections())
 MODELS = {"wind": WindConfig, "waves": WavesConfig, "current": CurrentConfig,
-          "initial": Initial, "windage": Windage, "damping": DampingCoefficients}
+          "initial": Initial, "windage": Windage, "damping": DampingCoefficients,
+          "weather_change": WeatherChange, "controller": ControllerConfig,
+          "setpoint": SetpointConfig, "helm_command": ThrusterCommandConfig,
+          "gnss_position": GnssConfig, "velocity": VelocityConfig, "heading": HeadingConfig,
+          "yaw_rate": YawRateConfig}
 MOUNTS = {"steerable": SteerableMount, "azimuth": AzimuthMount, "fixed": FixedMount}
 
 
 @pytest.mark.parametrize("table", sorted(MODELS))
 def test_every_core_field_is_a_file_field_and_back(table):
     schema, model = SCHEMAS[table], MODELS[table]
-    required = {k: 1.0 for k in schema.get("required", [])}
-    # a model from the core's defaults (and 1 for what has none) in the core's form
-    core = core_form(model(**{k: v for k, v in required.items()}))
+    # a model from the core's defaults (and 1 in the file's unit for what has none), in the
+    # core's form
+    given = {k.replace("_rad", "_deg"): 1.0 for k in schema.get("required", [])}
+    required = {k: math.radians(1.0) if k.endswith("_rad") else 1.0
+                for k in schema.get("required", [])}
+    core = core_form(model(**given))
     assert list(core) == list(schema["properties"])
     for name, prop in schema["properties"].items():
+        # exactly: a default shown in degrees converts back to the core's float
         expected = required.get(name, prop.get("default"))
-        assert core[name] == pytest.approx(expected, abs=1e-15), name
+        assert core[name] == expected, name
     # documentation and ranges come along
     for name, field in model.model_fields.items():
         assert field.description, name
@@ -60,6 +78,39 @@ def test_angles_are_degrees_in_files_and_a_frequency_stays_in_radians():
     assert core_form(Initial(heading_deg=90.0, r_dps=2.0)) == pytest.approx(
         {"north_m": 0.0, "east_m": 0.0, "heading_rad": math.pi / 2, "u_mps": 0.0,
          "v_mps": 0.0, "r_radps": math.radians(2.0)})
+
+
+def test_a_default_in_degrees_is_the_shortest_number_that_is_the_core_s_float():
+    c = ControllerConfig()
+    assert (c.feed_forward_none_above_deg, c.heading_max_sigma_deg) == (30.0, 60.0)
+    assert math.degrees(math.radians(30.0)) != 30.0  # what the plain conversion would show
+    assert core_form(c)["heading_max_sigma_rad"] == SCHEMAS["controller"]["properties"][
+        "heading_max_sigma_rad"]["default"]
+    assert HeadingConfig().noise_std_deg == 0.3 and YawRateConfig().noise_std_dps == 0.2
+
+
+def test_the_scenario_s_nested_sections_are_the_core_s():
+    """The sensors (each channel in its units), an open-loop segment (commands by id) and
+    the controller's lists are built from the core's schemas, and go back by the rule."""
+    assert list(SensorsConfig.model_fields) == list(SCHEMAS["sensors"]["properties"])
+    assert core_form(SensorsConfig())["heading"]["noise_std_rad"] == math.radians(0.3)
+    seg = SegmentConfig(time_s=2.0, commands={"port": ThrusterCommandConfig(
+        throttle_pct=40.0, gear=-1, steering_deg=10.0)})
+    assert core_form(seg) == {"time_s": 2.0, "commands": {"port": {
+        "throttle_pct": 40.0, "gear": -1, "shaft_rpm": 0.0,
+        "steering_rad": math.radians(10.0), "azimuth_rad": 0.0}}}
+    with pytest.raises(ValidationError):
+        ThrusterCommandConfig(gear=2)
+    with pytest.raises(ValidationError):
+        ThrusterCommandConfig(throttle_pct=101.0)
+    c = ControllerConfig(bandwidth_radps=[0.2, 0.2, 0.3])
+    assert core_form(c)["bandwidth_radps"] == [0.2, 0.2, 0.3]  # rad/s in files too
+    for bad in ([0.2, 0.2], [0.2, 0.0, 0.3]):
+        with pytest.raises(ValidationError):
+            ControllerConfig(bandwidth_radps=bad)
+    with pytest.raises(ValidationError):
+        ControllerConfig(heading_mode="sideways")
+    assert SetpointConfig(heading_deg=90.0).north_m is None
 
 
 def test_a_new_core_field_needs_no_python():
@@ -179,13 +230,11 @@ def test_the_thruster_is_the_core_s_struct_with_the_file_format_s_rules():
 
 def test_the_vessel_s_and_the_scenario_s_own_numbers_are_the_core_s():
     """The core's top-level fields are the files' too, with the core's ranges and
-    defaults; what the file adds (notes, the vessel by name, named mass and damping terms,
-    the weather's and the controller's tables) comes beside them."""
+    defaults; what the file adds (notes, named mass and damping terms) comes beside them.
+    A scenario is the core's but for its description."""
     for table, model, own in (
             ("vessel", ww.Vessel, {"description", "beam_m", "mass", "damping", "sources"}),
-            ("scenario", ww.Scenario, {"description", "vessel", "wind", "waves", "current",
-                                       "weather_change", "controller", "setpoints",
-                                       "open_loop", "sensors"})):
+            ("scenario", ww.Scenario, {"description"})):
         props = SCHEMAS[table]["properties"]
         assert set(model.model_fields) == set(props) | own, table
         for name, prop in props.items():

@@ -6,17 +6,20 @@ infinities, and physically impossible values; every error becomes a one-line
 Degrees in files, radians in the core: :meth:`Vessel.to_core` and :meth:`Scenario.to_core`
 convert at this edge and produce the JSON the Rust core reads.
 
-The sections that are the core's own structs under the same names (``[wind]``,
-``[waves]``, ``[current]``, ``[initial]``, ``[mass]``, ``[damping]``, ``[windage]``,
-``[[thrusters]]`` with their ``mount``, linear and quadratic ``map`` and ``uncertainty``,
-and the scenario's and the vessel's own numbers) are not declared here: their models are
-built from the core's schemas (:func:`core_section`, :func:`core_union`, from
-``windward_core::schema``), fields, documentation, ranges and defaults, so a new field of
-theirs is written once, in the Rust struct (and so is the assembly of M and D_L from the
-named terms). The rest (notes,
-presets and the vessel by name, per-vessel defaults, the controller's derived settings, the
-table map's per-cent throttle, a thruster id's rule, the checks across fields) is what the
-file format adds, declared here.
+The sections that are the core's own structs under the same names are not declared here:
+the vessel's ``[mass]``, ``[damping]``, ``[windage]`` and ``[[thrusters]]`` with their
+``mount``, linear and quadratic ``map`` and ``uncertainty``; the scenario's ``[wind]``,
+``[waves]``, ``[current]``, ``[initial]``, ``[weather_change]``, ``[controller]``,
+``[[setpoints]]``, ``[[open_loop]]`` and ``[sensors]``; the vessel's and the scenario's own
+numbers. Their models are built from the core's schemas (:func:`core_section`,
+:func:`core_union`, from ``windward_core::schema``), fields, documentation, ranges and
+defaults, so a new field of theirs is written once, in the Rust struct. So are the rules
+that join them: M and D_L from the named terms, the controller's defaults that follow from
+the vessel, setpoints that keep omitted values, commands by thruster id, control and
+setpoints that fit together (``windward_core::scenario``). The rest is what the file
+format adds, declared here: notes and descriptions, presets and the vessel by name or path,
+the table map's per-cent throttle, a thruster id's rule, the checks across a vessel's
+fields.
 
 Frames and signs are those of ``docs/conventions.md``.
 """
@@ -40,9 +43,6 @@ from windward.textfile import read_text
 _PRESETS = resources.files("windward") / "presets"
 
 PositiveFloat = Annotated[float, Field(gt=0)]
-NonNegFloat = Annotated[float, Field(ge=0)]
-Probability = Annotated[float, Field(ge=0, lt=1)]
-Triple = Annotated[list[PositiveFloat], Field(min_length=3, max_length=3)]
 Matrix3 = Annotated[list[Annotated[list[float], Field(min_length=3, max_length=3)]],
                     Field(min_length=3, max_length=3)]
 
@@ -95,27 +95,31 @@ def core_section(table: str, class_name: str, schema: dict[str, Any] | None = No
             fields[core_name] = (Literal[tuple(names)], Field(
                 prop.get("default", ...), description=prop.get("description")))
             continue
-        name, conv = core_name, float
+        name, conv = core_name, _same
         keep = prop.get("x-file-unit") == "rad/s"
         for unit, core in _CORE_UNITS.items():
             if core_name.endswith(core) and not keep:
-                name, conv = core_name.removesuffix(core) + unit, math.degrees
+                name, conv = core_name.removesuffix(core) + unit, _file_degrees
                 break
         if "const" in prop:
             fields[name] = (Literal[prop["const"]], ...)
             continue
         types = prop["type"] if isinstance(prop["type"], list) else [prop["type"]]
-        kind = _JSON_TYPES[next(t for t in types if t != "null")]
+        kind_name = next(t for t in types if t != "null")
+        item = prop.get("items", {}) if kind_name == "array" else prop
+        kind = _JSON_TYPES[item["type"] if kind_name == "array" else kind_name]
         if kind is not float:  # an integer's bounds and default as they are
             conv = _same
-        limits = {key: conv(prop[js]) for js, key in (
-            ("minimum", "ge"), ("maximum", "le"), ("exclusiveMinimum", "gt"),
-            ("exclusiveMaximum", "lt")) if js in prop}
-        limits |= _lengths(prop)
+        limits = _bounds(item, conv)
         value = prop.get("default")
-        default = ... if core_name in required else (
-            conv(value) if value is not None else value)
-        annotated: Any = Annotated[kind, Field(**limits)]
+        if kind_name == "array":  # a list of numbers, its items' bounds and its length
+            annotated: Any = Annotated[list[Annotated[kind, Field(**limits)]],
+                                       Field(**_lengths(prop))]
+            file_value: Any = None if value is None else [conv(x) for x in value]
+        else:
+            annotated = Annotated[kind, Field(**limits, **_lengths(prop))]
+            file_value = None if value is None else conv(value)
+        default = ... if core_name in required else file_value
         if "null" in types:
             annotated = annotated | None
         fields[name] = (annotated, Field(default, description=prop.get("description")))
@@ -134,6 +138,25 @@ def core_section(table: str, class_name: str, schema: dict[str, Any] | None = No
 
 def _same(x: Any) -> Any:
     return x
+
+
+def _file_degrees(rad: float) -> float:
+    """A core value in radians as the file shows it: the shortest decimal number of degrees
+    that converts back to exactly the core's value (30, not 29.999999999999996), so that a
+    default left out of a file and one written out are the same float in the core."""
+    deg = math.degrees(rad)
+    for digits in range(16):
+        shown = round(deg, digits)
+        if math.radians(shown) == rad:
+            return shown
+    return deg
+
+
+def _bounds(prop: dict[str, Any], conv: Any) -> dict[str, Any]:
+    """A number's bounds from a schema's property, in the file's unit."""
+    return {key: conv(prop[js]) for js, key in (
+        ("minimum", "ge"), ("maximum", "le"), ("exclusiveMinimum", "gt"),
+        ("exclusiveMaximum", "lt")) if js in prop}
 
 
 def _lengths(prop: dict[str, Any]) -> dict[str, int]:
@@ -179,7 +202,7 @@ MassProperties = core_section("mass", "MassProperties", base=_MassRules, composi
 DampingCoefficients = core_section("damping", "DampingCoefficients", base=_DampingRules)
 
 
-def core_form(section: BaseModel) -> dict[str, Any]:
+def core_form(section: BaseModel, skip: tuple[str, ...] = ()) -> dict[str, Any]:
     """A section whose fields the core's struct has under the same names, into the core's
     form by the units in the names alone: ``x_deg`` becomes ``x_rad`` and ``x_dps``
     ``x_radps`` (in radians), a nested section likewise, every other field as it is. This
@@ -188,17 +211,32 @@ def core_form(section: BaseModel) -> dict[str, Any]:
     declared in the core alone."""
     out: dict[str, Any] = {}
     for name in type(section).model_fields:
+        if name in skip:
+            continue
         value = getattr(section, name)
         for unit, core in _CORE_UNITS.items():
             if name.endswith(unit):
                 name = name.removesuffix(unit) + core
-                value = None if value is None else math.radians(value)
+                value = None if value is None else (
+                    [math.radians(x) for x in value] if isinstance(value, list)
+                    else math.radians(value))
                 break
         else:
-            if isinstance(value, BaseModel):
-                value = core_form(value)
+            value = _core_value(value)
         out[name] = value
     return out
+
+
+def _core_value(value: Any) -> Any:
+    """A field's value in the core's form: a section by :func:`core_form`, a list or a
+    table of sections item by item, anything else as it is."""
+    if isinstance(value, BaseModel):
+        return core_form(value)
+    if isinstance(value, list):
+        return [_core_value(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _core_value(v) for k, v in value.items()}
+    return value
 
 
 SteerableMount, AzimuthMount, FixedMount = core_union(
@@ -390,228 +428,22 @@ WavesConfig = core_section("waves", "WavesConfig")
 CurrentConfig = core_section("current", "CurrentConfig")
 
 
-class WeatherChange(_Strict):
-    """From ``time_s`` on, every weather source's direction turns by ``turn_deg`` (clockwise)."""
-
-    time_s: PositiveFloat
-    turn_deg: float
-
-
-#: Share of a vessel's yaw authority its yaw damping may take while the weather-optimal
-#: heading turns it, and the rate's bounds, deg/s (:func:`weather_heading_rate_dps`)
-HEADING_YAW_SHARE = 0.1
-HEADING_RATE_BOUNDS_DPS = (0.1, 2.0)
-
-
-def weather_heading_rate_dps(vessel: Vessel) -> float:
-    """The weather-optimal heading's default rate for a vessel: the yaw rate r at which the
-    hull's yaw damping, ``N_r r + N_rr r^2``, takes :data:`HEADING_YAW_SHARE` of the largest
-    yaw moment its thrusters give (a pure yaw demand through the allocation), within
-    :data:`HEADING_RATE_BOUNDS_DPS`. Turning a supply vessel at a small boat's 2 deg/s
-    takes most of its thrust (about 900 kN of summed thrust against 300 kN holding
-    beam-on); a tenth of the authority leaves the rest for holding position."""
-    moment = abs(_core.allocate(vessel.to_core_json(), [0.0, 0.0, 1e12])["achieved"][2])
-    m = HEADING_YAW_SHARE * moment
-    lin, quad = vessel.damping.yaw_linear, vessel.damping.yaw_quadratic or 0.0
-    lo, hi = HEADING_RATE_BOUNDS_DPS
-    if quad > 0:
-        r = (-lin + math.sqrt(lin * lin + 4.0 * quad * m)) / (2.0 * quad)
-    elif lin > 0:
-        r = m / lin
-    else:  # no yaw damping: nothing to spend the authority on
-        return hi
-    return float(min(max(math.degrees(r), lo), hi))
-
-
-class ControllerConfig(_Strict):
-    """Nonlinear PID station keeper; bandwidths default from the vessel's length."""
-
-    bandwidth_radps: Triple | None = None
-    damping_ratio: PositiveFloat = 1.0
-    reference_bandwidth_radps: Triple | None = None
-    reference_speed_mps: PositiveFloat = 0.5
-    reference_yaw_rate_dps: PositiveFloat = 5.0
-    integral_limit_fraction: Annotated[float, Field(gt=0, le=1)] = 0.7
-    rate_hz: PositiveFloat = 10.0
-    #: an estimator in the loop whose force is fed forward (issue 12); none = off
-    feed_forward: str | None = None
-    #: full feed-forward while the estimate is ok with sigma at or below this, deg ...
-    feed_forward_full_below_deg: NonNegFloat = 10.0
-    #: ... none from this sigma on, deg
-    feed_forward_none_above_deg: PositiveFloat = 30.0
-    #: the largest change of the feed-forward gain per second
-    feed_forward_gain_rate_per_s: PositiveFloat = 0.1
-    #: fault injection (tests, demonstrations): the fed-forward force turned by this, deg
-    feed_forward_error_deg: float = 0.0
-    #: a reference for the simulator only: feed forward the simulator's own environmental
-    #: force (the truth, X, Y and N) instead of the estimate, at full gain
-    feed_forward_exact: bool = False
-    #: "fixed" (the setpoints' heading) or "weather-optimal": the heading setpoint follows
-    #: the in-loop estimate (the feed_forward method, or kalman) bow into the weather
-    heading_mode: Literal["fixed", "weather-optimal"] = "fixed"
-    #: 0 = bow into the weather, 180 = stern to it (boats that hold better that way)
-    heading_offset_deg: float = 0.0
-    #: start turning when the weather is more than this off the target, deg
-    heading_dead_band_deg: PositiveFloat = 10.0
-    #: the heading setpoint's largest rate, deg/s; none = the vessel's own
-    #: (:func:`weather_heading_rate_dps`: yaw damping taking a tenth of its yaw authority)
-    heading_rate_dps: PositiveFloat | None = None
-    #: follow an estimate with sigma at or below this, deg: one that is ok, or wide only by
-    #: its sigma (drives pushing against each other beam-on give a wide one, and it narrows
-    #: as the bow comes round, so a first turn on a rough estimate is what sharpens it), or
-    #: in model-doubt at half the rate; never one too small to mean anything or converging
-    heading_max_sigma_deg: PositiveFloat = 60.0
-    #: the estimated direction followed through an exponential mean over this time, s
-    heading_smoothing_s: PositiveFloat = 30.0
-
-    @model_validator(mode="after")
-    def _feed_forward(self) -> ControllerConfig:
-        usable = [m for m in _core.METHOD_NAMES if m not in ("arx", "baseline-gain-free")]
-        if self.feed_forward is not None and self.feed_forward not in usable:
-            raise ValueError(f"feed_forward = {self.feed_forward!r}: expected one of "
-                             f"{', '.join(usable)} (a method that estimates a force)")
-        if self.feed_forward_exact and self.feed_forward is None:
-            raise ValueError("feed_forward_exact = true: expected feed_forward = <method> as "
-                             "well (its estimate is still run and logged beside the truth)")
-        if self.feed_forward_none_above_deg <= self.feed_forward_full_below_deg:
-            raise ValueError(f"feed_forward_none_above_deg = {self.feed_forward_none_above_deg}"
-                             ": expected a sigma above feed_forward_full_below_deg's "
-                             f"{self.feed_forward_full_below_deg}")
-        return self
-
-    def in_loop_core(self, vessel: Vessel) -> dict[str, Any] | None:
-        """The core's ``in_loop`` table (the estimator in the loop, its feed-forward and the
-        weather-optimal heading), or None when neither is on."""
-        optimal = self.heading_mode == "weather-optimal"
-        if self.feed_forward is None and not optimal:
-            return None
-        rate_dps = self.heading_rate_dps or weather_heading_rate_dps(vessel)
-        return {"method": {"name": self.feed_forward or "kalman"},
-                "feed_forward": self.feed_forward is not None,
-                "full_below_rad": math.radians(self.feed_forward_full_below_deg),
-                "none_above_rad": math.radians(self.feed_forward_none_above_deg),
-                "gain_rate_per_s": self.feed_forward_gain_rate_per_s,
-                "error_rad": math.radians(self.feed_forward_error_deg),
-                "exact_disturbance": self.feed_forward_exact,
-                "heading": {"offset_rad": math.radians(self.heading_offset_deg),
-                            "dead_band_rad": math.radians(self.heading_dead_band_deg),
-                            "rate_radps": math.radians(rate_dps),
-                            "max_sigma_rad": math.radians(self.heading_max_sigma_deg),
-                            "smoothing_s": self.heading_smoothing_s}
-                if optimal else None}
-
-    def to_core(self, length_m: float) -> dict[str, Any]:
-        # w_n = 0.3 sqrt(g / L): 0.31 rad/s at 9 m, 0.11 rad/s at 76 m (docs/conventions.md)
-        w = 0.3 * math.sqrt(9.81 / length_m)
-        bw = self.bandwidth_radps or (w, w, 1.5 * w)
-        rbw = self.reference_bandwidth_radps or tuple(0.5 * b for b in bw)
-        return {
-            "bandwidth_radps": list(bw),
-            "damping_ratio": self.damping_ratio,
-            "reference_bandwidth_radps": list(rbw),
-            "reference_speed_limit": [self.reference_speed_mps, self.reference_speed_mps,
-                                      math.radians(self.reference_yaw_rate_dps)],
-            "integral_limit_fraction": self.integral_limit_fraction,
-            "rate_hz": self.rate_hz,
-        }
-
-
-class SetpointConfig(_Strict):
-    """From ``time_s`` on, hold this position and heading; omitted fields keep their value."""
-
-    time_s: NonNegFloat = 0.0
-    north_m: float | None = None
-    east_m: float | None = None
-    heading_deg: float | None = None
-
-
-class ThrusterCommandConfig(_Strict):
-    """One thruster's helm command in an open-loop segment."""
-
-    throttle_pct: Annotated[float, Field(ge=0, le=100)] = 0.0
-    gear: Literal[-1, 0, 1] = 0
-    shaft_rpm: float = 0.0
-    steering_deg: float = 0.0
-    azimuth_deg: float = 0.0
-
-
-class SegmentConfig(_Strict):
-    """Open-loop helm commands from ``time_s`` on; a thruster left out is idle (neutral)."""
-
-    time_s: NonNegFloat = 0.0
-    commands: dict[str, ThrusterCommandConfig] = Field(default_factory=dict)
-
-
-def _channel(rate_hz: float, std: float, bias: float, tc: float, p: float) -> dict[str, float]:
-    return {"rate_hz": rate_hz, "noise_std": std, "bias": bias, "time_constant_s": tc,
-            "dropout_probability": p}
-
-
-class GnssConfig(_Strict):
-    """GNSS position: Gauss-Markov error (white when time_constant_s is 0)."""
-
-    rate_hz: PositiveFloat = 10.0
-    noise_std_m: NonNegFloat = 0.3
-    time_constant_s: NonNegFloat = 30.0
-    dropout_probability: Probability = 0.0
-
-
-class VelocityConfig(_Strict):
-    """Surge and sway velocity over ground (from GNSS and heading)."""
-
-    rate_hz: PositiveFloat = 10.0
-    noise_std_mps: NonNegFloat = 0.03
-    bias_mps: float = 0.0
-    dropout_probability: Probability = 0.0
-
-
-class HeadingConfig(_Strict):
-    rate_hz: PositiveFloat = 10.0
-    noise_std_deg: NonNegFloat = 0.3
-    bias_deg: float = 0.0
-    dropout_probability: Probability = 0.0
-
-
-class YawRateConfig(_Strict):
-    rate_hz: PositiveFloat = 10.0
-    noise_std_dps: NonNegFloat = 0.2
-    bias_dps: float = 0.0
-    dropout_probability: Probability = 0.0
-
-
-class SensorsConfig(_Strict):
-    """Each sensor samples at its own rate; the log has a row at ``log_rate_hz``."""
-
-    log_rate_hz: PositiveFloat = 10.0
-    gnss_position: GnssConfig = GnssConfig()
-    velocity: VelocityConfig = VelocityConfig()
-    heading: HeadingConfig = HeadingConfig()
-    yaw_rate: YawRateConfig = YawRateConfig()
-
-    @model_validator(mode="after")
-    def _rates(self) -> SensorsConfig:
-        for name in ("gnss_position", "velocity", "heading", "yaw_rate"):
-            rate = getattr(self, name).rate_hz
-            ratio = self.log_rate_hz / rate
-            if rate > self.log_rate_hz * (1 + 1e-9) or abs(ratio - round(ratio)) > 1e-6:
-                raise ValueError(
-                    f"{name}.rate_hz = {rate} does not divide log_rate_hz = {self.log_rate_hz}; "
-                    "expected log_rate_hz / rate_hz to be a whole number")
-        return self
-
-    def to_core(self) -> dict[str, Any]:
-        g, v, h, y = self.gnss_position, self.velocity, self.heading, self.yaw_rate
-        return {
-            "log_rate_hz": self.log_rate_hz,
-            "gnss_position": _channel(g.rate_hz, g.noise_std_m, 0.0, g.time_constant_s,
-                                      g.dropout_probability),
-            "velocity": _channel(v.rate_hz, v.noise_std_mps, v.bias_mps, 0.0,
-                                 v.dropout_probability),
-            "heading": _channel(h.rate_hz, math.radians(h.noise_std_deg),
-                                math.radians(h.bias_deg), 0.0, h.dropout_probability),
-            "yaw_rate": _channel(y.rate_hz, math.radians(y.noise_std_dps),
-                                 math.radians(y.bias_dps), 0.0, y.dropout_probability),
-        }
+WeatherChange = core_section("weather_change", "WeatherChange")
+#: the station keeper, the estimator in its loop, its feed-forward and the weather-optimal
+#: heading: the core's ``ControllerSpec`` (which resolves the defaults that follow from the
+#: vessel: the bandwidths from its length, the heading's rate from its yaw authority)
+ControllerConfig = core_section("controller", "ControllerConfig")
+SetpointConfig = core_section("setpoint", "SetpointConfig")
+ThrusterCommandConfig = core_section("helm_command", "ThrusterCommandConfig")
+SegmentConfig = core_section("segment", "SegmentConfig", composite={
+    "commands": (dict[str, ThrusterCommandConfig], {})})
+GnssConfig = core_section("gnss_position", "GnssConfig")
+VelocityConfig = core_section("velocity", "VelocityConfig")
+HeadingConfig = core_section("heading", "HeadingConfig")
+YawRateConfig = core_section("yaw_rate", "YawRateConfig")
+SensorsConfig = core_section("sensors", "SensorsConfig", composite={
+    "gnss_position": (GnssConfig, GnssConfig()), "velocity": (VelocityConfig, VelocityConfig()),
+    "heading": (HeadingConfig, HeadingConfig()), "yaw_rate": (YawRateConfig, YawRateConfig())})
 
 
 _SCENARIO_DOC = """A scenario (the schema of the files in ``presets/scenarios``).
@@ -624,8 +456,8 @@ _SCENARIO_DOC = """A scenario (the schema of the files in ``presets/scenarios``)
 
 
 class _ScenarioRules(_Strict):
-    """What the scenario file adds to the core's scenario: the vessel by name, the
-    consistency of control and setpoints, the core's checks, and the core's form."""
+    """What the scenario file adds to the core's scenario: the vessel by name or path, the
+    core's checks before any work, and the core's form."""
 
     @model_validator(mode="before")
     @classmethod
@@ -638,88 +470,22 @@ class _ScenarioRules(_Strict):
         return data
 
     @model_validator(mode="after")
-    def _consistent(self) -> Scenario:
-        if self.open_loop is not None and self.controller is not None:
-            raise ValueError("give controller (station keeping) or open_loop, not both")
-        if self.open_loop is not None and self.setpoints:
-            raise ValueError("setpoints need a controller, but the scenario is open_loop")
-        ids = {t.id for t in self.vessel.thrusters}
-        for i, seg in enumerate(self.open_loop or []):
-            unknown = sorted(set(seg.commands) - ids)
-            if unknown:
-                raise ValueError(
-                    f"open_loop[{i}].commands names thrusters {unknown}; expected ids of "
-                    f"vessel {self.vessel.name!r}: {sorted(ids)}")
-        for name, seq in (("setpoints", self.setpoints), ("open_loop", self.open_loop or [])):
-            times = [s.time_s for s in seq]
-            if times != sorted(times):
-                raise ValueError(f"{name} times {times} are not in increasing order")
-        return self
-
-    @model_validator(mode="after")
     def _core_checks(self) -> Scenario:
-        # the simulator's checks before any work: run length, thrust lags and stiffness
-        # against dt_s (the rules live in the core, windward_core::sim::check)
+        # the core's checks before any work (windward_core::scenario::ScenarioSpec::resolve,
+        # windward_core::sim::check): control and setpoints that fit together, thruster ids,
+        # times in order, the in-loop method, the sensors' rates, run length, thrust lags and
+        # stiffness against dt_s
         try:
             _core.check_scenario(self.to_core_json())
         except ValueError as e:
             raise ValueError(str(e)) from None
         return self
 
-    def core_setpoints(self) -> list[dict[str, float]]:
-        i = self.initial
-        cur = [i.north_m, i.east_m, i.heading_deg]
-        out = []
-        for sp in self.setpoints or [SetpointConfig()]:
-            cur = [sp.north_m if sp.north_m is not None else cur[0],
-                   sp.east_m if sp.east_m is not None else cur[1],
-                   sp.heading_deg if sp.heading_deg is not None else cur[2]]
-            out.append({"time_s": sp.time_s, "north_m": cur[0], "east_m": cur[1],
-                        "heading_rad": math.radians(cur[2])})
-        return out
-
     def to_core(self) -> dict[str, Any]:
-        """The scenario in the Rust core's form (SI, radians)."""
-        w, v, c = self.wind, self.waves, self.current
-        if self.open_loop is not None:
-            segments = []
-            for seg in self.open_loop:
-                cmds = []
-                for t in self.vessel.thrusters:
-                    cc = seg.commands.get(t.id, ThrusterCommandConfig())
-                    angle = cc.steering_deg if t.mount.kind == "steerable" else cc.azimuth_deg
-                    cmds.append({"throttle": cc.throttle_pct / 100.0, "gear": cc.gear,
-                                 "shaft_rpm": cc.shaft_rpm, "angle_rad": math.radians(angle)})
-                segments.append({"time_s": seg.time_s, "commands": cmds})
-            control: dict[str, Any] = {"kind": "open_loop", "segments": segments}
-        else:
-            ctrl = self.controller or ControllerConfig()
-            control = {"kind": "station_keeping",
-                       "controller": ctrl.to_core(self.vessel.length_m),
-                       "setpoints": self.core_setpoints()}
-        i = self.initial
-        in_loop = self.controller.in_loop_core(self.vessel) if (
-            self.controller is not None and self.open_loop is None) else None
-        return {
-            "in_loop": in_loop,
-            "name": self.name,
-            "vessel": self.vessel.to_core(),
-            "weather": {
-                "wind": core_form(w),
-                "waves": core_form(v),
-                "current": core_form(c),
-                "change_time_s": self.weather_change.time_s if self.weather_change else 0.0,
-                "change_rad": math.radians(self.weather_change.turn_deg)
-                if self.weather_change else 0.0,
-            },
-            "control": control,
-            "sensors": self.sensors.to_core(),
-            "initial": core_form(i),
-            "duration_s": self.duration_s,
-            "dt_s": self.dt_s,
-            "seed": self.seed,
-            "truth_window_s": self.truth_window_s,
-        }
+        """The scenario in the Rust core's form (SI, radians): the file by the unit rule
+        (:func:`core_form`), the vessel assembled, without the description."""
+        return core_form(self, skip=("description", "vessel")) | {
+            "vessel": self.vessel.to_core()}
 
     def to_core_json(self) -> str:
         return json.dumps(self.to_core())
@@ -737,15 +503,15 @@ class _ScenarioRules(_Strict):
 #: weather's, the controller's and setpoints or open-loop segments, the sensors'
 Scenario = core_section(
     "scenario", "Scenario", base=_ScenarioRules, doc=_SCENARIO_DOC,
-    composite={"initial": (Initial, Initial())},
-    file_only={"description": (str, ""), "vessel": (Vessel, ...),
+    composite={"vessel": (Vessel, ...), "initial": (Initial, Initial()),
                "wind": (WindConfig, WindConfig()), "waves": (WavesConfig, WavesConfig()),
                "current": (CurrentConfig, CurrentConfig()),
                "weather_change": (WeatherChange | None, None),
                "controller": (ControllerConfig | None, None),
-               "setpoints": (list[SetpointConfig], Field(default_factory=list)),
+               "setpoints": (list[SetpointConfig], []),
                "open_loop": (list[SegmentConfig] | None, None),
                "sensors": (SensorsConfig, SensorsConfig())},
+    file_only={"description": (str, "")},
     order=["name", "description", "vessel", "duration_s", "dt_s", "seed", "truth_window_s",
            "initial", "wind", "waves", "current", "weather_change", "controller",
            "setpoints", "open_loop", "sensors"])

@@ -6,9 +6,12 @@ use windward_core::estimators::{self, arx::ArxModel, MethodConfig, Pipeline, Sam
 use windward_core::sim::{self, Scenario};
 
 fn main() {
-    let mut scn: Scenario =
-        serde_json::from_str(include_str!("../tests/data/thesis-quarter-turn.json"))
-            .expect("scenario");
+    let mut scn: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(
+        include_str!("../tests/data/thesis-quarter-turn.json"),
+    )
+    .expect("scenario")
+    .resolve()
+    .expect("scenario");
     scn.duration_s = std::env::args()
         .nth(1)
         .and_then(|a| a.parse().ok())

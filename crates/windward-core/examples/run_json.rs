@@ -7,7 +7,10 @@ fn main() {
         .nth(1)
         .expect("usage: run_json SCENARIO.json");
     let text = std::fs::read_to_string(&path).expect("readable file");
-    let scn: Scenario = serde_json::from_str(&text).expect("core-form scenario JSON");
+    let scn: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(&text)
+        .expect("core-form scenario JSON")
+        .resolve()
+        .expect("core-form scenario JSON");
     let steps = (scn.duration_s / scn.dt_s).round();
     let t0 = Instant::now();
     let log = sim::run(&scn).expect("scenario runs");

@@ -16,6 +16,7 @@ pub mod error;
 pub mod estimators;
 pub mod identification;
 pub mod model;
+pub mod scenario;
 pub mod schema;
 pub mod sensors;
 pub mod sim;

@@ -9,12 +9,15 @@
 //! (`windward.config`), so a new field is written here and nowhere else.
 use schemars::{schema_for, Schema};
 
-/// (file table, core struct) of every section generated from the core: the scenario's
-/// `[wind]`, `[waves]`, `[current]` and `[initial]`, the vessel's `[windage]`, `[damping]`
-/// and `[mass]` (by their named terms, which the core assembles), and each
-/// thruster's `mount` and `map` (tagged unions: one schema per `kind`; the table map's file
-/// form is the Python layer's) and `uncertainty`, the thruster's own fields, and the
-/// vessel's and the scenario's own numbers (their other parts have a file form of their own).
+/// (file table, core struct) of every section generated from the core: the vessel's
+/// `[windage]`, `[damping]` and `[mass]` (by their named terms, which the core assembles),
+/// each thruster's `mount` and `map` (tagged unions: one schema per `kind`; the table map's
+/// file form is the Python layer's) and `uncertainty`, the thruster's own fields and the
+/// vessel's own; the scenario's `[wind]`, `[waves]`, `[current]`, `[initial]`,
+/// `[weather_change]`, `[controller]` (with the in-loop estimator's and the heading mode's
+/// settings), `[[setpoints]]`, `[[open_loop]]` with each thruster's command, `[sensors]`
+/// with each channel, and the scenario itself ([`crate::scenario::ScenarioSpec`]: all of it
+/// but its description and the vessel by name, the file format's own).
 pub fn file_sections() -> Vec<(&'static str, Schema)> {
     vec![
         ("wind", schema_for!(crate::weather::Wind)),
@@ -29,6 +32,19 @@ pub fn file_sections() -> Vec<(&'static str, Schema)> {
         ("uncertainty", schema_for!(crate::thruster::UncertaintySpec)),
         ("thruster", schema_for!(crate::thruster::Thruster)),
         ("vessel", schema_for!(crate::model::Vessel)),
-        ("scenario", schema_for!(crate::sim::Scenario)),
+        (
+            "weather_change",
+            schema_for!(crate::scenario::WeatherChange),
+        ),
+        ("controller", schema_for!(crate::scenario::ControllerSpec)),
+        ("setpoint", schema_for!(crate::scenario::SetpointSpec)),
+        ("helm_command", schema_for!(crate::scenario::HelmCommand)),
+        ("segment", schema_for!(crate::scenario::SegmentSpec)),
+        ("gnss_position", schema_for!(crate::sensors::GnssSpec)),
+        ("velocity", schema_for!(crate::sensors::VelocitySpec)),
+        ("heading", schema_for!(crate::sensors::HeadingSpec)),
+        ("yaw_rate", schema_for!(crate::sensors::YawRateSpec)),
+        ("sensors", schema_for!(crate::sensors::SensorsSpec)),
+        ("scenario", schema_for!(crate::scenario::ScenarioSpec)),
     ]
 }

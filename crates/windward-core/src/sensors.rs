@@ -5,9 +5,11 @@
 //! "missing", as a real log has it.
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
-/// One sensor channel (applied to each of its components).
+/// One sensor channel (applied to each of its components), in the simulator's generic form;
+/// a scenario's file gives each channel in its own units ([`SensorsSpec`]).
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Channel {
@@ -18,7 +20,7 @@ pub struct Channel {
     pub dropout_probability: f64,
 }
 
-/// The sensors of a scenario. Units SI: m, m/s, rad, rad/s.
+/// The sensors of a scenario in the simulator's form. Units SI: m, m/s, rad, rad/s.
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sensors {
@@ -27,6 +29,203 @@ pub struct Sensors {
     pub velocity: Channel,
     pub heading: Channel,
     pub yaw_rate: Channel,
+}
+
+/// GNSS position: a Gauss-Markov error per axis (white when `time_constant_s` is 0).
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct GnssSpec {
+    /// samples per second (a divisor of the log's rate)
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    pub rate_hz: f64,
+    /// standard deviation of the error per axis, m
+    #[schemars(range(min = 0.0))]
+    pub noise_std_m: f64,
+    /// correlation time of the error, s (0: white)
+    #[schemars(range(min = 0.0))]
+    pub time_constant_s: f64,
+    /// probability that a sample is lost (logged as missing)
+    #[schemars(range(min = 0.0), extend("exclusiveMaximum" = 1.0))]
+    pub dropout_probability: f64,
+}
+
+impl Default for GnssSpec {
+    fn default() -> Self {
+        GnssSpec {
+            rate_hz: 10.0,
+            noise_std_m: 0.3,
+            time_constant_s: 30.0,
+            dropout_probability: 0.0,
+        }
+    }
+}
+
+/// Surge and sway velocity over ground (from GNSS and heading): white noise and a bias.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct VelocitySpec {
+    /// samples per second (a divisor of the log's rate)
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    pub rate_hz: f64,
+    /// standard deviation of the noise, m/s
+    #[schemars(range(min = 0.0))]
+    pub noise_std_mps: f64,
+    /// constant offset, m/s
+    pub bias_mps: f64,
+    /// probability that a sample is lost (logged as missing)
+    #[schemars(range(min = 0.0), extend("exclusiveMaximum" = 1.0))]
+    pub dropout_probability: f64,
+}
+
+impl Default for VelocitySpec {
+    fn default() -> Self {
+        VelocitySpec {
+            rate_hz: 10.0,
+            noise_std_mps: 0.03,
+            bias_mps: 0.0,
+            dropout_probability: 0.0,
+        }
+    }
+}
+
+/// The compass heading: white noise and a bias.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct HeadingSpec {
+    /// samples per second (a divisor of the log's rate)
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    pub rate_hz: f64,
+    /// standard deviation of the noise
+    #[schemars(range(min = 0.0))]
+    pub noise_std_rad: f64,
+    /// constant offset (a compass deviation)
+    pub bias_rad: f64,
+    /// probability that a sample is lost (logged as missing)
+    #[schemars(range(min = 0.0), extend("exclusiveMaximum" = 1.0))]
+    pub dropout_probability: f64,
+}
+
+impl Default for HeadingSpec {
+    fn default() -> Self {
+        HeadingSpec {
+            rate_hz: 10.0,
+            noise_std_rad: 0.3f64.to_radians(),
+            bias_rad: 0.0,
+            dropout_probability: 0.0,
+        }
+    }
+}
+
+/// The yaw rate (a rate gyro): white noise and a bias.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct YawRateSpec {
+    /// samples per second (a divisor of the log's rate)
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    pub rate_hz: f64,
+    /// standard deviation of the noise
+    #[schemars(range(min = 0.0))]
+    pub noise_std_radps: f64,
+    /// constant offset
+    pub bias_radps: f64,
+    /// probability that a sample is lost (logged as missing)
+    #[schemars(range(min = 0.0), extend("exclusiveMaximum" = 1.0))]
+    pub dropout_probability: f64,
+}
+
+impl Default for YawRateSpec {
+    fn default() -> Self {
+        YawRateSpec {
+            rate_hz: 10.0,
+            noise_std_radps: 0.2f64.to_radians(),
+            bias_radps: 0.0,
+            dropout_probability: 0.0,
+        }
+    }
+}
+
+/// A scenario's `[sensors]`: each sensor samples at its own rate, and the log has a row at
+/// `log_rate_hz`; every channel in its own units.
+///
+/// The scenario file's `[sensors]` table is generated from this struct ([`crate::schema`]);
+/// [`SensorsSpec::sensors`] gives the simulator's generic [`Sensors`].
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorsSpec {
+    /// rows of the log per second
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    pub log_rate_hz: f64,
+    /// GNSS position
+    pub gnss_position: GnssSpec,
+    /// velocity over ground in the body frame
+    pub velocity: VelocitySpec,
+    /// compass heading
+    pub heading: HeadingSpec,
+    /// yaw rate
+    pub yaw_rate: YawRateSpec,
+}
+
+impl Default for SensorsSpec {
+    fn default() -> Self {
+        SensorsSpec {
+            log_rate_hz: 10.0,
+            gnss_position: GnssSpec::default(),
+            velocity: VelocitySpec::default(),
+            heading: HeadingSpec::default(),
+            yaw_rate: YawRateSpec::default(),
+        }
+    }
+}
+
+impl SensorsSpec {
+    /// The simulator's channels: each in SI, with the noise, bias, correlation time and
+    /// dropouts of its kind (a channel without a bias or a correlation time has 0).
+    pub fn sensors(&self) -> Sensors {
+        let (g, v, h, y) = (
+            self.gnss_position,
+            self.velocity,
+            self.heading,
+            self.yaw_rate,
+        );
+        let channel = |rate_hz, noise_std, bias, time_constant_s, dropout_probability| Channel {
+            rate_hz,
+            noise_std,
+            bias,
+            time_constant_s,
+            dropout_probability,
+        };
+        Sensors {
+            log_rate_hz: self.log_rate_hz,
+            gnss_position: channel(
+                g.rate_hz,
+                g.noise_std_m,
+                0.0,
+                g.time_constant_s,
+                g.dropout_probability,
+            ),
+            velocity: channel(
+                v.rate_hz,
+                v.noise_std_mps,
+                v.bias_mps,
+                0.0,
+                v.dropout_probability,
+            ),
+            heading: channel(
+                h.rate_hz,
+                h.noise_std_rad,
+                h.bias_rad,
+                0.0,
+                h.dropout_probability,
+            ),
+            yaw_rate: channel(
+                y.rate_hz,
+                y.noise_std_radps,
+                y.bias_radps,
+                0.0,
+                y.dropout_probability,
+            ),
+        }
+    }
 }
 
 /// Noise state of one component of a channel.

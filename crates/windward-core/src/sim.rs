@@ -97,57 +97,31 @@ pub struct Initial {
     pub r_radps: f64,
 }
 
-/// A scenario in the core's form (SI, radians), as the Python configuration compiles it.
-///
-/// The scenario file's own numbers (`name`, `duration_s`, `dt_s`, `seed`,
-/// `truth_window_s`) and its `[initial]` are generated from this struct ([`crate::schema`]);
-/// the rest has a file form of its own (the vessel by name, the weather's tables, the
-/// controller and its setpoints, the sensors), the Python layer's.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
+/// A scenario in the simulator's form (SI, radians): what [`crate::scenario::ScenarioSpec`],
+/// the scenario file's form, resolves into (the controller's settings for the vessel, the
+/// setpoints with every value carried, the helm commands in thruster order, the generic
+/// sensor channels).
+#[derive(Debug, Clone)]
 pub struct Scenario {
     /// the run's name
     pub name: String,
-    #[schemars(skip)]
     pub vessel: Vessel,
-    #[schemars(skip)]
     pub weather: Weather,
-    #[schemars(skip)]
     pub control: Control,
-    #[schemars(skip)]
     pub sensors: Sensors,
     /// initial pose and velocity
-    #[serde(default)]
     pub initial: Initial,
     /// simulated time, s
-    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub duration_s: f64,
     /// integration step, s (at most 0.5)
-    #[serde(default = "Scenario::default_dt_s")]
-    #[schemars(extend("exclusiveMinimum" = 0.0, "maximum" = 0.5))]
     pub dt_s: f64,
     /// seed of the weather's and the sensors' random generators
-    #[serde(default)]
-    #[schemars(range(max = 9_223_372_036_854_775_807u64))]
     pub seed: u64,
     /// window of the centred moving average that makes `true_weather_from_deg`, s
-    #[serde(default = "Scenario::default_truth_window_s")]
-    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub truth_window_s: f64,
     /// an estimator in the loop, whose force the station keeper may feed forward and whose
     /// direction it may turn the bow into; none = off
-    #[serde(default)]
-    #[schemars(skip)]
     pub in_loop: Option<InLoop>,
-}
-
-impl Scenario {
-    fn default_dt_s() -> f64 {
-        0.02
-    }
-    fn default_truth_window_s() -> f64 {
-        60.0
-    }
 }
 
 /// Share of the feed-forward gain given to an estimate in `model-doubt` ([`InLoop`]).
@@ -737,11 +711,41 @@ fn check_scenario(s: &Scenario) -> Result<(), CoreError> {
     Ok(())
 }
 
+/// Steps of `dt` between log rows and between each channel's samples (gnss, velocity,
+/// heading, yaw rate); each channel's rate must divide the log's, so that a sample falls on
+/// a row.
+fn sensor_steps(sens: &Sensors, dt: f64) -> Result<(usize, [usize; 4]), CoreError> {
+    let log_every = steps_per("sensors.log_rate_hz", sens.log_rate_hz, dt)?;
+    let named: [(&str, &Channel); 4] = [
+        ("sensors.gnss_position.rate_hz", &sens.gnss_position),
+        ("sensors.velocity.rate_hz", &sens.velocity),
+        ("sensors.heading.rate_hz", &sens.heading),
+        ("sensors.yaw_rate.rate_hz", &sens.yaw_rate),
+    ];
+    let mut every = [0usize; 4];
+    for (k, (field, ch)) in named.iter().enumerate() {
+        every[k] = steps_per(field, ch.rate_hz, dt)?;
+        if every[k] % log_every != 0 {
+            return Err(CoreError::invalid(
+                *field,
+                ch.rate_hz,
+                format!(
+                    "a rate that divides sensors.log_rate_hz = {} (a whole number of log rows \
+                     per sample)",
+                    sens.log_rate_hz
+                ),
+            ));
+        }
+    }
+    Ok((log_every, every))
+}
+
 /// Checks a scenario the way [`run`] does, before any work: every parameter, the run's
 /// length, and that RK4 at `dt_s` is stable for the vessel (its stiffest rate and its
 /// thrust lags). Returns the model ready to step.
 pub fn check(scn: &Scenario) -> Result<Model, CoreError> {
     check_scenario(scn)?;
+    sensor_steps(&scn.sensors, scn.dt_s)?;
     let model = Model::new(scn.vessel.clone())?;
     let stiff = model.stiffness_per_s() * scn.dt_s;
     if stiff > MAX_STIFFNESS {
@@ -880,26 +884,14 @@ impl<'a> Simulator<'a> {
         let alloc = Allocator::new(&model);
         let dt = scn.dt_s;
         let n_steps = (scn.duration_s / dt).round() as usize;
-        let log_every = steps_per("sensors.log_rate_hz", scn.sensors.log_rate_hz, dt)?;
+        let (log_every, every) = sensor_steps(&scn.sensors, dt)?;
         let sens = &scn.sensors;
-        let named: [(&str, &Channel); 4] = [
-            ("sensors.gnss_position.rate_hz", &sens.gnss_position),
-            ("sensors.velocity.rate_hz", &sens.velocity),
-            ("sensors.heading.rate_hz", &sens.heading),
-            ("sensors.yaw_rate.rate_hz", &sens.yaw_rate),
+        let channels = [
+            &sens.gnss_position,
+            &sens.velocity,
+            &sens.heading,
+            &sens.yaw_rate,
         ];
-        let mut every = [0usize; 4];
-        for (k, (field, ch)) in named.iter().enumerate() {
-            every[k] = steps_per(field, ch.rate_hz, dt)?;
-            if every[k] % log_every != 0 {
-                return Err(CoreError::invalid(
-                    *field,
-                    ch.rate_hz,
-                    "a rate that divides sensors.log_rate_hz",
-                ));
-            }
-        }
-        let channels = named.map(|(_, c)| c);
         let mut rng_weather = ChaCha8Rng::seed_from_u64(scn.seed);
         rng_weather.set_stream(1);
         let mut rng_sensors = ChaCha8Rng::seed_from_u64(scn.seed);

@@ -11,7 +11,10 @@ use windward_core::CoreError;
 const SCENARIO: &str = include_str!("data/thesis-quarter-turn.json");
 
 fn scenario() -> Scenario {
-    let mut s: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let mut s: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+        .unwrap()
+        .resolve()
+        .unwrap();
     s.duration_s = 5.0;
     s
 }

@@ -7,13 +7,19 @@ use windward_core::sim::{self, Scenario, SimLog};
 const SCENARIO: &str = include_str!("data/thesis-quarter-turn.json");
 
 fn samples(log: &SimLog) -> Vec<Sample> {
-    let scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let scn: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+        .unwrap()
+        .resolve()
+        .unwrap();
     log.samples(&scn.vessel).expect("the simulator's columns")
 }
 
 /// The thesis boat in a steady current only, turning by 45 deg every 40 s through 360 deg.
 fn spinning(seed: u64) -> Scenario {
-    let mut scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let mut scn: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+        .unwrap()
+        .resolve()
+        .unwrap();
     scn.seed = seed;
     scn.duration_s = 420.0;
     let w = &mut scn.weather;
@@ -76,7 +82,10 @@ fn a_boat_spinning_through_360_deg_in_a_steady_current_keeps_one_current_in_ned(
 
 #[test]
 fn batch_equals_streaming_for_the_environment_model() {
-    let scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let scn: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+        .unwrap()
+        .resolve()
+        .unwrap();
     let log = sim::run(&scn).unwrap();
     let ss = samples(&log);
     let k = EnvironmentKalman::new(&scn.vessel).unwrap();
@@ -95,7 +104,10 @@ fn batch_equals_streaming_for_the_environment_model() {
 #[test]
 fn with_the_wind_sensor_the_wind_state_follows_the_anemometer_and_without_it_need_not() {
     use windward_core::estimators::kalman::KalmanSettings;
-    let mut scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let mut scn: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+        .unwrap()
+        .resolve()
+        .unwrap();
     scn.weather.wind.speed_mps = 8.0;
     scn.weather.wind.from_rad = 100f64.to_radians(); // 70 deg off the bow, 110 off the current
     scn.duration_s = 120.0;

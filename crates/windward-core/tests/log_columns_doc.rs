@@ -53,8 +53,12 @@ fn the_docs_list_the_columns_the_table_writes() {
 
 #[test]
 fn a_log_has_the_table_columns_once_each_in_the_tables_order() {
-    let scn: sim::Scenario =
-        serde_json::from_str(include_str!("data/thesis-quarter-turn.json")).unwrap();
+    let scn: sim::Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(
+        include_str!("data/thesis-quarter-turn.json"),
+    )
+    .unwrap()
+    .resolve()
+    .unwrap();
     let mut scn = scn;
     scn.duration_s = 2.0;
     let log = sim::run(&scn).unwrap();
@@ -68,8 +72,12 @@ fn a_log_has_the_table_columns_once_each_in_the_tables_order() {
 
 #[test]
 fn the_pure_step_gives_the_log_run_writes() {
-    let mut scn: sim::Scenario =
-        serde_json::from_str(include_str!("data/thesis-quarter-turn.json")).unwrap();
+    let mut scn: sim::Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(
+        include_str!("data/thesis-quarter-turn.json"),
+    )
+    .unwrap()
+    .resolve()
+    .unwrap();
     scn.duration_s = 30.0;
     let log = sim::run(&scn).unwrap();
     let (simulator, mut state) = sim::Simulator::new(&scn).unwrap();

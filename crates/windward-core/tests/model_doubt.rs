@@ -50,7 +50,10 @@ fn run(method: &str, scn: &Scenario, model: &windward_core::model::Vessel) -> Ve
 fn a_thrust_map_a_third_off_is_doubted_and_the_exact_one_is_not() {
     // the thesis boat's quarter turn: beam-on the drives work in opposite gears, and a map
     // whose starboard drive is a third too strong mispredicts every thrust change
-    let scn: Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let scn: Scenario = serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+        .unwrap()
+        .resolve()
+        .unwrap();
     let exact = scn.vessel.clone();
     let mut wrong = scn.vessel.clone();
     let windward_core::thruster::ThrustMap::Linear { gain_n, .. } = &mut wrong.thrusters[1].map

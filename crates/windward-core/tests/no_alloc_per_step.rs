@@ -43,7 +43,11 @@ static GLOBAL: Counting = Counting;
 const SCENARIO: &str = include_str!("data/thesis-quarter-turn.json");
 
 fn allocations_of_run(duration_s: f64) -> usize {
-    let mut scn: windward_core::sim::Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let mut scn: windward_core::sim::Scenario =
+        serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+            .unwrap()
+            .resolve()
+            .unwrap();
     scn.duration_s = duration_s;
     let before = allocations();
     let log = windward_core::sim::run(&scn).unwrap();
@@ -64,7 +68,11 @@ fn allocations_do_not_grow_with_the_number_of_steps() {
 
 #[test]
 fn no_estimator_allocates_per_sample() {
-    let scn: windward_core::sim::Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let scn: windward_core::sim::Scenario =
+        serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+            .unwrap()
+            .resolve()
+            .unwrap();
     let log = windward_core::sim::run(&scn).unwrap();
     let samples = log.samples(&scn.vessel).unwrap();
     let arx: windward_core::estimators::arx::ArxModel = serde_json::from_str(

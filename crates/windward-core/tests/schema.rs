@@ -1,6 +1,8 @@
 //! The file sections declared by the core's structs: their schemas' defaults are what serde
 //! gives for a field left out, every field is in the schema, and unknown fields are refused.
+use windward_core::scenario::{ControllerSpec, HelmCommand, SegmentSpec, SetpointSpec};
 use windward_core::schema::file_sections;
+use windward_core::sensors::{GnssSpec, HeadingSpec, SensorsSpec, VelocitySpec, YawRateSpec};
 use windward_core::sim::Initial;
 use windward_core::weather::{Current, Waves, Wind};
 
@@ -41,6 +43,15 @@ fn defaults_are_one_declaration() {
     check::<Waves>("waves");
     check::<Current>("current");
     check::<Initial>("initial");
+    check::<ControllerSpec>("controller");
+    check::<SetpointSpec>("setpoint");
+    check::<HelmCommand>("helm_command");
+    check::<SegmentSpec>("segment");
+    check::<GnssSpec>("gnss_position");
+    check::<VelocitySpec>("velocity");
+    check::<HeadingSpec>("heading");
+    check::<YawRateSpec>("yaw_rate");
+    check::<SensorsSpec>("sensors");
     assert_eq!(
         serde_json::to_value(Wind::file_default()).unwrap()["gust_time_constant_s"],
         serde_json::json!(10.0)

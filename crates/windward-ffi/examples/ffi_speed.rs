@@ -10,7 +10,11 @@ use windward_core::estimators::{self, Method, MethodConfig, Pipeline, METHOD_NAM
 
 fn main() {
     let text = include_str!("../../windward-core/tests/data/thesis-quarter-turn.json");
-    let mut scn: windward_core::sim::Scenario = serde_json::from_str(text).expect("scenario");
+    let mut scn: windward_core::sim::Scenario =
+        serde_json::from_str::<windward_core::scenario::ScenarioSpec>(text)
+            .expect("scenario")
+            .resolve()
+            .expect("scenario");
     scn.duration_s = 3600.0;
     let log = windward_core::sim::run(&scn).expect("runs");
     let samples = log.samples(&scn.vessel).expect("columns");

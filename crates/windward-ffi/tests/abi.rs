@@ -39,7 +39,11 @@ static GLOBAL: Counting = Counting;
 const SCENARIO: &str = include_str!("../../windward-core/tests/data/thesis-quarter-turn.json");
 
 fn scenario() -> windward_core::sim::Scenario {
-    let mut scn: windward_core::sim::Scenario = serde_json::from_str(SCENARIO).unwrap();
+    let mut scn: windward_core::sim::Scenario =
+        serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+            .unwrap()
+            .resolve()
+            .unwrap();
     scn.duration_s = 60.0;
     scn
 }

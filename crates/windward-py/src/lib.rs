@@ -11,6 +11,7 @@ use pyo3::types::PyDict;
 use windward_core::allocation::Allocator;
 use windward_core::estimators::{self, Method, MethodConfig, Pipeline, Sample};
 use windward_core::model::{Model, Vessel};
+use windward_core::scenario::ScenarioSpec;
 use windward_core::sim::{self, Scenario, SimLog};
 use windward_core::{CoreError, MAX_THRUSTERS};
 
@@ -20,6 +21,18 @@ fn core_err(e: CoreError) -> PyErr {
 
 fn parse<T: serde::de::DeserializeOwned>(what: &str, json: &str) -> PyResult<T> {
     serde_json::from_str(json).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
+}
+
+/// A scenario from its JSON (`Scenario.to_core_json`: the file's form in the core's units),
+/// resolved into the simulator's form; what does not fit together is the core's one line
+/// (prefixed by `what` for one of many).
+fn scenario(what: &str, json: &str) -> PyResult<Scenario> {
+    parse::<ScenarioSpec>(what, json)?
+        .resolve()
+        .map_err(|e| match what {
+            "scenario" => core_err(e),
+            _ => PyValueError::new_err(format!("{what}: {e}")),
+        })
 }
 
 fn log_to_dict<'py>(py: Python<'py>, log: SimLog) -> PyResult<Bound<'py, PyDict>> {
@@ -33,7 +46,7 @@ fn log_to_dict<'py>(py: Python<'py>, log: SimLog) -> PyResult<Bound<'py, PyDict>
 /// Runs one scenario (core-form JSON); returns {column: numpy array} in log order.
 #[pyfunction]
 fn simulate<'py>(py: Python<'py>, scenario_json: &str) -> PyResult<Bound<'py, PyDict>> {
-    let scn: Scenario = parse("scenario", scenario_json)?;
+    let scn = scenario("scenario", scenario_json)?;
     let log = py.detach(|| sim::run(&scn)).map_err(core_err)?;
     log_to_dict(py, log)
 }
@@ -49,7 +62,7 @@ fn simulate_many<'py>(
     let scns = scenario_jsons
         .iter()
         .enumerate()
-        .map(|(i, j)| parse::<Scenario>(&format!("scenarios[{i}]"), j))
+        .map(|(i, j)| scenario(&format!("scenarios[{i}]"), j))
         .collect::<PyResult<Vec<_>>>()?;
     let logs = py.detach(|| sim::run_many(&scns, workers));
     logs.into_iter()
@@ -123,7 +136,7 @@ fn check_vessel(vessel_json: &str) -> PyResult<()> {
 /// ValueError naming the field.
 #[pyfunction]
 fn check_scenario(scenario_json: &str) -> PyResult<()> {
-    let scn: Scenario = parse("scenario", scenario_json)?;
+    let scn = scenario("scenario", scenario_json)?;
     sim::check(&scn).map(|_| ()).map_err(core_err)
 }
 
