@@ -5,12 +5,14 @@ both check the estimators against them to 1e-9, so a change of any method's outp
 either side of the bindings, is seen. Rerun only when a change of the estimates is meant,
 and say why in the commit:
 
-    python scripts/make_golden.py
+    python scripts/make_golden.py                   # a new log, vessel and estimates
+    python scripts/make_golden.py --expected-only   # the committed log, new estimates
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +20,7 @@ import pandas as pd
 
 import windward as ww
 from windward import _core
-from windward.estimate import _method_config, core_columns
+from windward.estimate import core_columns
 
 OUT = Path(__file__).resolve().parent.parent / "crates/windward-core/tests/data/golden"
 #: the methods checked (arx needs its own model file, and is checked by its own tests)
@@ -52,15 +54,25 @@ def columns_of(frame: pd.DataFrame, n_thrusters: int) -> dict:
     return cols
 
 
-def main() -> None:
+def main(expected_only: bool = False) -> None:
+    """A new log and vessel and their estimates; or, with ``expected_only``, the estimates
+    of the committed log and vessel (when a method's output changes and the simulator's
+    does not matter: the inputs stay as they were)."""
     OUT.mkdir(parents=True, exist_ok=True)
-    frame, vessel = inputs()
-    frame.to_csv(OUT / "inputs.csv", index=False, float_format="%.17g")
-    vjson = vessel.to_core_json()
-    (OUT / "vessel.json").write_text(json.dumps(json.loads(vjson), indent=1) + "\n")
-    cols = columns_of(frame, len(vessel.thrusters))
+    if expected_only:
+        frame = pd.read_csv(OUT / "inputs.csv")
+        vjson = (OUT / "vessel.json").read_text()
+        n = len(json.loads(vjson)["thrusters"])
+    else:
+        frame, vessel = inputs()
+        frame.to_csv(OUT / "inputs.csv", index=False, float_format="%.17g")
+        vjson = vessel.to_core_json()
+        (OUT / "vessel.json").write_text(json.dumps(json.loads(vjson), indent=1) + "\n")
+        n = len(vessel.thrusters)
+    cols = columns_of(frame, n)
     for m in METHODS:
-        cfg = json.dumps(_method_config(m, vessel, None, None))
+        # the methods' default settings: the configuration the tests read back
+        cfg = json.dumps({"name": m})
         r = _core.estimate(cfg, vjson, cols)
         out = pd.DataFrame({k: np.asarray(r[k], dtype=float) for k in
                             ("weather_from_rad", "relative_rad", "force_n", "sigma_rad",
@@ -73,4 +85,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(expected_only="--expected-only" in sys.argv[1:])

@@ -8,12 +8,20 @@
 //! force points; the weather therefore comes *from* the actuator force's own direction:
 //! `weather_from = atan2(mean tau_E, mean tau_N)`.
 //!
-//! Uncertainty: batch means over the window's blocks (see [`super::BlockMeans`]).
+//! Uncertainty: batch means over the window's blocks (see [`super::BlockMeans`]), the boat
+//! model's uncertainty, and what the method leaves out: the hull's own force
+//! `C(nu) nu + D(nu) nu` (eq. 3.6, 3.8) from the measured velocities, averaged over the
+//! window in NED, taken as a bias of its own size (`b b^T`). Holding station it is near
+//! zero; a boat that cannot push sideways (the otter: two fixed drives) drifts until its
+//! hull's sway damping takes the weather's side force, and the mean actuator force is then
+//! off by that force (5 deg on 24 N in the bench), which the scatter alone does not show.
 //! The gain-free variant (`gain_free = true`, thesis Fig. 5.2) uses throttle times geometry
 //! with unit gain and no idle thrust: a direction only, no force. Having no force, no force
 //! test could flag it, and its own scatter made it say `ok` 70 deg off; so the model-based
 //! baseline runs beside it on the same samples, and the variant's sigma is at least that
-//! one's and its status that one's whenever that one is not `ok`.
+//! one's and at least the angle between the two (with that one's sigma: the variant's bias
+//! as the model sees it), `unobservable` beyond [`super::UNOBSERVABLE_SIGMA_RAD`], and its
+//! status that one's whenever that one is not `ok`.
 //!
 //! The thesis' sanity check (§4.6) is reported beside it: the window's mean yaw moment of the
 //! actuators, near zero when the bow or the stern is into the weather.
@@ -21,7 +29,8 @@ use super::{
     finish, scaled, ActuatorModel, ActuatorState, BlockMeans, Estimate, ForceEstimate, Method,
     Sample,
 };
-use crate::model::Vessel;
+use crate::angle::ssa;
+use crate::model::{Model, Vessel};
 
 /// Batch-means sigma times this matches the errors on the calibration runs (seeds 101-103
 /// of the thesis scenarios): block means of 5 s are slightly anti-correlated here.
@@ -37,6 +46,9 @@ pub struct Baseline {
     pub min_force_n: f64,
     /// for the gain-free variant: the model-based baseline whose sigma and status it takes
     pub checked_by: Option<Box<Baseline>>,
+    /// the hull's model, for the own force the method leaves out (none for the gain-free
+    /// variant, whose check has it)
+    pub hull: Option<Model>,
 }
 
 /// State: the lag of the thrust model, the window, the time of the previous sample.
@@ -49,6 +61,8 @@ pub struct BaselineState {
     pub last: Estimate,
     /// the model-based baseline's window and lag, for the gain-free variant
     pub check: Option<CheckState>,
+    /// the window of the hull's own force in NED (the part the method leaves out)
+    pub own: BlockMeans,
 }
 
 /// The model-based baseline's part of the gain-free variant's state.
@@ -71,6 +85,11 @@ impl Baseline {
                 super::Scale::of(vessel).min_force_n
             },
             checked_by: gain_free.then(|| Box::new(Baseline::new(vessel, false))),
+            hull: if gain_free {
+                None
+            } else {
+                Model::new(vessel.clone()).ok()
+            },
         }
     }
 
@@ -80,13 +99,20 @@ impl Baseline {
         &self,
         window: &BlockMeans,
         actuators: &ActuatorState,
+        own: &BlockMeans,
         heading_rad: f64,
     ) -> Option<Estimate> {
         let (m, cov) = window.mean_cov(self.blocks)?;
+        // the own force left out, as a bias of its own size
+        let b = match (&self.hull, own.mean_cov(self.blocks)) {
+            (Some(_), Some((b, _))) => b,
+            _ => [0.0; 2],
+        };
+        let left_out = [[b[0] * b[0], b[0] * b[1]], [b[0] * b[1], b[1] * b[1]]];
         Some(finish(&ForceEstimate {
             force_ne_n: [-m[0], -m[1]],
             cov: super::plus(
-                scaled(cov, SIGMA_SCALE),
+                super::plus(scaled(cov, SIGMA_SCALE), left_out),
                 self.actuators.model_cov(actuators),
             ),
             heading_rad,
@@ -119,6 +145,7 @@ impl Method for Baseline {
                 actuators: ActuatorState::default(),
                 window: BlockMeans::default(),
             }),
+            own: BlockMeans::default(),
         }
     }
 
@@ -145,8 +172,28 @@ impl Method for Baseline {
         let w = if dt > super::GAP_S { 0.0 } else { dt };
         next.window.push(tau_ned, w, self.block_s, self.blocks);
         next.yaw.push([tau[2], 0.0], w, self.block_s, self.blocks);
+        // the hull's own force C(nu) nu + D(nu) nu, in NED (the gain-free variant's check
+        // reads the same window: it does not depend on the thrust map)
+        let hull = self
+            .hull
+            .as_ref()
+            .or(self.checked_by.as_ref().and_then(|m| m.hull.as_ref()));
+        if let Some(model) = hull {
+            let r = if s.r_radps.is_finite() {
+                s.r_radps
+            } else {
+                0.0
+            };
+            let nu = [s.u_mps, s.v_mps, r];
+            if nu[0].is_finite() && nu[1].is_finite() {
+                let (d, c) = (model.damping(nu[0], nu[1], nu[2]), model.coriolis(&nu));
+                let own = [c[0] + d[0], c[1] + d[1]];
+                let own_ned = [cp * own[0] - sp * own[1], sp * own[0] + cp * own[1]];
+                next.own.push(own_ned, w, self.block_s, self.blocks);
+            }
+        }
         let mut est = self
-            .estimate_of(&next.window, &next.actuators, s.heading_rad)
+            .estimate_of(&next.window, &next.actuators, &next.own, s.heading_rad)
             .unwrap_or_default();
         if let (Some(model), Some(check)) = (&self.checked_by, next.check.as_mut()) {
             // the model-based baseline on the same sample: the variant is no surer than it
@@ -161,11 +208,25 @@ impl Method for Baseline {
                 let tau_m_ned = [cp * tau_m[0] - sp * tau_m[1], sp * tau_m[0] + cp * tau_m[1]];
                 check.window.push(tau_m_ned, w, model.block_s, model.blocks);
             }
-            if let Some(c) = model.estimate_of(&check.window, &check.actuators, s.heading_rad) {
+            if let Some(c) =
+                model.estimate_of(&check.window, &check.actuators, &next.own, s.heading_rad)
+            {
                 if est.weather_from_rad.is_finite() {
-                    est.sigma_rad = est.sigma_rad.max(c.sigma_rad);
+                    // no surer than the model-based estimate, nor than the two agree: the
+                    // angle between them is the variant's own bias as that one sees it
+                    let gap = ssa(est.weather_from_rad - c.weather_from_rad).abs();
+                    let apart = if c.weather_from_rad.is_finite() {
+                        gap.hypot(c.sigma_rad)
+                    } else {
+                        0.0
+                    };
+                    est.sigma_rad = est.sigma_rad.max(c.sigma_rad).max(apart);
                     if c.status != super::Status::Ok {
                         est.status = c.status;
+                    } else if est.status == super::Status::Ok
+                        && est.sigma_rad > super::UNOBSERVABLE_SIGMA_RAD
+                    {
+                        est.status = super::Status::Unobservable;
                     }
                 }
             }
