@@ -70,6 +70,33 @@ def test_the_in_loop_estimate_is_the_offline_estimate_of_the_same_log():
     assert g.min() >= 0.0 and g.max() <= 1.0 and np.median(g[1000:]) > 0.3
 
 
+def test_the_in_loop_estimator_runs_on_its_own_model_of_the_boat():
+    """With ``estimator_vessel`` (a description of the boat that is not the simulator's: here
+    its gains 15 % low and 10 % high, its damping 20 % high) the in-loop estimate is the
+    offline estimate of the log on that description, not on the simulator's boat; one whose
+    thrusters do not match is refused in one line."""
+    wrong = calibrated_boat()
+    for t, k in zip(wrong["thrusters"], (0.85, 1.10), strict=True):
+        t["map"]["gain_n"] *= k
+    wrong["damping"] = {key: 1.2 * v for key, v in wrong["damping"].items()}
+    wrong["name"] = "thesis-30ft-described"
+    scn = scenario(2, ff="kalman").with_changes(estimator_vessel=wrong)
+    log = ww.simulate(scn)
+    boat = log.without_truth()
+    own = ww.estimate(boat, ww.load_vessel(wrong), methods=["kalman"])["kalman"]
+    true = ww.estimate(boat, ww.load_vessel(calibrated_boat()), methods=["kalman"])["kalman"]
+    inloop = log["est_weather_from_deg"].to_numpy()
+    ok = np.isfinite(own.weather_from_deg)
+    assert np.array_equal(ok, np.isfinite(inloop))
+    d = lambda a, b: (a - b + 180.0) % 360.0 - 180.0  # noqa: E731
+    assert np.abs(d(inloop[ok], own.weather_from_deg[ok])).max() < 1e-9
+    assert np.median(np.abs(d(inloop[ok], true.weather_from_deg[ok]))) > 1.0
+    other = ww.load_vessel("otter").model_dump(mode="json", exclude_none=True)
+    with pytest.raises(ConfigError, match="estimator_vessel.thrusters") as e:
+        scenario(2, ff="kalman").with_changes(estimator_vessel=other)
+    assert "\n" not in str(e.value)
+
+
 def test_feed_forward_holds_tighter_while_the_integral_winds_up_and_no_worse_after_a_change():
     """Over five seeds (medians): the p95 distance from the setpoint from 60 s to the change
     at 200 s is smaller with the Kalman filter's force fed forward (the integral alone is

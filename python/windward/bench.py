@@ -200,6 +200,10 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
 #: `exact feed-forward` is a reference, not a mode a boat has: the simulator's own
 #: environmental force fed forward at full gain (what perfect knowledge of the weather gives)
 PAYOFF_MODES = ("fixed", "feed-forward", "exact feed-forward", "weather-optimal")
+#: the same two modes with the in-loop estimator on the boat as one sweep calibrated it
+#: (`estimator_vessel`: the perturbed model after `windward calibrate`, its standard errors
+#: as its uncertainty), what a boat that learnt itself from its own logs would have
+CALIBRATED_MODES = ("feed-forward, calibrated model", "weather-optimal, calibrated model")
 #: the weather veers by 60° half way through a payoff run, long enough for the slowest
 #: turner (the supply vessel, 0.42°/s) to bring its bow round and hold before and after
 PAYOFF_DURATION_S = 960.0
@@ -212,13 +216,15 @@ CALIBRATED_UNCERTAINTY = {"gain_rel": 0.03, "reverse_factor_rel": 0.05, "idle_ah
                           "idle_astern_n": 0.0, "angle_deg": 0.5}
 
 
-def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: int
-                    ) -> dict[str, Any]:
+def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: int,
+                    calibrated: Vessel | None = None) -> dict[str, Any]:
     """A payoff run: the vessel starts beam-on to its nominal weather, which veers by 60°
     at 480 s (960 s in all); the station keeper holds a fixed heading, feeds the Kalman
     filter's force forward, or turns the bow into the weather. The in-loop estimator is told the
     uncertainty of a calibrated boat (3 % gain, 5 % reverse factor, 0.5° steering; idle
-    thrusts 3 % of each drive's largest thrust); the boat itself is the preset."""
+    thrusts 3 % of each drive's largest thrust); the boat itself is the preset. In the
+    ``..., calibrated model`` modes the estimator runs on ``calibrated`` instead (its values
+    and its standard errors: :data:`CALIBRATED_MODES`)."""
     d = scenario_of(Cell(vessel, weather, 90.0, seed), base_seed)
     v = load_vessel(vessel).model_dump(mode="json", exclude_none=True)
     for t, th in zip(v["thrusters"], load_vessel(vessel).thrusters, strict=True):
@@ -228,10 +234,15 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     d.update(name=f"{vessel}-{weather}-payoff-{mode}-{seed}", vessel=v,
              duration_s=PAYOFF_DURATION_S,
              weather_change={"time_s": PAYOFF_CHANGE_S, "turn_deg": 60.0})
+    base_mode = mode.removesuffix(", calibrated model")
     d["controller"] = {
         "feed-forward": {"feed_forward": "kalman"},
         "exact feed-forward": {"feed_forward": "kalman", "feed_forward_exact": True},
-        "weather-optimal": {"heading_mode": "weather-optimal"}}.get(mode, {})
+        "weather-optimal": {"heading_mode": "weather-optimal"}}.get(base_mode, {})
+    if mode in CALIBRATED_MODES:
+        if calibrated is None:
+            raise ValueError(f"payoff mode {mode!r} needs the calibrated vessel")
+        d["estimator_vessel"] = calibrated.model_dump(mode="json", exclude_none=True)
     return d
 
 
@@ -264,16 +275,26 @@ def payoff_metrics(log: Log) -> dict[str, float]:
             "saturated_share": float(f["alloc_saturated"].mean())}
 
 
-def payoff_table(base_seed: int, quick: bool, workers: int | None = None) -> pd.DataFrame:
+def payoff_table(base_seed: int, quick: bool, workers: int | None = None,
+                 calib: dict[tuple[str, str], tuple[Vessel | None, str, float]] | None = None
+                 ) -> pd.DataFrame:
     """Every vessel that can turn freely (not the otter) in aligned and crossed weather,
-    each mode, 1 (quick) or 2 seeds; medians over the seeds, and each mode's ratio to fixed."""
+    each mode, 1 (quick) or 2 seeds; medians over the seeds, and each mode's ratio to fixed.
+    With ``calib`` (:func:`calibrated_models`) also the :data:`CALIBRATED_MODES` of each
+    vessel and weather that calibrated."""
     from windward.sim import simulate_many
 
     vessels = ["thesis-30ft", "supply"] if quick else ["thesis-30ft", "cruiser-50ft", "supply"]
+    calib = calib or {}
+
+    def model(v: str, k: str) -> Vessel | None:
+        return calib.get((v, k), (None,))[0]
+
     runs = [(v, k, m, s) for v in vessels for k in ("aligned", "crossed")
-            for m in PAYOFF_MODES for s in range(1 if quick else 2)]
-    logs = simulate_many([load_scenario(payoff_scenario(*r, base_seed)) for r in runs],
-                         workers=workers)
+            for m in PAYOFF_MODES + tuple(c for c in CALIBRATED_MODES if model(v, k))
+            for s in range(1 if quick else 2)]
+    logs = simulate_many([load_scenario(payoff_scenario(*r, base_seed, model(r[0], r[1])))
+                          for r in runs], workers=workers)
     rows = [{"vessel": v, "weather": k, "mode": m, "seed": s, **payoff_metrics(lg)}
             for (v, k, m, s), lg in zip(runs, logs, strict=True)]
     t = pd.DataFrame(rows).groupby(["vessel", "weather", "mode"], sort=False).median(
@@ -408,7 +429,7 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
     table = pd.DataFrame(rows)
     table.to_csv(out / "cells.csv", index=False)
     say("payoff runs: fixed, feed-forward, weather-optimal", 0, 1)
-    payoff = payoff_table(seed, quick, workers)
+    payoff = payoff_table(seed, quick, workers, calib)
     payoff.to_csv(out / "payoff.csv")
     say("payoff runs: fixed, feed-forward, weather-optimal", 1, 1)
     say("writing the report", 0, 1)
@@ -615,7 +636,10 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "reference no boat has, the simulator's own environmental force fed "
                   "forward at full gain (what perfect knowledge of the weather gives); the "
                   "in-loop estimator is told a calibrated boat's uncertainty "
-                  "(`bench.payoff_scenario`). From the truth: "
+                  "(`bench.payoff_scenario`) on the boat's own map, or, in the `..., "
+                  "calibrated model` modes, runs on the perturbed model as one sweep in that "
+                  "weather calibrated it (the calibration row's vessel: its fitted values "
+                  "and standard errors). From the truth: "
                   "the 95 % hold radius (from 60 s on, and in the steady holds: "
                   "`hold_p95_steady_m`), the worst excursion in the 120 s after the veer, the "
                   "recovery time (until the distance stays within the hold's p95 before it), "

@@ -462,11 +462,13 @@ class _ScenarioRules(_Strict):
     @model_validator(mode="before")
     @classmethod
     def _resolve_vessel(cls, data: Any) -> Any:
-        if isinstance(data, dict) and isinstance(data.get("vessel"), str | Path):
+        # the vessel and the estimator's vessel by preset name or path (relative to the file)
+        if isinstance(data, dict):
             data = dict(data)
-            data["vessel"] = _vessel_data(str(data["vessel"]), data.pop("_base_dir", None))
-        elif isinstance(data, dict):
-            data = {k: v for k, v in data.items() if k != "_base_dir"}
+            base = data.pop("_base_dir", None)
+            for key in ("vessel", "estimator_vessel"):
+                if isinstance(data.get(key), str | Path):
+                    data[key] = _vessel_data(str(data[key]), base)
         return data
 
     @model_validator(mode="after")
@@ -484,8 +486,10 @@ class _ScenarioRules(_Strict):
     def to_core(self) -> dict[str, Any]:
         """The scenario in the Rust core's form (SI, radians): the file by the unit rule
         (:func:`core_form`), the vessel assembled, without the description."""
-        return core_form(self, skip=("description", "vessel")) | {
-            "vessel": self.vessel.to_core()}
+        return core_form(self, skip=("description", "vessel", "estimator_vessel")) | {
+            "vessel": self.vessel.to_core(),
+            "estimator_vessel": None if self.estimator_vessel is None
+            else self.estimator_vessel.to_core()}
 
     def to_core_json(self) -> str:
         return json.dumps(self.to_core())
@@ -510,11 +514,12 @@ Scenario = core_section(
                "controller": (ControllerConfig | None, None),
                "setpoints": (list[SetpointConfig], []),
                "open_loop": (list[SegmentConfig] | None, None),
-               "sensors": (SensorsConfig, SensorsConfig())},
+               "sensors": (SensorsConfig, SensorsConfig()),
+               "estimator_vessel": (Vessel | None, None)},
     file_only={"description": (str, "")},
     order=["name", "description", "vessel", "duration_s", "dt_s", "seed", "truth_window_s",
            "initial", "wind", "waves", "current", "weather_change", "controller",
-           "setpoints", "open_loop", "sensors"])
+           "setpoints", "open_loop", "sensors", "estimator_vessel"])
 
 
 # ----------------------------------------------------------------------------- loading

@@ -208,9 +208,14 @@ impl ControllerSpec {
         }
     }
 
-    /// The estimator in the loop, its feed-forward and the weather-optimal heading; none
-    /// when neither is on.
-    pub fn in_loop(&self, vessel: &Vessel) -> Result<Option<InLoop>, CoreError> {
+    /// The estimator in the loop, its feed-forward and the weather-optimal heading, on
+    /// `estimator` (the boat as it knows it) or else the simulated `vessel`; none when
+    /// neither is on.
+    pub fn in_loop(
+        &self,
+        vessel: &Vessel,
+        estimator: Option<&Vessel>,
+    ) -> Result<Option<InLoop>, CoreError> {
         let optimal = self.heading_mode == HeadingMode::WeatherOptimal;
         if let Some(name) = &self.feed_forward {
             let usable: Vec<&str> = METHOD_NAMES
@@ -246,6 +251,14 @@ impl ControllerSpec {
             ));
         }
         if self.feed_forward.is_none() && !optimal {
+            if estimator.is_some() {
+                return Err(CoreError::invalid(
+                    "estimator_vessel",
+                    "a vessel",
+                    "an estimator in the loop for it (controller.feed_forward = <method> or \
+                     controller.heading_mode = \"weather-optimal\")",
+                ));
+            }
             return Ok(None);
         }
         let heading = if optimal {
@@ -278,6 +291,7 @@ impl ControllerSpec {
             error_rad: self.feed_forward_error_rad,
             heading,
             exact_disturbance: self.feed_forward_exact,
+            vessel: estimator.cloned(),
         }))
     }
 }
@@ -328,6 +342,35 @@ pub struct SegmentSpec {
     pub time_s: f64,
     /// each thruster's command, by its id
     pub commands: BTreeMap<String, HelmCommand>,
+}
+
+/// The estimator's vessel reads the simulated one's helm signals: the same thruster ids,
+/// mounts and map kinds, in the same order.
+fn same_thrusters(simulated: &Vessel, estimator: &Vessel) -> Result<(), CoreError> {
+    use std::mem::discriminant;
+    let ids = |v: &Vessel| v.thrusters.iter().map(|t| t.id.clone()).collect::<Vec<_>>();
+    let same = simulated.thrusters.len() == estimator.thrusters.len()
+        && simulated
+            .thrusters
+            .iter()
+            .zip(&estimator.thrusters)
+            .all(|(a, b)| {
+                a.id == b.id
+                    && discriminant(&a.mount) == discriminant(&b.mount)
+                    && discriminant(&a.map) == discriminant(&b.map)
+            });
+    if !same {
+        return Err(CoreError::invalid(
+            "estimator_vessel.thrusters",
+            format!("{:?}", ids(estimator)),
+            format!(
+                "the simulated vessel's thrusters {:?}, in that order, each with the same \
+                 kind of mount and of thrust map",
+                ids(simulated)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// A scenario file in the core's units: the vessel assembled (the file names it, gives its
@@ -386,6 +429,11 @@ pub struct ScenarioSpec {
     /// the sensors
     #[serde(default)]
     pub sensors: SensorsSpec,
+    /// the boat as the in-loop estimator knows it (a calibrated or identified description,
+    /// its uncertainty with it), in the core's form; none = the simulated vessel itself.
+    /// Same thruster ids, mounts and map kinds, in the same order
+    #[serde(default)]
+    pub estimator_vessel: Option<Vessel>,
 }
 
 impl ScenarioSpec {
@@ -506,12 +554,15 @@ impl ScenarioSpec {
                         }
                     })
                     .collect();
+                if let Some(e) = &self.estimator_vessel {
+                    same_thrusters(&self.vessel, e)?;
+                }
                 (
                     Control::StationKeeping {
                         controller: spec.controller(self.vessel.length_m),
                         setpoints,
                     },
-                    spec.in_loop(&self.vessel)?,
+                    spec.in_loop(&self.vessel, self.estimator_vessel.as_ref())?,
                 )
             }
         };

@@ -161,6 +161,18 @@ pub struct InLoop {
     /// estimate is still run and logged. Never available on a boat.
     #[serde(default)]
     pub exact_disturbance: bool,
+    /// the boat as the estimator knows it (a calibrated or identified description, with its
+    /// uncertainty): its model of the thrust map, the hull and the windage; none = the
+    /// simulated vessel itself. Same thrusters, mounts and map kinds, in the same order.
+    #[serde(default)]
+    pub vessel: Option<Vessel>,
+}
+
+impl InLoop {
+    /// The vessel the in-loop estimator is built on: its own, or the simulated one.
+    pub fn estimator_vessel<'a>(&'a self, simulated: &'a Vessel) -> &'a Vessel {
+        self.vessel.as_ref().unwrap_or(simulated)
+    }
 }
 
 /// Weather-optimal heading (issue 12, after Fossen & Strand 2001): the heading setpoint turns
@@ -761,7 +773,7 @@ pub fn check(scn: &Scenario) -> Result<Model, CoreError> {
         ));
     }
     if let Some(f) = &scn.in_loop {
-        crate::estimators::Pipeline::new(&f.method, &scn.vessel)?;
+        crate::estimators::Pipeline::new(&f.method, f.estimator_vessel(&scn.vessel))?;
         if let Some(h) = &f.heading {
             for (field, v) in [
                 ("heading_dead_band", h.dead_band_rad),
@@ -933,7 +945,7 @@ impl<'a> Simulator<'a> {
         let in_loop = match &scn.in_loop {
             Some(f) => Some((
                 f,
-                crate::estimators::Pipeline::new(&f.method, &model.vessel)?,
+                crate::estimators::Pipeline::new(&f.method, f.estimator_vessel(&model.vessel))?,
             )),
             None => None,
         };
@@ -995,7 +1007,11 @@ impl<'a> Simulator<'a> {
                 setpoints,
                 segments,
                 in_loop,
-                min_force_n: crate::estimators::Scale::of(&scn.vessel).min_force_n,
+                min_force_n: crate::estimators::Scale::of(match &scn.in_loop {
+                    Some(f) => f.estimator_vessel(&scn.vessel),
+                    None => &scn.vessel,
+                })
+                .min_force_n,
             },
             state,
         ))
