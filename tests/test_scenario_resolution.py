@@ -99,6 +99,9 @@ def test_helm_commands_go_by_thruster_id_and_one_left_out_is_idle():
     ({"controller": {"feed_forward_exact": True}}, ["feed_forward_exact", "feed_forward ="]),
     ({"controller": {"feed_forward": "kalman", "feed_forward_none_above_deg": 5.0}},
      ["feed_forward_none_above_deg", "5"]),
+    ({"controller": {"feed_forward": "kalman"}, "estimator_vessel": "titanic"},
+     ["estimator_vessel", "titanic", "thesis-30ft"]),
+    ({"estimator_vessel": "thesis-30ft"}, ["estimator_vessel", "feed_forward"]),
     ({"dt_s": 0.01, "sensors": {"heading": {"rate_hz": 4.0}}},
      ["sensors.heading.rate_hz", "4", "divides"]),
 ])

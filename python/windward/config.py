@@ -468,7 +468,7 @@ class _ScenarioRules(_Strict):
             base = data.pop("_base_dir", None)
             for key in ("vessel", "estimator_vessel"):
                 if isinstance(data.get(key), str | Path):
-                    data[key] = _vessel_data(str(data[key]), base)
+                    data[key] = _vessel_data(str(data[key]), base, key)
         return data
 
     @model_validator(mode="after")
@@ -585,7 +585,9 @@ def scenario_presets() -> list[str]:
                   if p.name.endswith(".toml"))
 
 
-def _vessel_data(ref: str, base_dir: str | None) -> dict[str, Any]:
+def _vessel_data(ref: str, base_dir: str | None, field: str = "vessel") -> dict[str, Any]:
+    """A vessel's table from a preset name or a path (relative to ``base_dir``); ``field``
+    names it in the error (``vessel``, ``estimator_vessel``)."""
     if ref in vessel_presets():
         return tomllib.loads((_PRESETS / "vessels" / f"{ref}.toml").read_text())
     path = Path(ref)
@@ -593,9 +595,9 @@ def _vessel_data(ref: str, base_dir: str | None) -> dict[str, Any]:
         path = Path(base_dir) / path
     if path.suffix != ".toml" or not path.exists():
         raise ConfigError(
-            f"vessel: got {ref!r}; expected a preset ({', '.join(vessel_presets())}) "
+            f"{field}: got {ref!r}; expected a preset ({', '.join(vessel_presets())}) "
             "or the path of a vessel .toml file")
-    return read_toml(path, "vessel")
+    return read_toml(path, field)
 
 
 def load_vessel(ref: str | Path | dict[str, Any]) -> Vessel:
