@@ -211,9 +211,13 @@ PAYOFF_CHANGE_S = 480.0
 #: the steady holds in which the hold's thrust is taken: the last 120 s before the veer and
 #: the last 120 s of the run (each after the heading has come round)
 PAYOFF_HOLD_S = 120.0
-#: the uncertainty the in-loop estimator is told in the payoff runs: a calibrated boat's
-CALIBRATED_UNCERTAINTY = {"gain_rel": 0.03, "reverse_factor_rel": 0.05, "idle_ahead_n": 0.0,
-                          "idle_astern_n": 0.0, "angle_deg": 0.5}
+#: the uncertainty the in-loop estimator is told in the payoff runs: what `windward calibrate`
+#: reports for a boat after one heading sweep (the calibration row's standard errors, medians
+#: over vessels and weathers: `scripts/calibrated_uncertainty.py`); the steering angle, which
+#: calibration does not fit, keeps the default rule's
+CALIBRATED_UNCERTAINTY = {"gain_rel": 0.12, "reverse_factor_rel": 0.13}
+#: ... and its idle thrusts ahead and astern, as shares of each drive's largest thrust ahead
+CALIBRATED_IDLE_SHARE = (0.014, 0.012)
 
 
 def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: int,
@@ -221,16 +225,18 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     """A payoff run: the vessel starts beam-on to its nominal weather, which veers by 60°
     at 480 s (960 s in all); the station keeper holds a fixed heading, feeds the Kalman
     filter's force forward, or turns the bow into the weather. The in-loop estimator is told the
-    uncertainty of a calibrated boat (3 % gain, 5 % reverse factor, 0.5° steering; idle
-    thrusts 3 % of each drive's largest thrust); the boat itself is the preset. In the
+    uncertainty a calibration sweep leaves (:data:`CALIBRATED_UNCERTAINTY`: 12 % gain, 13 %
+    reverse factor, idle thrusts 1.4 % and 1.2 % of each drive's largest thrust); the boat
+    itself is the preset. In the
     ``..., calibrated model`` modes the estimator runs on ``calibrated`` instead (its values
     and its standard errors: :data:`CALIBRATED_MODES`)."""
     d = scenario_of(Cell(vessel, weather, 90.0, seed), base_seed)
     v = load_vessel(vessel).model_dump(mode="json", exclude_none=True)
     for t, th in zip(v["thrusters"], load_vessel(vessel).thrusters, strict=True):
         top = th.map.max_thrust_ahead_n
-        t["uncertainty"] = CALIBRATED_UNCERTAINTY | {"idle_ahead_n": 0.03 * top,
-                                                     "idle_astern_n": 0.03 * top}
+        ahead, astern = CALIBRATED_IDLE_SHARE
+        t["uncertainty"] = CALIBRATED_UNCERTAINTY | {"idle_ahead_n": ahead * top,
+                                                     "idle_astern_n": astern * top}
     d.update(name=f"{vessel}-{weather}-payoff-{mode}-{seed}", vessel=v,
              duration_s=PAYOFF_DURATION_S,
              weather_change={"time_s": PAYOFF_CHANGE_S, "turn_deg": 60.0})
@@ -635,8 +641,8 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "turns the bow into it (`weather-optimal`); `exact feed-forward` is a "
                   "reference no boat has, the simulator's own environmental force fed "
                   "forward at full gain (what perfect knowledge of the weather gives); the "
-                  "in-loop estimator is told a calibrated boat's uncertainty "
-                  "(`bench.payoff_scenario`) on the boat's own map, or, in the `..., "
+                  "in-loop estimator is told the uncertainty one calibration sweep leaves "
+                  "(`bench.CALIBRATED_UNCERTAINTY`) on the boat's own map, or, in the `..., "
                   "calibrated model` modes, runs on the perturbed model as one sweep in that "
                   "weather calibrated it (the calibration row's vessel: its fitted values "
                   "and standard errors). From the truth: "
