@@ -102,6 +102,7 @@ def test_helm_commands_go_by_thruster_id_and_one_left_out_is_idle():
     ({"controller": {"feed_forward": "kalman"}, "estimator_vessel": "titanic"},
      ["estimator_vessel", "titanic", "thesis-30ft"]),
     ({"estimator_vessel": "thesis-30ft"}, ["estimator_vessel", "feed_forward"]),
+    ({"open_loop": [], "estimator_vessel": "thesis-30ft"}, ["estimator_vessel", "open_loop"]),
     ({"dt_s": 0.01, "sensors": {"heading": {"rate_hz": 4.0}}},
      ["sensors.heading.rate_hz", "4", "divides"]),
 ])

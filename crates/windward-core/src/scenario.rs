@@ -480,6 +480,13 @@ impl ScenarioSpec {
             self.setpoints.iter().map(|s| s.time_s).collect(),
         )?;
         let (control, in_loop) = match &self.open_loop {
+            Some(_) if self.estimator_vessel.is_some() => {
+                return Err(CoreError::invalid(
+                    "estimator_vessel",
+                    "a vessel",
+                    "none in an open_loop scenario (no estimator runs in its loop)",
+                ));
+            }
             Some(segments) => {
                 times("open_loop", segments.iter().map(|s| s.time_s).collect())?;
                 let ids: Vec<&str> = self
