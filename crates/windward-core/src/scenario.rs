@@ -5,7 +5,8 @@
 //! degrees: the one rule of [`crate::schema`]): its own numbers, the weather and its change,
 //! the controller with the in-loop estimator's and the weather-optimal heading's settings,
 //! the setpoints (an omitted value keeps the one before), the open-loop segments (commands
-//! keyed by thruster id), the sensors (each channel in its own units). The Python layer's
+//! keyed by thruster id), the sensors (each channel in its own units), and the boat as the
+//! in-loop estimator knows it (`estimator_vessel`). The Python layer's
 //! file models are generated from its schema, so a new field of any of these is written
 //! here alone. [`ScenarioSpec::resolve`] makes the simulator's form: the controller's
 //! bandwidths from the vessel's length where the file leaves them out, the weather-optimal
@@ -446,9 +447,11 @@ impl ScenarioSpec {
 
     /// The simulator's scenario: the controller's and the in-loop estimator's settings
     /// resolved for the vessel, the setpoints with every value carried, the open-loop
-    /// commands in the vessel's thruster order, the sensors' generic channels. Refuses a
-    /// controller beside open-loop commands, setpoints without a controller, an unknown
-    /// thruster id and times out of order, in one line naming the field.
+    /// commands in the vessel's thruster order, the sensors' generic channels, the
+    /// estimator's own vessel. Refuses a controller beside open-loop commands, setpoints
+    /// without a controller, an unknown thruster id, times out of order, and an
+    /// `estimator_vessel` with other thrusters or nothing in the loop to use it, in one line
+    /// naming the field.
     pub fn resolve(self) -> Result<Scenario, CoreError> {
         if self.open_loop.is_some() && self.controller.is_some() {
             return Err(CoreError::invalid(
