@@ -231,8 +231,9 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     ``..., calibrated model`` modes the estimator runs on ``calibrated`` instead (its values
     and its standard errors: :data:`CALIBRATED_MODES`)."""
     d = scenario_of(Cell(vessel, weather, 90.0, seed), base_seed)
-    v = load_vessel(vessel).model_dump(mode="json", exclude_none=True)
-    for t, th in zip(v["thrusters"], load_vessel(vessel).thrusters, strict=True):
+    boat = load_vessel(vessel)
+    v = boat.model_dump(mode="json", exclude_none=True)
+    for t, th in zip(v["thrusters"], boat.thrusters, strict=True):
         top = th.map.max_thrust_ahead_n
         ahead, astern = CALIBRATED_IDLE_SHARE
         t["uncertainty"] = CALIBRATED_UNCERTAINTY | {"idle_ahead_n": ahead * top,

@@ -15,11 +15,9 @@
 //! `Kp = M_ii w_n^2`, `Kd = 2 zeta w_n M_ii - D_ii` (not below 0), `Ki = Kp w_n / 10`.
 use crate::angle::ssa;
 use crate::model::Model;
-use serde::Deserialize;
 
 /// Controller settings of a scenario, before the gains are placed.
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy)]
 pub struct ControllerConfig {
     /// Closed-loop natural frequencies [surge, sway, yaw], rad/s.
     pub bandwidth_radps: [f64; 3],

@@ -513,6 +513,14 @@ impl Model {
         tau
     }
 
+    /// The hull's own force in still water, `C_RB(nu) nu + d(nu)` (eq. 3.6, 3.8), body frame:
+    /// what the boat's motion itself costs, beside the actuators and the weather.
+    #[inline]
+    pub fn own_force(&self, nu: &[f64; 3]) -> [f64; 3] {
+        let (c, d) = (self.coriolis(nu), self.damping(nu[0], nu[1], nu[2]));
+        [c[0] + d[0], c[1] + d[1], c[2] + d[2]]
+    }
+
     /// nu_dot from eq. 3.4 given the total external force (actuators plus weather) in body.
     #[inline]
     pub fn nu_dot(&self, nu: &[f64; 3], tau_total: &[f64; 3], u_c: f64, v_c: f64) -> [f64; 3] {

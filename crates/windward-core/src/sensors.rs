@@ -10,8 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// One sensor channel (applied to each of its components), in the simulator's generic form;
 /// a scenario's file gives each channel in its own units ([`SensorsSpec`]).
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy)]
 pub struct Channel {
     pub rate_hz: f64,
     pub noise_std: f64,
@@ -21,8 +20,7 @@ pub struct Channel {
 }
 
 /// The sensors of a scenario in the simulator's form. Units SI: m, m/s, rad, rad/s.
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy)]
 pub struct Sensors {
     pub log_rate_hz: f64,
     pub gnss_position: Channel,

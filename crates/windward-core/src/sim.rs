@@ -37,8 +37,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 /// A setpoint that takes effect at `time_s` (position NED, heading).
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy)]
 pub struct Setpoint {
     pub time_s: f64,
     pub north_m: f64,
@@ -47,16 +46,14 @@ pub struct Setpoint {
 }
 
 /// Helm commands from `time_s` on, one per thruster, in the vessel's order.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone)]
 pub struct Segment {
     pub time_s: f64,
     pub commands: Vec<CommandSpec>,
 }
 
 /// One thruster's command in an open-loop segment; unused fields are zero.
-#[derive(Debug, Clone, Copy, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct CommandSpec {
     pub throttle: f64,
     pub gear: i8,
@@ -65,8 +62,7 @@ pub struct CommandSpec {
 }
 
 /// What drives the thrusters.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[derive(Debug, Clone)]
 pub enum Control {
     StationKeeping {
         controller: ControllerConfig,
@@ -139,8 +135,7 @@ pub const MODEL_DOUBT_WEIGHT: f64 = 0.5;
 /// while the filter follows a change of the weather, when feeding it forward helps most;
 /// half of it keeps most of that help and halves what a wrong one costs (the integral takes
 /// the rest). The weather-optimal heading ([`WeatherHeading`]) has its own gate.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone)]
 pub struct InLoop {
     pub method: crate::estimators::MethodConfig,
     /// feed the estimated force forward (false: the estimate only logged, or steering)
@@ -150,21 +145,17 @@ pub struct InLoop {
     pub gain_rate_per_s: f64,
     /// fault injection for tests and demonstrations: the estimated force is turned by this
     /// (clockwise) before it is fed forward; 0 in use
-    #[serde(default)]
     pub error_rad: f64,
     /// weather-optimal heading: the heading setpoint follows the estimate; none = fixed
-    #[serde(default)]
     pub heading: Option<WeatherHeading>,
     /// a reference, not an estimator: feed forward the simulator's own environmental force
     /// (X, Y and N, at each control step, gusts and wave oscillation included) in place of
     /// the estimate, at full gain; what perfect knowledge of the weather would give. The
     /// estimate is still run and logged. Never available on a boat.
-    #[serde(default)]
     pub exact_disturbance: bool,
     /// the boat as the estimator knows it (a calibrated or identified description, with its
     /// uncertainty): its model of the thrust map, the hull and the windage; none = the
     /// simulated vessel itself. Same thrusters, mounts and map kinds, in the same order.
-    #[serde(default)]
     pub vessel: Option<Vessel>,
 }
 
@@ -185,8 +176,7 @@ impl InLoop {
 /// it (hysteresis), at no more than `rate_radps`, and it follows the estimate's direction
 /// smoothed over `smoothing_s`, so it does not chase gusts nor its own turns. The position
 /// setpoint is still held.
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy)]
 pub struct WeatherHeading {
     pub offset_rad: f64,
     pub dead_band_rad: f64,

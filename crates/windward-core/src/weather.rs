@@ -146,17 +146,14 @@ impl Current {
 }
 
 /// All weather of a scenario.
-#[derive(Debug, Clone, Copy, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct Weather {
     pub wind: Wind,
     pub waves: Waves,
     pub current: Current,
     /// From this time on every source's direction is turned by `change_rad` (clockwise):
     /// a sudden change of the weather's direction; 0 = never.
-    #[serde(default)]
     pub change_time_s: f64,
-    #[serde(default)]
     pub change_rad: f64,
 }
 

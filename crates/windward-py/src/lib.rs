@@ -542,14 +542,13 @@ fn force_balance<'py>(
         let nu = [u[k], v[k], if r[k].is_finite() { r[k] } else { 0.0 }];
         let (s, c) = h[k].sin_cos();
         let env = model.env_forces(c, s, &nu, &w);
-        let d = model.damping(nu[0], nu[1], nu[2]);
-        let cr = model.coriolis(&nu);
+        let own = model.own_force(&nu);
         out[0].push(env.wind[0] + env.current[0]);
         out[1].push(env.wind[1] + env.current[1]);
-        out[2].push(cr[0] + d[0]);
-        out[3].push(cr[1] + d[1]);
+        out[2].push(own[0]);
+        out[3].push(own[1]);
         out[4].push(env.wind[2] + env.current[2]);
-        out[5].push(cr[2] + d[2]);
+        out[5].push(own[2]);
     }
     let d = PyDict::new(py);
     let [wx, wy, ox, oy, wn, on] = out;

@@ -186,8 +186,7 @@ impl Method for Baseline {
             };
             let nu = [s.u_mps, s.v_mps, r];
             if nu[0].is_finite() && nu[1].is_finite() {
-                let (d, c) = (model.damping(nu[0], nu[1], nu[2]), model.coriolis(&nu));
-                let own = [c[0] + d[0], c[1] + d[1]];
+                let own = model.own_force(&nu);
                 let own_ned = [cp * own[0] - sp * own[1], sp * own[0] + cp * own[1]];
                 next.own.push(own_ned, w, self.block_s, self.blocks);
             }
