@@ -215,9 +215,9 @@ PAYOFF_HOLD_S = 120.0
 #: reports for a boat after one heading sweep (the calibration row's standard errors, medians
 #: over vessels and weathers: `scripts/calibrated_uncertainty.py`); the steering angle, which
 #: calibration does not fit, keeps the default rule's
-CALIBRATED_UNCERTAINTY = {"gain_rel": 0.12, "reverse_factor_rel": 0.13}
+CALIBRATED_UNCERTAINTY = {"gain_rel": 0.12, "reverse_factor_rel": 0.12}
 #: ... and its idle thrusts ahead and astern, as shares of each drive's largest thrust ahead
-CALIBRATED_IDLE_SHARE = (0.014, 0.012)
+CALIBRATED_IDLE_SHARE = (0.013, 0.011)
 
 
 def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: int,
@@ -225,8 +225,8 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     """A payoff run: the vessel starts beam-on to its nominal weather, which veers by 60°
     at 480 s (960 s in all); the station keeper holds a fixed heading, feeds the Kalman
     filter's force forward, or turns the bow into the weather. The in-loop estimator is told the
-    uncertainty a calibration sweep leaves (:data:`CALIBRATED_UNCERTAINTY`: 12 % gain, 13 %
-    reverse factor, idle thrusts 1.4 % and 1.2 % of each drive's largest thrust); the boat
+    uncertainty a calibration sweep leaves (:data:`CALIBRATED_UNCERTAINTY`: 12 % gain, 12 %
+    reverse factor, idle thrusts 1.3 % and 1.1 % of each drive's largest thrust); the boat
     itself is the preset. In the
     ``..., calibrated model`` modes the estimator runs on ``calibrated`` instead (its values
     and its standard errors: :data:`CALIBRATED_MODES`)."""

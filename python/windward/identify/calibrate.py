@@ -9,7 +9,9 @@ wind through the windage, so that force turns with the heading exactly as the mo
 A sweep of the heading (about ±45° in 3 minutes, or the heading changes of a normal day)
 therefore separates them.
 
-The fit (scipy ``least_squares``) works on 10 s block means of that balance in NED. It fits
+The fit (scipy ``least_squares``) works on window means of that balance in NED (Hann windows
+of 20 s, one every 10 s; the boat's acceleration taken by parts onto the window, so no
+velocity is differentiated: :func:`_blocks`). It fits
 per drive the gain, the reverse factor and the idle thrusts ahead and astern (a linear map)
 or the level ahead and astern (a quadratic or table map, every knot of a side scaled
 together: a sweep fixes a drive's level, not its curve's shape), and per log a
@@ -47,7 +49,7 @@ from windward.identify.parameters import (
 from windward.identify.weather import describe_weather, weather_line
 from windward.log import Log
 
-#: Block length of the balance's means, s.
+#: Step between the balance's windows, s (each window spans two steps).
 BLOCK_S = 10.0
 #: Time over which the balance's residuals stay correlated, s (gusts, slow drift).
 CORRELATION_S = 30.0
@@ -81,7 +83,8 @@ class CalibrationResult:
         default_factory=list)
 
     def summary(self) -> str:
-        lines = [f"calibration from {self.blocks} blocks of {BLOCK_S:g} s over "
+        lines = [f"calibration from {self.blocks} windows ({2 * BLOCK_S:g} s, every "
+                 f"{BLOCK_S:g} s) over "
                  f"{self.heading_span_deg:.0f} deg of heading; force balance RMS "
                  f"{self.rms_before_n:.0f} N before, {self.rms_after_n:.0f} N after", "",
                  f"{'parameter':<26}{'prior':>12}{'fitted':>12}{'std err':>10}{'prior σ':>10}"]
@@ -117,64 +120,103 @@ class CalibrationResult:
 
 @dataclass
 class _Blocks:
-    """One log's block means: heading, helm columns per block are kept for tau."""
+    """One log's windows: the helm columns (kept for tau), each sample's place in the two
+    windows it belongs to, and per window the heading and the known part of the balance."""
 
     cols: dict[str, Any]
-    block: np.ndarray  # block index per sample (-1: not used)
+    i_rise: np.ndarray  # per sample: the window whose rising half it is in (n_blocks: none)
+    w_rise: np.ndarray  # its weight there (0 where the sample is not used)
+    i_fall: np.ndarray  # the window whose falling half it is in (n_blocks: none)
+    w_fall: np.ndarray
     n_blocks: int
-    heading_deg: np.ndarray  # circular mean per block
+    heading_deg: np.ndarray  # circular mean per window (NaN: window left out)
     lhs_ne: np.ndarray  # (n_blocks, 2): mean of R(psi) (M nu_dot + own) that is known
+
+    def mean(self, x: np.ndarray) -> np.ndarray:
+        """Window means of the per-sample rows of ``x`` (NaN rows weigh nothing)."""
+        x = x.reshape(len(self.i_rise), -1)
+        good = np.all(np.isfinite(x), axis=1)
+        w1, w2 = np.where(good, self.w_rise, 0.0), np.where(good, self.w_fall, 0.0)
+        wsum = self.sum(w1, w2)
+        out = np.full((self.n_blocks, x.shape[1]), np.nan)
+        for c in range(x.shape[1]):
+            xc = np.where(good, x[:, c], 0.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[:, c] = self.sum(w1 * xc, w2 * xc) / wsum
+        return out
+
+    def sum(self, rise: np.ndarray, fall: np.ndarray) -> np.ndarray:
+        """Per window the sum of a per-sample quantity over its rising and falling half."""
+        n = self.n_blocks + 1
+        return (np.bincount(self.i_rise, rise, n) + np.bincount(self.i_fall, fall, n))[:-1]
+
+    def mean_ne(self, body_xy: np.ndarray) -> np.ndarray:
+        """Window means of body-frame [X, Y] turned to NED with each sample's heading."""
+        psi = self.cols["heading_rad"]
+        c, s = np.cos(psi), np.sin(psi)
+        return self.mean(np.vstack([c * body_xy[:, 0] - s * body_xy[:, 1],
+                                    s * body_xy[:, 0] + c * body_xy[:, 1]]).T)
 
 
 def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
+    """The balance's window means. Windows are Hann windows of 2 BLOCK_S, one every BLOCK_S
+    (each sample in two of them, its weights there summing to one). The mean of R M nu_dot,
+    a derivative, is taken by parts onto the window, which is zero at both ends:
+    mean_w(d(R M nu)/dt) = -sum w'(t) R M nu dt / sum w dt, and R M nu_dot =
+    d(R M nu)/dt - R S(r) M nu. So no velocity is differentiated: a single sample's noise,
+    0.03 m/s at 10 Hz, differenced over a block, would give a 6 t boat 25 N of false force;
+    through the window it gives about 3 N, without the bias of a fitted slope."""
     frame = log.frame if isinstance(log, Log) else log
     check_columns(frame.columns, vessel)
     cols = core_columns(frame, vessel)
     t = cols["time_s"]
-    ok = np.isfinite(cols["heading_rad"]) & np.isfinite(cols["u_mps"]) & np.isfinite(
-        cols["v_mps"])
-    block = np.where(ok, np.floor((t - t[0]) / BLOCK_S).astype(int), -1)
-    n = int(block.max()) + 1 if (block >= 0).any() else 0
     psi = cols["heading_rad"]
-    heading = np.full(n, np.nan)
-    for b in range(n):
-        k = block == b
-        if k.sum() >= 0.5 * BLOCK_S * 2:  # at least half a block at 2 Hz or more
-            heading[b] = math.degrees(math.atan2(np.sin(psi[k]).mean(), np.cos(psi[k]).mean()))
     r = np.where(np.isfinite(cols["r_radps"]), cols["r_radps"], 0.0)
-    # the boat's own motion: C nu + d(nu) from the model, sample by sample, and the block's
-    # mean of M nu_dot as M (nu_last - nu_first) / (t_last - t_first) over its own samples
+    ok = np.isfinite(psi) & np.isfinite(cols["u_mps"]) & np.isfinite(cols["v_mps"])
+    phase = (t - t[0]) / BLOCK_S
+    j = np.floor(phase).astype(int)
+    frac = phase - j
+    # each sample's time share (its interval, gaps capped at a second) and window weights
+    dt = np.minimum(np.gradient(t), 1.0) if len(t) > 1 else np.ones_like(t)
+    dt = np.where(ok, dt, 0.0)
+    rise = 0.5 * (1.0 - np.cos(np.pi * frac))
+    n = max(int(j.max()) if len(j) else 0, 0)  # windows b = 0..n-1: [b B, (b + 2) B]
+    i_rise = np.where(ok & (j < n), j, n)
+    i_fall = np.where(ok & (j >= 1) & (j <= n), j - 1, n)
+    blocks = _Blocks(cols, i_rise, np.where(i_rise < n, rise * dt, 0.0), i_fall,
+                     np.where(i_fall < n, (1.0 - rise) * dt, 0.0), n,
+                     np.full(n, np.nan), np.full((n, 2), np.nan))
+    if n == 0:
+        return blocks
+    # a window is used when its samples cover at least 95 % of it (the by-parts mean of
+    # the derivative is exact only over a window without holes)
+    wsum = blocks.sum(blocks.w_rise, blocks.w_fall)
+    cover = wsum / BLOCK_S
+    sc = blocks.mean(np.vstack([np.sin(psi), np.cos(psi)]).T)
+    heading = np.degrees(np.arctan2(sc[:, 0], sc[:, 1]))
+    # the boat's own motion: C nu + d(nu) from the model, sample by sample
     m = np.array(vessel.mass.mass_matrix())
     own = _core.force_balance(vessel.to_core_json(), np.where(ok, psi, 0.0),
                               np.where(ok, cols["u_mps"], 0.0), np.where(ok, cols["v_mps"], 0.0),
                               r, [0.0, 0.0], [0.0, 0.0])
-    lhs_ne = _mean_ne(np.vstack([own["own_x_n"], own["own_y_n"]]).T, psi, block, n)
-    for b in range(n):
-        k = np.flatnonzero(block == b)
-        if len(k) < 2 or not np.isfinite(heading[b]):
-            lhs_ne[b] = np.nan  # too short a block: left out of the fit
-            continue
-        dnu = np.array([cols["u_mps"][k[-1]] - cols["u_mps"][k[0]],
-                        cols["v_mps"][k[-1]] - cols["v_mps"][k[0]],
-                        r[k[-1]] - r[k[0]]]) / max(t[k[-1]] - t[k[0]], 1e-3)
-        acc = m @ dnu
-        h = math.radians(heading[b])
-        lhs_ne[b] += [math.cos(h) * acc[0] - math.sin(h) * acc[1],
-                      math.sin(h) * acc[0] + math.cos(h) * acc[1]]
-    return _Blocks(cols, block, n, heading, lhs_ne)
-
-
-def _mean_ne(body_xy: np.ndarray, psi: np.ndarray, block: np.ndarray, n: int) -> np.ndarray:
-    """Block means of body-frame [X, Y] turned to NED with each sample's heading."""
+    nu = np.vstack([cols["u_mps"], cols["v_mps"], r]).T
+    p_body = nu @ m.T  # M nu, body frame (its first two rows: the linear momentum)
+    turn = np.vstack([-r * p_body[:, 1], r * p_body[:, 0]]).T  # S(r) M nu
+    lhs = blocks.mean_ne(np.vstack([own["own_x_n"], own["own_y_n"]]).T - turn)
     c, s = np.cos(psi), np.sin(psi)
-    ne = np.vstack([c * body_xy[:, 0] - s * body_xy[:, 1],
-                    s * body_xy[:, 0] + c * body_xy[:, 1]]).T
-    out = np.full((n, 2), np.nan)
-    for b in range(n):
-        k = (block == b) & np.all(np.isfinite(ne), axis=1)
-        if k.any():
-            out[b] = ne[k].mean(axis=0)
-    return out
+    p_ne = np.vstack([c * p_body[:, 0] - s * p_body[:, 1], s * p_body[:, 0] + c * p_body[:, 1]]).T
+    # by parts: the rising half's weight has the derivative +pi/(2B) sin(pi frac), the
+    # falling half's its negative
+    slope = 0.5 * np.pi / BLOCK_S * np.sin(np.pi * frac) * dt
+    for axis in range(2):
+        pk = np.where(ok, np.nan_to_num(p_ne[:, axis]), 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lhs[:, axis] -= blocks.sum(slope * pk, -slope * pk) / wsum
+    bad = cover < 0.95
+    heading[bad] = np.nan
+    lhs[bad] = np.nan
+    blocks.heading_deg, blocks.lhs_ne = heading, lhs
+    return blocks
 
 
 def _params(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
@@ -210,7 +252,7 @@ def _params(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
 def _tau_ne(v: Vessel, blocks: _Blocks) -> np.ndarray:
     tau = _core.actuator_tau(v.to_core_json(), blocks.cols)
     body = np.vstack([tau["x_n"], tau["y_n"]]).T
-    return _mean_ne(body, blocks.cols["heading_rad"], blocks.block, blocks.n_blocks)
+    return blocks.mean_ne(body)
 
 
 def _weather_ne(v: Vessel, blocks: _Blocks, current: np.ndarray, wind: np.ndarray
@@ -223,7 +265,7 @@ def _weather_ne(v: Vessel, blocks: _Blocks, current: np.ndarray, wind: np.ndarra
                             [float(current[0]), float(current[1])],
                             [float(wind[0]), float(wind[1])])
     body = np.vstack([f["weather_x_n"], f["weather_y_n"]]).T
-    return _mean_ne(body, c["heading_rad"], blocks.block, blocks.n_blocks)
+    return blocks.mean_ne(body)
 
 
 def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str | Path | Vessel,
@@ -241,9 +283,9 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     headings = np.concatenate([b.heading_deg for b in blocks])
     headings = headings[np.isfinite(headings)]
     if len(headings) < 6:
-        raise CalibrationError(f"calibrate: {len(headings)} blocks of {BLOCK_S:g} s with "
-                               "heading and velocity; expected at least 3 minutes of station "
-                               "keeping")
+        raise CalibrationError(f"calibrate: {len(headings)} windows of {2 * BLOCK_S:g} s "
+                               "with heading and velocity; expected at least 3 minutes of "
+                               "station keeping")
     ref = math.atan2(np.sin(np.radians(headings)).mean(), np.cos(np.radians(headings)).mean())
     rel = signed_deg(headings - math.degrees(ref))
     span = float(rel.max() - rel.min())
@@ -287,9 +329,10 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     before = balance(np.r_[np.zeros(len(params)), np.zeros(nw)])
     fit = least_squares(residuals, z0, x_scale=1.0, method="trf")
     # the balance's noise from the first fit's residuals: per degree of freedom, with the
-    # blocks counted as independent only every 30 s (gusts, slow wave drift and the
-    # controller's own motion correlate neighbouring 10 s blocks), and not below 2 % of
-    # the actuator force a block carries (what the model cannot say of the hull)
+    # windows counted as independent only every 30 s (gusts, slow wave drift and the
+    # controller's own motion correlate neighbouring windows, which also overlap by half),
+    # and not below 2 % of the actuator force a window carries (what the model cannot say
+    # of the hull)
     r1 = balance(fit.x)
     n_eff = max(len(r1) * BLOCK_S / CORRELATION_S - len(params) - nw, 1.0)
     scale = float(np.sqrt(np.sum(r1 ** 2) / n_eff * BLOCK_S / CORRELATION_S))
