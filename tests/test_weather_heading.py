@@ -152,3 +152,41 @@ def test_no_weather_no_turn():
     f = ww.simulate(ww.load_scenario(d)).frame
     sp = f["setpoint_heading_deg"].to_numpy()
     assert np.max(np.abs(circular_error_deg(sp, np.full_like(sp, 320.0)))) < 1e-9
+
+
+def supply_crossed(seed: int, heading_deg: float, mode: str = "fixed",
+                   span_deg: float | None = None, duration_s: float = 600.0) -> ww.Scenario:
+    """The supply vessel in a current from 90 deg with the wind 90 deg from it (from 180):
+    weather whose resultant no heading meets bow-on for both."""
+    controller: dict = {"heading_mode": mode}
+    if span_deg is not None:
+        controller["heading_least_thrust_span_deg"] = span_deg
+    return ww.load_scenario({
+        "name": "supply-crossed", "vessel": "supply", "duration_s": duration_s, "seed": seed,
+        "initial": {"heading_deg": heading_deg}, "controller": controller,
+        "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0,
+                       "heading_deg": heading_deg}],
+        "current": {"speed_mps": 0.5, "to_deg": 270.0, "speed_std_mps": 0.025},
+        "wind": {"speed_mps": 10.0, "from_deg": 180.0, "gust_std_mps": 1.5}})
+
+
+@pytest.mark.parametrize("seed", [41, 42, 43])
+def test_the_least_thrust_heading_holds_nearly_as_cheaply_as_the_best_fixed_one(seed):
+    """Bow into the resultant is not the cheapest hold when current and wind cross: the
+    supply's hull lies far better bow-on to the current with the wind abeam. The search on
+    the environment model's force (current, wind and residual turned with the hull) finds
+    a heading within 20 % of the cheapest of 24 fixed headings (the truth, every 15 deg),
+    where bow into the resultant alone needs at least a third more than the search."""
+    start = 0.0  # the current on the beam, the wind from astern
+    best_fixed = min(summed_thrust_n(ww.simulate(supply_crossed(seed, h, duration_s=300.0)),
+                                     180.0) for h in np.arange(0.0, 360.0, 15.0))
+    searched = ww.simulate(supply_crossed(seed, start, "weather-optimal"))
+    resultant = ww.simulate(supply_crossed(seed, start, "weather-optimal", span_deg=0.0))
+    t_search, t_resultant = summed_thrust_n(searched, 450.0), summed_thrust_n(resultant, 450.0)
+    assert t_search < 1.2 * best_fixed, (t_search, best_fixed)
+    assert t_resultant > 1.33 * t_search, (t_resultant, t_search)
+    # the position is held no worse than bow into the resultant
+    f, g = searched.frame, resultant.frame
+    p95 = [float(np.percentile(np.hypot(x["true_north_m"], x["true_east_m"])[x["time_s"] >= 60],
+                               95)) for x in (f, g)]
+    assert p95[0] < 1.2 * p95[1] + 0.2, p95

@@ -12,6 +12,9 @@ use crate::estimators::{Estimate, Status};
 use crate::model::{Model, Vessel};
 use crate::MAX_THRUSTERS;
 
+/// The spacing of [`Advisor::least_thrust`]'s candidate headings.
+pub const LEAST_THRUST_STEP_RAD: f64 = 5.0 * core::f64::consts::PI / 180.0;
+
 /// What the advice says at one sample (NaN when the estimate is not `ok`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Advice {
@@ -73,6 +76,35 @@ impl Advisor {
             .iter()
             .map(|t| t.abs())
             .sum()
+    }
+
+    /// The heading within `half_span_rad` of `center_rad` (every [`LEAST_THRUST_STEP_RAD`])
+    /// at which holding the force `force_at(heading)` (NED, where it pushes) takes the least
+    /// summed |thrust| ([`Self::thrust_to_hold_n`]): `(heading, its thrust, the thrust at
+    /// the centre)`, or None where no candidate can be held or the centre cannot. The
+    /// weather-optimal heading's search (docs/simulator.md): the environment model predicts
+    /// how the lumped force turns with the hull, so the force is asked for at each heading.
+    /// Allocation-free.
+    pub fn least_thrust(
+        &self,
+        force_at: impl Fn(f64) -> [f64; 2],
+        center_rad: f64,
+        half_span_rad: f64,
+    ) -> Option<(f64, f64, f64)> {
+        let at_center = self.thrust_to_hold_n(force_at(center_rad), center_rad);
+        if !at_center.is_finite() {
+            return None;
+        }
+        let n = (half_span_rad / LEAST_THRUST_STEP_RAD).floor() as i32;
+        let mut best = (center_rad, at_center);
+        for k in -n..=n {
+            let h = center_rad + k as f64 * LEAST_THRUST_STEP_RAD;
+            let t = self.thrust_to_hold_n(force_at(h), h);
+            if t < best.1 {
+                best = (h, t);
+            }
+        }
+        Some((best.0, best.1, at_center))
     }
 
     /// The suggested heading alone (the cheap part of [`Self::advise`]): bow into the

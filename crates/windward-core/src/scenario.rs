@@ -130,6 +130,11 @@ pub struct ControllerSpec {
     /// the estimated direction followed through an exponential mean over this time, s
     #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub heading_smoothing_s: f64,
+    /// within this of bow-into-the-weather, take the heading at which the environment model
+    /// (current, wind and residual, turned with the hull) predicts the least summed thrust,
+    /// when it saves more than 5 %; 0 = bow into the weather alone
+    #[schemars(range(min = 0.0, max = core::f64::consts::PI))]
+    pub heading_least_thrust_span_rad: f64,
 }
 
 impl Default for ControllerSpec {
@@ -154,6 +159,7 @@ impl Default for ControllerSpec {
             heading_rate_radps: None,
             heading_max_sigma_rad: 60f64.to_radians(),
             heading_smoothing_s: 30.0,
+            heading_least_thrust_span_rad: 60f64.to_radians(),
         }
     }
 }
@@ -273,6 +279,7 @@ impl ControllerSpec {
                 rate_radps,
                 max_sigma_rad: self.heading_max_sigma_rad,
                 smoothing_s: self.heading_smoothing_s,
+                least_thrust_span_rad: self.heading_least_thrust_span_rad,
             })
         } else {
             None

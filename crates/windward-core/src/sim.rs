@@ -174,8 +174,11 @@ impl InLoop {
 /// in `model-doubt` at [`MODEL_DOUBT_WEIGHT`] of the rate; it starts turning when
 /// the target is off by more than `dead_band_rad` and keeps turning until within a quarter of
 /// it (hysteresis), at no more than `rate_radps`, and it follows the estimate's direction
-/// smoothed over `smoothing_s`, so it does not chase gusts nor its own turns. The position
-/// setpoint is still held.
+/// smoothed over `smoothing_s`, so it does not chase gusts nor its own turns. Within
+/// `least_thrust_span_rad` of that direction it takes the heading at which the environment
+/// model predicts the least summed thrust, when that saves more than [`LEAST_THRUST_MARGIN`]
+/// (a hull that lies bow-on to the current with the wind abeam may hold with less than
+/// one bow into their resultant). The position setpoint is still held.
 #[derive(Debug, Clone, Copy)]
 pub struct WeatherHeading {
     pub offset_rad: f64,
@@ -186,7 +189,19 @@ pub struct WeatherHeading {
     /// over this time, s: the estimate moves a few degrees while the boat itself turns, and
     /// following it at once closes a loop (heading, estimate, heading) that cycles
     pub smoothing_s: f64,
+    /// half the span around bow-into-the-weather searched for the heading the model says
+    /// needs the least thrust ([`crate::advice::Advisor::least_thrust`] on the environment
+    /// model's force at each heading); 0 = bow into the weather alone (Fossen & Strand's
+    /// equilibrium)
+    pub least_thrust_span_rad: f64,
 }
+
+/// How often the weather-optimal heading's least-thrust search runs, s.
+pub const LEAST_THRUST_EVERY_S: f64 = 5.0;
+/// The predicted saving a least-thrust heading must offer over bow-into-the-weather before
+/// the setpoint leaves it (a share of the thrust there): the prediction rests on the split
+/// between current and wind, which the data leave open until the boat has turned.
+pub const LEAST_THRUST_MARGIN: f64 = 0.05;
 
 /// A simulated log: named columns of equal length.
 #[derive(Debug, Clone, PartialEq)]
@@ -785,6 +800,14 @@ pub fn check(scn: &Scenario) -> Result<Model, CoreError> {
                     "a time > 0, s",
                 ));
             }
+            if !(h.least_thrust_span_rad >= 0.0 && h.least_thrust_span_rad <= core::f64::consts::PI)
+            {
+                return Err(CoreError::invalid(
+                    "heading_least_thrust_span",
+                    h.least_thrust_span_rad.to_degrees(),
+                    "an angle from 0 to 180, deg",
+                ));
+            }
             if !h.offset_rad.is_finite() {
                 return Err(CoreError::invalid(
                     "heading_offset",
@@ -832,6 +855,8 @@ pub struct Simulator<'a> {
     setpoints: &'a [Setpoint],
     segments: &'a [Segment],
     in_loop: Option<(&'a InLoop, crate::estimators::Pipeline)>,
+    /// the weather-optimal heading's least-thrust search, on the estimator's vessel
+    advisor: Option<crate::advice::Advisor>,
     /// the smallest force whose direction means anything ([`crate::estimators::Scale`])
     min_force_n: f64,
 }
@@ -874,6 +899,12 @@ pub struct SimState {
     heading_turning: bool,
     /// smoothed unit vector of the estimated direction
     heading_mean: [f64; 2],
+    /// the least-thrust heading's offset from bow-into-the-weather, and the time of the
+    /// next search
+    least_offset_rad: f64,
+    least_due_s: f64,
+    /// the last search found the goal cheaper than the present target by the margin
+    least_wants_turn: bool,
 }
 
 /// Noise index (north, east, u, v, psi, r) to its sensor channel.
@@ -942,6 +973,12 @@ impl<'a> Simulator<'a> {
         let est_state = in_loop
             .as_ref()
             .map(|(_, p)| crate::estimators::Method::init(p));
+        let advisor = match &scn.in_loop {
+            Some(f) if f.heading.is_some_and(|h| h.least_thrust_span_rad > 0.0) => Some(
+                crate::advice::Advisor::new(f.estimator_vessel(&model.vessel), 0.0)?,
+            ),
+            _ => None,
+        };
         let init = &scn.initial;
         let x = State {
             eta: [init.north_m, init.east_m, init.heading_rad],
@@ -984,6 +1021,9 @@ impl<'a> Simulator<'a> {
             heading_target: scn.initial.heading_rad,
             heading_turning: false,
             heading_mean: [0.0; 2],
+            least_offset_rad: 0.0,
+            least_due_s: 0.0,
+            least_wants_turn: false,
         };
         Ok((
             Simulator {
@@ -997,6 +1037,7 @@ impl<'a> Simulator<'a> {
                 setpoints,
                 segments,
                 in_loop,
+                advisor,
                 min_force_n: crate::estimators::Scale::of(match &scn.in_loop {
                     Some(f) => f.estimator_vessel(&scn.vessel),
                     None => &scn.vessel,
@@ -1258,8 +1299,36 @@ impl<'a> Simulator<'a> {
                         st.heading_mean[1] += a * (sn - st.heading_mean[1]);
                     }
                     let from = st.heading_mean[1].atan2(st.heading_mean[0]);
-                    let off = crate::angle::ssa(from + h.offset_rad - st.heading_target);
-                    st.heading_turning |= off.abs() > h.dead_band_rad;
+                    let mut goal = from + h.offset_rad;
+                    if let Some(adv) = &self.advisor {
+                        if t >= st.least_due_s {
+                            st.least_due_s = t + LEAST_THRUST_EVERY_S;
+                            let at =
+                                |psi: f64| pipe.lumped_ne_at(&*state, psi).unwrap_or([f64::NAN; 2]);
+                            let found = adv.least_thrust(at, goal, h.least_thrust_span_rad);
+                            let (offset, there) = match found {
+                                Some((best, there, center))
+                                    if there < (1.0 - LEAST_THRUST_MARGIN) * center =>
+                                {
+                                    (crate::angle::ssa(best - goal), there)
+                                }
+                                Some((_, _, center)) => (0.0, center),
+                                None => (0.0, f64::NAN),
+                            };
+                            st.least_offset_rad = offset;
+                            // a turn the model says saves more than the margin is worth
+                            // making even within the dead band (a bow 10 deg off a
+                            // current costs a supply vessel a fifth of its thrust)
+                            let now =
+                                adv.thrust_to_hold_n(at(st.heading_target), st.heading_target);
+                            st.least_wants_turn = there < (1.0 - LEAST_THRUST_MARGIN) * now;
+                        }
+                        goal += st.least_offset_rad;
+                    }
+                    let off = crate::angle::ssa(goal - st.heading_target);
+                    st.heading_turning |= off.abs() > h.dead_band_rad
+                        || (st.least_wants_turn && off.abs() > 0.25 * h.dead_band_rad);
+                    st.least_wants_turn = false;
                     if st.heading_turning {
                         let most = share * h.rate_radps * self.log_every as f64 * self.dt;
                         st.heading_target += off.clamp(-most, most);

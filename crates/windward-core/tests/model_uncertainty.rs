@@ -155,3 +155,35 @@ fn the_advice_says_no_saving_where_the_thrusters_cannot_hold_the_force() {
         "{a:?}"
     );
 }
+
+#[test]
+fn the_least_thrust_search_finds_the_heading_where_the_force_is_smallest() {
+    // a force that always pushes the bow astern (the same body-frame demand at every
+    // heading), whose size grows away from psi0 as 1 + sin^2: the summed thrust scales with
+    // it, so the cheapest heading is psi0, wherever the search is centred within its span
+    use windward_core::advice::{Advisor, LEAST_THRUST_STEP_RAD};
+    let adv = Advisor::new(&vessel(), 0.0).unwrap();
+    let psi0 = 1.0_f64;
+    let force_at = |psi: f64| {
+        let f = 300.0 * (1.0 + (psi - psi0).sin().powi(2));
+        [-f * psi.cos(), -f * psi.sin()]
+    };
+    let (best, there, center) = adv.least_thrust(force_at, psi0 + 0.7, 1.05).unwrap();
+    assert!(
+        (best - psi0).abs() <= 0.5 * LEAST_THRUST_STEP_RAD + 1e-9,
+        "best {best}, expected {psi0}"
+    );
+    assert!(there < 0.8 * center, "{there} against {center}");
+    // a span that does not reach psi0 stops at its edge nearest to it
+    let (edge, _, _) = adv.least_thrust(force_at, psi0 + 0.7, 0.35).unwrap();
+    assert!(
+        (edge - (psi0 + 0.7 - 0.35)).abs() < LEAST_THRUST_STEP_RAD,
+        "{edge}"
+    );
+    // a force of one size at every heading: nothing is cheaper than the centre
+    let flat = |psi: f64| [-300.0 * psi.cos(), -300.0 * psi.sin()];
+    let (b, t, c) = adv.least_thrust(flat, 0.3, 1.05).unwrap();
+    assert!((t - c).abs() <= 1e-6 * c, "{b} {t} {c}");
+    // no force to ask for (NaN, an estimator that has not started): no search
+    assert!(adv.least_thrust(|_| [f64::NAN; 2], 0.3, 1.05).is_none());
+}

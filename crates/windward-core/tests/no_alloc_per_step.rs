@@ -43,8 +43,12 @@ static GLOBAL: Counting = Counting;
 const SCENARIO: &str = include_str!("data/thesis-quarter-turn.json");
 
 fn allocations_of_run(duration_s: f64) -> usize {
+    allocations_of(SCENARIO, duration_s)
+}
+
+fn allocations_of(json: &str, duration_s: f64) -> usize {
     let mut scn: windward_core::sim::Scenario =
-        serde_json::from_str::<windward_core::scenario::ScenarioSpec>(SCENARIO)
+        serde_json::from_str::<windward_core::scenario::ScenarioSpec>(json)
             .unwrap()
             .resolve()
             .unwrap();
@@ -60,6 +64,22 @@ fn allocations_of_run(duration_s: f64) -> usize {
 fn allocations_do_not_grow_with_the_number_of_steps() {
     let short = allocations_of_run(20.0);
     let long = allocations_of_run(200.0);
+    assert_eq!(
+        short, long,
+        "a run of 10x the steps made {long} allocations against {short}"
+    );
+}
+
+#[test]
+fn the_estimator_in_the_loop_and_the_weather_optimal_heading_allocate_nothing_per_step() {
+    // feed-forward and the weather-optimal heading with its least-thrust search (every
+    // 5 s): a run of 10x the steps makes no more allocations
+    let mut spec: serde_json::Value = serde_json::from_str(SCENARIO).unwrap();
+    let c = spec["controller"].as_object_mut().unwrap();
+    c.insert("feed_forward".into(), "kalman".into());
+    c.insert("heading_mode".into(), "weather-optimal".into());
+    let json = spec.to_string();
+    let (short, long) = (allocations_of(&json, 20.0), allocations_of(&json, 200.0));
     assert_eq!(
         short, long,
         "a run of 10x the steps made {long} allocations against {short}"

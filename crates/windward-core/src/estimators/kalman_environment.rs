@@ -366,7 +366,15 @@ impl<const N: usize> EnvironmentFilter<N> {
     /// share by a few per cent, and it is in the dynamics, not in the reported force).
     #[inline]
     pub fn lumped_ne(&self, x: &Vx<N>) -> [f64; 2] {
-        let (s, c) = x[PSI].sin_cos();
+        self.lumped_ne_at(x, x[PSI])
+    }
+
+    /// The same force were the boat at rest at another heading, with the same current, wind
+    /// and residual: what the environment model predicts the weather would push with there
+    /// (the weather-optimal heading's search, [`crate::advice::Advisor::least_thrust`]).
+    #[inline]
+    pub fn lumped_ne_at(&self, x: &Vx<N>, heading_rad: f64) -> [f64; 2] {
+        let (s, c) = heading_rad.sin_cos();
         let (u_c, v_c) = to_body(c, s, x[CN], x[CN + 1]);
         let wind = self.wind_body(c, s, &[0.0; 3], x[AN], x[AN + 1]);
         let d_nur = self.model.damping(-u_c, -v_c, 0.0);

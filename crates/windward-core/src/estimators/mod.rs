@@ -1041,6 +1041,32 @@ impl Pipeline {
     }
 }
 
+impl Pipeline {
+    /// The lumped force (NED, where it pushes, N) the environment model predicts on the boat
+    /// at rest at `heading_rad`, from the method's own weather states, or from the model
+    /// check's (the environment filter run beside a method without them); None before either
+    /// has started, or with neither.
+    pub fn lumped_ne_at(
+        &self,
+        state: &<Self as Method>::State,
+        heading_rad: f64,
+    ) -> Option<[f64; 2]> {
+        match (&self.method, &state.0) {
+            (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st)) if st.started => {
+                return Some(m.lumped_ne_at(&st.x, heading_rad));
+            }
+            (AnyMethod::ThrustScaleKalman(m), AnyState::ThrustScaleKalman(st)) if st.started => {
+                return Some(m.lumped_ne_at(&st.x, heading_rad));
+            }
+            _ => {}
+        }
+        match (&self.check, &state.2) {
+            (Some(m), Some(st)) if st.started => Some(m.lumped_ne_at(&st.x, heading_rad)),
+            _ => None,
+        }
+    }
+}
+
 impl Method for Pipeline {
     type State = (
         AnyState,
