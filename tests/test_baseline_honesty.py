@@ -48,3 +48,27 @@ def test_the_gain_free_baseline_is_no_surer_than_its_gap_to_the_model():
         res, log = _run("thesis-30ft", "aligned", 0.0, seed, ["baseline-gain-free"])
         ratio = _ok_error_over_sigma(res["baseline-gain-free"], log)
         assert len(ratio) == 0 or np.median(ratio) < 3.0, (seed, np.median(ratio))
+
+
+def test_the_arx_method_is_no_surer_than_its_disagreement_with_the_baseline():
+    """The ARX method's identified dynamics are a model of their own that the thrust map's
+    uncertainty does not cover. On the cruiser, its ARX model fitted from simulated trials
+    and the exact thrust model, it was 7-12 deg off with a sigma of 1-3 deg and ok (44
+    cells of the bench beyond 3 sigma). The model-based baseline beside it bounds its sigma
+    by what the two disagree beyond the baseline's own sigma."""
+    from windward import identify as idn
+
+    truth = ww.load_vessel("cruiser-50ft")
+    trials = idn.simulate_trials(idn.trials_program(truth), seed=0, weather={
+        "current": {"speed_mps": 0.07, "to_deg": 45.0},
+        "wind": {"speed_mps": 0.9, "from_deg": 200.0}})
+    arx = idn.fit_arx(trials, truth).to_core()
+    ratios = []
+    for seed in SEEDS:
+        d = scenario_of(Cell("cruiser-50ft", "current", 90.0 + 180.0 * (seed % 2), seed), 0)
+        log = ww.simulate(ww.load_scenario(d | {"duration_s": 200.0}))
+        r = ww.estimate(log.without_truth(), truth.exactly_known(), methods=["arx"],
+                        arx=arx)["arx"]
+        ratio = _ok_error_over_sigma(r, log)
+        ratios.append(float(np.median(ratio)) if len(ratio) else 0.0)
+    assert max(ratios) < 3.0, ratios

@@ -12,6 +12,14 @@
 //!
 //! The ARX model is discrete at its own `dt_s`; a sample whose time step differs from it by
 //! more than half restarts the window (a gap).
+//!
+//! The identified dynamics are a model of their own that the thrust map's uncertainty does
+//! not cover: on the bench's perturbed supply vessel in light weather the method was 61° off
+//! with a sigma of 16° and `ok` (the ARX model identified on another description of the
+//! boat). So the model-based baseline runs beside it on the same samples, as it does beside
+//! the gain-free variant: what the two disagree by beyond the baseline's own sigma is the
+//! method's bias, and its sigma is no smaller
+//! ([`super::baseline::no_surer_than_its_disagreement`]).
 use super::{
     finish, ActuatorModel, ActuatorState, BlockMeans, Estimate, ForceEstimate, Method, Sample,
     Scale,
@@ -45,6 +53,8 @@ pub struct Arx {
     /// inverse of the mean step response over a window
     g_inv: [[f64; 2]; 2],
     window_samples: usize,
+    /// the model-based baseline on the same samples, which bounds its sigma
+    pub check: Box<super::baseline::Baseline>,
 }
 
 /// Fixed-size history, newest first.
@@ -75,6 +85,8 @@ pub struct ArxState {
     pub heading_sc: [f64; 2],
     pub windows: BlockMeans,
     pub last: Estimate,
+    /// the model-based baseline beside it
+    pub check: super::baseline::BaselineState,
 }
 
 fn mat_vec(m: &[[f64; 2]; 2], x: &[f64; 2]) -> [f64; 2] {
@@ -193,6 +205,7 @@ impl Arx {
             g_inv,
             window_samples,
             arx,
+            check: Box::new(super::baseline::Baseline::new(vessel, false)),
         })
     }
 
@@ -223,11 +236,13 @@ impl Method for Arx {
             heading_sc: [0.0; 2],
             windows: BlockMeans::default(),
             last: Estimate::default(),
+            check: self.check.init(),
         }
     }
 
     fn step(&self, state: &Self::State, s: &Sample) -> (Self::State, Estimate) {
         let measured = s.u_mps.is_finite() && s.v_mps.is_finite() && s.heading_rad.is_finite();
+        let (check, checked) = self.check.step(&state.check, s);
         let prepared = super::prepare(
             &self.actuators,
             &state.actuators,
@@ -236,9 +251,12 @@ impl Method for Arx {
             measured,
         );
         let Some((dt, act, tau)) = prepared else {
-            return (*state, super::held(&state.last));
+            let mut held = *state;
+            held.check = check;
+            return (held, super::held(&state.last));
         };
         let mut next = *state;
+        next.check = check;
         next.actuators = act;
         let gap = state.filled > 0 && (dt - self.arx.dt_s).abs() > 0.5 * self.arx.dt_s;
         next.prev_time_s = s.time_s;
@@ -282,7 +300,7 @@ impl Method for Arx {
             );
             self.restart(&mut next);
         }
-        let est = match next.windows.mean_cov(self.windows) {
+        let mut est = match next.windows.mean_cov(self.windows) {
             Some((m, cov)) => finish(&ForceEstimate {
                 force_ne_n: m,
                 cov: super::plus(cov, self.actuators.model_cov(&next.actuators)),
@@ -293,6 +311,7 @@ impl Method for Arx {
             }),
             None => Estimate::default(),
         };
+        super::baseline::no_surer_than_its_disagreement(&mut est, &checked);
         next.last = est;
         (next, est)
     }

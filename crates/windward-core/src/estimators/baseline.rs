@@ -36,6 +36,48 @@ use crate::model::{Model, Vessel};
 /// of the thesis scenarios): block means of 5 s are slightly anti-correlated here.
 pub const SIGMA_SCALE: f64 = 0.85;
 
+/// An estimate made on the same thrust model as the model-based baseline `c` beside it, with
+/// something of its own the model does not check (the gain-free variant's unit gains, the
+/// ARX method's identified dynamics), is no surer than `c`, nor than the two agree: its
+/// sigma is at least c's and at least the angle between them combined with c's sigma (its
+/// own bias as c sees it); it takes c's status when c is not `ok`, and is `unobservable`
+/// beyond [`super::UNOBSERVABLE_SIGMA_RAD`]. An estimate without a direction is left alone.
+pub fn no_surer_than(est: &mut Estimate, c: &Estimate) {
+    if !est.weather_from_rad.is_finite() {
+        return;
+    }
+    let gap = ssa(est.weather_from_rad - c.weather_from_rad).abs();
+    let apart = if c.weather_from_rad.is_finite() {
+        gap.hypot(c.sigma_rad)
+    } else {
+        0.0
+    };
+    est.sigma_rad = est.sigma_rad.max(c.sigma_rad).max(apart);
+    if c.status != super::Status::Ok {
+        est.status = c.status;
+    } else if est.status == super::Status::Ok && est.sigma_rad > super::UNOBSERVABLE_SIGMA_RAD {
+        est.status = super::Status::Unobservable;
+    }
+}
+
+/// A milder bound for an estimate whose sigma already carries the thrust map's uncertainty
+/// (the ARX method): only a disagreement with the model-based baseline `c` beyond what c's
+/// own sigma explains counts as its bias, `sigma >= sqrt(gap^2 - sigma_c^2)` (the gap's
+/// variance is the two errors' sum: what exceeds c's share is the estimate's), `unobservable`
+/// beyond [`super::UNOBSERVABLE_SIGMA_RAD`]. Where the two agree within c's sigma the
+/// estimate keeps its own.
+pub fn no_surer_than_its_disagreement(est: &mut Estimate, c: &Estimate) {
+    if !(est.weather_from_rad.is_finite() && c.weather_from_rad.is_finite()) {
+        return;
+    }
+    let gap = ssa(est.weather_from_rad - c.weather_from_rad).abs();
+    let excess = (gap * gap - c.sigma_rad * c.sigma_rad).max(0.0).sqrt();
+    est.sigma_rad = est.sigma_rad.max(excess);
+    if est.status == super::Status::Ok && est.sigma_rad > super::UNOBSERVABLE_SIGMA_RAD {
+        est.status = super::Status::Unobservable;
+    }
+}
+
 /// Parameters of the baseline.
 #[derive(Debug, Clone)]
 pub struct Baseline {
@@ -210,24 +252,7 @@ impl Method for Baseline {
             if let Some(c) =
                 model.estimate_of(&check.window, &check.actuators, &next.own, s.heading_rad)
             {
-                if est.weather_from_rad.is_finite() {
-                    // no surer than the model-based estimate, nor than the two agree: the
-                    // angle between them is the variant's own bias as that one sees it
-                    let gap = ssa(est.weather_from_rad - c.weather_from_rad).abs();
-                    let apart = if c.weather_from_rad.is_finite() {
-                        gap.hypot(c.sigma_rad)
-                    } else {
-                        0.0
-                    };
-                    est.sigma_rad = est.sigma_rad.max(c.sigma_rad).max(apart);
-                    if c.status != super::Status::Ok {
-                        est.status = c.status;
-                    } else if est.status == super::Status::Ok
-                        && est.sigma_rad > super::UNOBSERVABLE_SIGMA_RAD
-                    {
-                        est.status = super::Status::Unobservable;
-                    }
-                }
+                no_surer_than(&mut est, &c);
             }
         }
         next.last = est;
