@@ -111,3 +111,18 @@ def test_small_bench_is_deterministic_and_scores_the_kalman_filter(small_bench, 
     np.testing.assert_allclose(a["median_error_deg"], b["median_error_deg"], rtol=1e-12)
     k = table[(table["method"] == "kalman") & (table["model"] == "exact") & ~table["change"]]
     assert k["median_error_deg"].median() < 5.0
+
+
+def test_the_payoff_counts_the_time_the_in_loop_estimate_is_within_10_degrees():
+    """est_within_10_share: the share of rows whose in-loop estimate is within 10 deg of the
+    sharp truth, across north (359 vs 5 is 6 deg off), a missing estimate counting as out;
+    NaN without an estimator in the loop."""
+    import pandas as pd
+
+    from windward.bench import _within_share
+
+    f = pd.DataFrame({"est_weather_from_deg": [359.0, 10.0, 40.0, np.nan, 100.0],
+                      "true_weather_from_10s_deg": [5.0, 0.0, 10.0, 10.0, 95.0]})
+    rows = np.ones(len(f), dtype=bool)
+    assert _within_share(f, rows, 10.0) == 3 / 5
+    assert math.isnan(_within_share(f.drop(columns="est_weather_from_deg"), rows, 10.0))

@@ -259,7 +259,10 @@ def payoff_metrics(log: Log) -> dict[str, float]:
     distance stays within the hold's p95 before the veer), mean summed |thrust| over the
     whole run and in the steady holds (the last :data:`PAYOFF_HOLD_S` before the veer and at
     the end), a fuel proxy (mean of the summed |thrust|^1.5, N^1.5: a propeller's power
-    goes as thrust^1.5 at zero speed), and the time the allocation spent saturated."""
+    goes as thrust^1.5 at zero speed), the time the allocation spent saturated, and, with
+    an estimator in the loop, the share of the time from 60 s on that its estimate lies
+    within 10 deg of the sharp truth (``true_weather_from_10s_deg``; through the boat's own
+    turns and the veer; NaN without one)."""
     f = log.frame
     t = f["time_s"].to_numpy()
     dist = np.hypot(f["true_north_m"], f["true_east_m"]).to_numpy()
@@ -279,7 +282,18 @@ def payoff_metrics(log: Log) -> dict[str, float]:
             "thrust_mean_n": float(summed.mean()),
             "thrust_hold_n": float(summed[hold].mean()),
             "fuel_proxy": float((thrust ** 1.5).sum(axis=1).mean()),
-            "saturated_share": float(f["alloc_saturated"].mean())}
+            "saturated_share": float(f["alloc_saturated"].mean()),
+            "est_within_10_share": _within_share(f, t >= 60.0, 10.0)}
+
+
+def _within_share(f: pd.DataFrame, rows: np.ndarray, bound_deg: float) -> float:
+    """The share of ``rows`` whose in-loop estimate is within ``bound_deg`` of the sharp
+    truth (an estimate not given counts as outside); NaN for a log without one."""
+    if "est_weather_from_deg" not in f.columns:
+        return math.nan
+    err = np.abs(circular_error_deg(f["est_weather_from_deg"].to_numpy()[rows],
+                                    f["true_weather_from_10s_deg"].to_numpy()[rows]))
+    return float(np.mean(np.where(np.isfinite(err), err, np.inf) <= bound_deg))
 
 
 def payoff_table(base_seed: int, quick: bool, workers: int | None = None,
@@ -653,10 +667,14 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "mean summed |thrust| over the run and in the steady holds (`thrust_hold_n`: "
                   "the 120 s before the veer and the last 120 s, once the heading has come "
                   "round; the whole run's mean also pays for the turns), a fuel proxy (mean "
-                  "summed |thrust|^1.5), the share of time saturated, and ratios to `fixed`. "
+                  "summed |thrust|^1.5), the share of time saturated, with an estimator in "
+                  "the loop the share of the time from 60 s on that its estimate is within "
+                  "10° of the sharp truth (`est_within_10_share`: through the boat's own "
+                  "turns and the veer), and ratios to `fixed`. "
                   "Targets: feed-forward hold p95 and worst excursion ≤ 0.7 × fixed; "
                   "weather-optimal thrust in the holds ≤ 0.5 × fixed with a hold p95 no "
-                  "worse. Data: `payoff.csv`.", "",
+                  "worse; the estimate within 10° through the boat's own heading changes. "
+                  "Data: `payoff.csv`.", "",
                   _md(payoff.reset_index().assign(
                       row=lambda d: d["vessel"] + " / " + d["weather"] + " / " + d["mode"])
                       .set_index("row").drop(columns=["vessel", "weather", "mode"]),
