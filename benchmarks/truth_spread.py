@@ -41,17 +41,6 @@ def gust_free(d: dict) -> dict:
     return d
 
 
-def turn_metrics(est_deg: np.ndarray, truth_deg: np.ndarray, t: np.ndarray) -> tuple[float, float]:
-    err = np.abs(circular_error_deg(est_deg, truth_deg))
-    err = np.where(np.isfinite(err), err, np.inf)
-    after = t >= bench.TURN_TIME_S
-    bad = np.flatnonzero(after & (err > 10.0))
-    settle = 0.0 if len(bad) == 0 else (np.inf if bad[-1] == len(t) - 1
-                                        else float(t[bad[-1] + 1] - bench.TURN_TIME_S))
-    win = after & (t < bench.TURN_TIME_S + 120.0)
-    return settle, float(np.percentile(err[win], 95))
-
-
 def main() -> None:
     cells = [c for c in bench.matrix(False) if c.turn_deg]
     dicts = [bench.scenario_of(c, 0) for c in cells]
@@ -66,10 +55,13 @@ def main() -> None:
         d = np.abs(circular_error_deg(f["true_weather_from_10s_deg"].to_numpy()[k],
                                       f["true_weather_from_deg"].to_numpy()[k]))
         r = estimate(lg.without_truth(), models[c.vessel], methods=["kalman"])["kalman"]
-        s_bench, p_bench = turn_metrics(r.weather_from_deg,
-                                        f["true_weather_from_10s_deg"].to_numpy(), t)
-        s_twin, p_twin = turn_metrics(r.weather_from_deg,
-                                      tw["true_weather_from_10s_deg"].to_numpy(), t)
+        r.truth_from_deg = f["true_weather_from_deg"].to_numpy()
+        # the bench's own turn metrics, against each sharp truth
+        on = {name: bench.cell_metrics(r, None, bench.TURN_TIME_S,
+                                       x["true_weather_from_10s_deg"].to_numpy())
+              for name, x in (("bench", f), ("twin", tw))}
+        s_bench, p_bench = on["bench"]["turn_settle_10_s"], on["bench"]["turn_p95_error_deg"]
+        s_twin, p_twin = on["twin"]["turn_settle_10_s"], on["twin"]["turn_p95_error_deg"]
         rows.append({"vessel": c.vessel, "weather": c.weather, "turn": c.turn_deg,
                      "spread_p95": np.percentile(d, 95), "spread_max": d.max(),
                      "beyond_10": bool(d.max() > 10.0),

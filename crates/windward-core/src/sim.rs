@@ -903,8 +903,6 @@ pub struct SimState {
     /// next search
     least_offset_rad: f64,
     least_due_s: f64,
-    /// the last search found the goal cheaper than the present target by the margin
-    least_wants_turn: bool,
 }
 
 /// Noise index (north, east, u, v, psi, r) to its sensor channel.
@@ -1023,7 +1021,6 @@ impl<'a> Simulator<'a> {
             heading_mean: [0.0; 2],
             least_offset_rad: 0.0,
             least_due_s: 0.0,
-            least_wants_turn: false,
         };
         Ok((
             Simulator {
@@ -1038,10 +1035,11 @@ impl<'a> Simulator<'a> {
                 segments,
                 in_loop,
                 advisor,
-                min_force_n: crate::estimators::Scale::of(match &scn.in_loop {
-                    Some(f) => f.estimator_vessel(&scn.vessel),
-                    None => &scn.vessel,
-                })
+                min_force_n: crate::estimators::Scale::of(
+                    scn.in_loop
+                        .as_ref()
+                        .map_or(&scn.vessel, |f| f.estimator_vessel(&scn.vessel)),
+                )
                 .min_force_n,
             },
             state,
@@ -1300,6 +1298,8 @@ impl<'a> Simulator<'a> {
                     }
                     let from = st.heading_mean[1].atan2(st.heading_mean[0]);
                     let mut goal = from + h.offset_rad;
+                    // the search found the goal cheaper than the present target by the margin
+                    let mut wants_turn = false;
                     if let Some(adv) = &self.advisor {
                         if t >= st.least_due_s {
                             st.least_due_s = t + LEAST_THRUST_EVERY_S;
@@ -1321,14 +1321,13 @@ impl<'a> Simulator<'a> {
                             // current costs a supply vessel a fifth of its thrust)
                             let now =
                                 adv.thrust_to_hold_n(at(st.heading_target), st.heading_target);
-                            st.least_wants_turn = there < (1.0 - LEAST_THRUST_MARGIN) * now;
+                            wants_turn = there < (1.0 - LEAST_THRUST_MARGIN) * now;
                         }
                         goal += st.least_offset_rad;
                     }
                     let off = crate::angle::ssa(goal - st.heading_target);
                     st.heading_turning |= off.abs() > h.dead_band_rad
-                        || (st.least_wants_turn && off.abs() > 0.25 * h.dead_band_rad);
-                    st.least_wants_turn = false;
+                        || (wants_turn && off.abs() > 0.25 * h.dead_band_rad);
                     if st.heading_turning {
                         let most = share * h.rate_radps * self.log_every as f64 * self.dt;
                         st.heading_target += off.clamp(-most, most);

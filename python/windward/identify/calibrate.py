@@ -152,10 +152,14 @@ class _Blocks:
 
     def mean_ne(self, body_xy: np.ndarray) -> np.ndarray:
         """Window means of body-frame [X, Y] turned to NED with each sample's heading."""
-        psi = self.cols["heading_rad"]
-        c, s = np.cos(psi), np.sin(psi)
-        return self.mean(np.vstack([c * body_xy[:, 0] - s * body_xy[:, 1],
-                                    s * body_xy[:, 0] + c * body_xy[:, 1]]).T)
+        return self.mean(_to_ne(body_xy, self.cols["heading_rad"]))
+
+
+def _to_ne(body_xy: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """Body-frame [X, Y] rows turned to NED, each by its own heading: R(psi) [X, Y]."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.vstack([c * body_xy[:, 0] - s * body_xy[:, 1],
+                      s * body_xy[:, 0] + c * body_xy[:, 1]]).T
 
 
 def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
@@ -203,8 +207,7 @@ def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
     p_body = nu @ m.T  # M nu, body frame (its first two rows: the linear momentum)
     turn = np.vstack([-r * p_body[:, 1], r * p_body[:, 0]]).T  # S(r) M nu
     lhs = blocks.mean_ne(np.vstack([own["own_x_n"], own["own_y_n"]]).T - turn)
-    c, s = np.cos(psi), np.sin(psi)
-    p_ne = np.vstack([c * p_body[:, 0] - s * p_body[:, 1], s * p_body[:, 0] + c * p_body[:, 1]]).T
+    p_ne = _to_ne(p_body, psi)
     # by parts: the rising half's weight has the derivative +pi/(2B) sin(pi frac), the
     # falling half's its negative
     slope = 0.5 * np.pi / BLOCK_S * np.sin(np.pi * frac) * dt

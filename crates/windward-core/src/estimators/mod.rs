@@ -1039,9 +1039,7 @@ impl Pipeline {
             _ => None,
         }
     }
-}
 
-impl Pipeline {
     /// The lumped force (NED, where it pushes, N) the environment model predicts on the boat
     /// at rest at `heading_rad`, from the method's own weather states, or from the model
     /// check's (the environment filter run beside a method without them); None before either
