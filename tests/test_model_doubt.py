@@ -101,3 +101,24 @@ def test_a_method_run_beside_kalman_says_what_it_says_alone(rls):
         np.testing.assert_array_equal(np.asarray(a.status), np.asarray(b.status))
         np.testing.assert_array_equal(a.extra["misfit"], b.extra["misfit"])
         np.testing.assert_array_equal(a.weather_from_deg, b.weather_from_deg)
+
+
+def test_a_change_of_the_weather_is_followed_and_is_not_a_model_error():
+    """The bench's 90 deg turn of the weather, the exact model, six seeds: the filter follows
+    it in seconds (the weather's walk widened to its prior while the innovations say it
+    changed) and does not call it model-doubt (one episode of the adaptation, not recurring
+    ones). Without the widening it took 15-35 s and said model-doubt on every seed."""
+    from windward import bench
+
+    late_doubt, reconverge = [], []
+    for seed in SEEDS:
+        cell = bench.Cell("thesis-30ft", "aligned", 60.0, seed, change=True)
+        log = ww.simulate(bench.scenario_of(cell, 0))
+        r = ww.estimate(log.without_truth(), BOAT.exactly_known(), methods=["kalman"])["kalman"]
+        r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+        change_s = 0.5 * cell.duration_s  # the bench's change comes half-way
+        after = r.time_s - r.time_s[0] > change_s
+        late_doubt.append(bool(np.any(np.asarray(r.status[after] == "model-doubt"))))
+        reconverge.append(bench.cell_metrics(r, change_s)["reconverge_22_5_s"])
+    assert sum(late_doubt) <= 1, late_doubt
+    assert np.median(reconverge) <= 12.0, reconverge

@@ -43,10 +43,17 @@ def test_after_a_90_deg_turn_of_the_boat_kalman_is_within_10_deg_in_30_s(scored)
 
 
 def test_the_ned_bias_filter_does_not_hold_through_the_same_turns(scored):
-    # the case the environment model exists for: a force constant in NED is wrong after a turn
-    settle = np.array([m["turn_settle_10_s"] for m in scored["kalman-ned"]])
-    p95 = np.array([m["turn_p95_error_deg"] for m in scored["kalman-ned"]])
-    assert np.median(settle) > 30.0 and np.median(p95) > 20.0, (settle, p95)
+    # the case the environment model exists for: a force constant in NED is wrong after a
+    # turn. Its adaptation (the bias may walk its prior's width while the innovations say
+    # the weather changed) catches up within half a minute or so (it took over a minute
+    # before), but only after being well off, where the environment model follows the turn
+    def metric(method: str, key: str) -> np.ndarray:
+        return np.array([m[key] for m in scored[method]])
+    settle = metric("kalman-ned", "turn_settle_10_s")
+    p95 = metric("kalman-ned", "turn_p95_error_deg")
+    assert np.median(p95) > 20.0, p95
+    assert np.median(p95) > 2.0 * np.median(metric("kalman", "turn_p95_error_deg")), p95
+    assert np.median(settle) > np.median(metric("kalman", "turn_settle_10_s")) + 10.0, settle
 
 
 def test_the_median_over_the_run_stays_within_5_deg(scored):

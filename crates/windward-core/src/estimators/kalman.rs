@@ -53,6 +53,8 @@ pub struct Kalman {
     pub adapt_time_s: f64,
     /// the bias walk is this many times larger while that mean is beyond 5 of its sigmas
     pub adapt_factor: f64,
+    /// [`KalmanSettings::adapt_to_prior`]
+    pub adapt_to_prior: bool,
     /// misfit z-score beyond which the status is `model-doubt` (0 = never)
     pub model_doubt_z: f64,
 }
@@ -90,6 +92,11 @@ pub struct KalmanSettings {
     /// bias-walk factor while the velocity innovations show a persistent mean (a change of
     /// the weather); 1 = no adaptation
     pub adapt_factor: f64,
+    /// while that mean lasts, let each weather state wander at least its prior's width within
+    /// the adaptation's time (10 s) rather than `adapt_factor` times its walk alone
+    /// ([`super::ekf::walk_density`]): the filter follows a change of the weather in seconds,
+    /// and a misfit that outlasts it says the model, not the weather, is wrong
+    pub adapt_to_prior: bool,
     /// the filter's weather states: `environment` (current, wind and a residual, whose force
     /// turns with the hull: [`super::kalman_environment`]) or `ned-bias` (one NED force)
     pub weather_model: WeatherModel,
@@ -127,6 +134,7 @@ impl Default for KalmanSettings {
                 0.3f64.to_radians(),
             ],
             adapt_factor: 30.0,
+            adapt_to_prior: true,
             weather_model: WeatherModel::default(),
             environment: Default::default(),
             model_doubt_z: super::MODEL_DOUBT_Z,
@@ -182,6 +190,7 @@ impl Kalman {
             min_force_n: Scale::of(vessel).min_force_n,
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
+            adapt_to_prior: st.adapt_to_prior,
             model_doubt_z: st.model_doubt_z,
             model,
         })
@@ -264,8 +273,16 @@ impl Kalman {
     /// The EKF's time update over `dt` (the prediction step of Fossen 2021 §13.3, in discrete
     /// form): mean `x+ = x + dt f(x + dt/2 f(x, tau), tau)` (midpoint rule on thesis eq. 4.1),
     /// covariance `P+ = F P F^T + Q dt` with `F = I + dt J`, `J = df/dx`; the bias's walk
-    /// density is `bias_gain` times its own while the innovations say the weather changed.
-    fn predict(&self, x: &V9, p: &M9, tau: &[f64; 3], dt: f64, bias_gain: f64) -> (V9, M9) {
+    /// density is `bias_gain` times its own while the innovations say the weather changed, and
+    /// with `to_prior` at least its prior's width per adaptation time ([`ekf::walk_density`]).
+    fn predict(
+        &self,
+        x: &V9,
+        p: &M9,
+        tau: &[f64; 3],
+        dt: f64,
+        (bias_gain, to_prior): (f64, bool),
+    ) -> (V9, M9) {
         // x+ = x + dt f(x_mid): the midpoint rule for the mean
         let k1 = self.f(x, tau);
         let xm = x + k1 * (0.5 * dt);
@@ -288,8 +305,17 @@ impl Kalman {
         }
         // + Q dt: the unmodelled acceleration on u, v, r; the bias's walk on b_N, b_E, b_psi
         for i in 0..6 {
-            let g = if i >= 3 { bias_gain } else { 1.0 };
-            p_next[(3 + i, 3 + i)] += g * self.q[i] * dt;
+            p_next[(3 + i, 3 + i)] += if i >= 3 {
+                ekf::walk_density(
+                    self.q[i],
+                    self.p0_std[3 + i],
+                    bias_gain,
+                    self.adapt_time_s,
+                    to_prior,
+                )
+            } else {
+                self.q[i]
+            } * dt;
         }
         (x_next, p_next)
     }
@@ -343,6 +369,8 @@ impl Method for Kalman {
                 self.adapt_time_s,
                 self.adapt_factor,
             );
+            ekf::adaptation_episodes(&mut next.innovations, bias_gain, dt);
+            let to_prior = self.adapt_to_prior;
             let z = ekf::measurements(s);
             if dt > super::GAP_S {
                 // a gap: the motion is unknown, the weather persists and walks over the gap
@@ -355,7 +383,8 @@ impl Method for Kalman {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
                 for _ in 0..n {
-                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h, bias_gain);
+                    let (x, p) =
+                        self.predict(&next.x, &next.p, &next.tau, h, (bias_gain, to_prior));
                     next.x = x;
                     next.p = p;
                 }

@@ -156,6 +156,8 @@ pub struct EnvironmentFilter<const N: usize> {
     pub min_force_n: f64,
     pub adapt_time_s: f64,
     pub adapt_factor: f64,
+    /// [`KalmanSettings::adapt_to_prior`]
+    pub adapt_to_prior: bool,
     /// misfit z-score beyond which the status is `model-doubt` (0 = never)
     pub model_doubt_z: f64,
     /// [`EnvironmentSettings::sigma_scale`]
@@ -282,6 +284,7 @@ impl<const N: usize> EnvironmentFilter<N> {
             min_force_n: Scale::of(vessel).min_force_n,
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
+            adapt_to_prior: st.adapt_to_prior,
             model_doubt_z: st.model_doubt_z,
             sigma_scale: env.sigma_scale,
             wind_sensor: env
@@ -562,7 +565,7 @@ impl<const N: usize> EnvironmentFilter<N> {
         p: &Mx<N>,
         act: &Drive,
         dt: f64,
-        walk_gain: f64,
+        (walk_gain, to_prior): (f64, bool),
     ) -> (Vx<N>, Mx<N>) {
         // midpoint rule for the mean (the weather states are constant over the step)
         let k1 = self.f(x, act);
@@ -590,14 +593,21 @@ impl<const N: usize> EnvironmentFilter<N> {
                 p_next[(r, c)] += dt * dt * jpj[(r, c)];
             }
         }
-        // the adaptation widens the weather's walk only, not the thrust scales'
+        // the adaptation widens the weather's walk only ([`ekf::walk_density`]), not the
+        // thrust scales'
         for i in 3..N {
-            let g = if (CN..SCALE).contains(&i) {
-                walk_gain
+            let q = if (CN..SCALE).contains(&i) {
+                ekf::walk_density(
+                    self.q[i],
+                    self.p0_std[i],
+                    walk_gain,
+                    self.adapt_time_s,
+                    to_prior,
+                )
             } else {
-                1.0
+                self.q[i]
             };
-            p_next[(i, i)] += g * self.q[i] * dt;
+            p_next[(i, i)] += q * dt;
         }
         (x_next, p_next)
     }
@@ -724,6 +734,8 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 self.adapt_time_s,
                 self.adapt_factor,
             );
+            ekf::adaptation_episodes(&mut next.innovations, walk_gain, dt);
+            let to_prior = self.adapt_to_prior;
             let z = ekf::measurements(s);
             if dt > GAP_S {
                 // a gap: restart the motion states, let the weather walk over it
@@ -736,7 +748,8 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
                 for _ in 0..n {
-                    let (x, p) = self.predict(&next.x, &next.p, &next.drive, h, walk_gain);
+                    let (x, p) =
+                        self.predict(&next.x, &next.p, &next.drive, h, (walk_gain, to_prior));
                     next.x = x;
                     next.p = p;
                 }

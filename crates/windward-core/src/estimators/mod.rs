@@ -333,7 +333,7 @@ pub const MISFIT_TIME_S: f64 = 60.0;
 /// Misfit z-score beyond which the estimate is in [`Status::ModelDoubt`]: the smallest of a
 /// grid whose false alarms with the exact model stay under 1 % of the cells, chosen by
 /// `scripts/tune_model_doubt.py` on its own seeds (docs/tune_model_doubt.txt).
-pub const MODEL_DOUBT_Z: f64 = 5.0;
+pub const MODEL_DOUBT_Z: f64 = 4.5;
 /// The doubt ends when the misfit falls below this share of its threshold (hysteresis).
 pub const MODEL_DOUBT_RELEASE: f64 = 0.75;
 
