@@ -7,8 +7,11 @@ beam-on to its nominal weather, which veers by 60° at 480 s, at a fixed heading
 Kalman filter's force fed forward. This runs both on seeds 0..SEEDS-1 (base seed 0, as the
 bench) and prints per seed the ratios feed-forward / fixed of the 95 % hold radius and of the
 worst excursion in the 120 s after the veer, with the mean feed-forward gain and the median σ
-of the in-loop estimate in those 120 s; then the medians over the seeds. The issue's target
-is 0.7 × for both.
+of the in-loop estimate in those 120 s; then the medians over the seeds, beside the same
+ratios for the exact reference (the simulator's own force fed forward) at each control step
+and through a mean over 10 s and 30 s (`feed_forward_exact_smoothing_s`: what an estimate
+as good as the truth's own mean, lagging by that much, would give). The issue's target is
+0.7 × for both.
 """
 
 from __future__ import annotations
@@ -23,15 +26,26 @@ from windward.sim import simulate_many
 
 VESSEL = "supply"
 WEATHERS = ("aligned", "crossed")
+#: the exact reference's modes: name, smoothing s
+EXACT = (("exact", 0.0), ("exact, 10 s mean", 10.0), ("exact, 30 s mean", 30.0))
+
+
+def scenario(weather: str, seed: int, mode: str) -> dict:
+    smoothing = dict(EXACT).get(mode)
+    if smoothing is None:
+        return payoff_scenario(VESSEL, weather, mode, seed, 0)
+    d = payoff_scenario(VESSEL, weather, "exact feed-forward", seed, 0)
+    d["controller"]["feed_forward_exact_smoothing_s"] = smoothing
+    return d
 
 
 def main(seeds: int) -> None:
     keys, scenarios = [], []
     for weather in WEATHERS:
         for seed in range(seeds):
-            for mode in ("fixed", "feed-forward"):
+            for mode in ("fixed", "feed-forward", *dict(EXACT)):
                 keys.append((weather, seed, mode))
-                scenarios.append(load_scenario(payoff_scenario(VESSEL, weather, mode, seed, 0)))
+                scenarios.append(load_scenario(scenario(weather, seed, mode)))
     rows = {}
     for key, log in zip(keys, simulate_many(scenarios), strict=True):
         m = payoff_metrics(log)
@@ -58,6 +72,17 @@ def main(seeds: int) -> None:
     print(f"medians over {seeds} seeds (target 0.7):")
     print(d.groupby("weather")[["hold_p95 / fixed", "worst_after / fixed"]].median().round(2)
           .to_string())
+    print()
+    ref = [{"weather": w, "reference": name,
+            "hold_p95 / fixed": np.median([rows[(w, s, name)]["hold_p95_m"]
+                                           / rows[(w, s, "fixed")]["hold_p95_m"]
+                                           for s in range(seeds)]),
+            "worst_after / fixed": np.median([rows[(w, s, name)]["worst_after_change_m"]
+                                              / rows[(w, s, "fixed")]["worst_after_change_m"]
+                                              for s in range(seeds)])}
+           for w in WEATHERS for name in dict(EXACT)]
+    print(f"the exact reference, medians over {seeds} seeds:")
+    print(pd.DataFrame(ref).round(2).to_string(index=False))
 
 
 if __name__ == "__main__":

@@ -210,3 +210,30 @@ def test_the_exact_reference_needs_a_method_beside_it():
         d = scenario(1, None).model_dump(mode="python")
         d["controller"]["feed_forward_exact"] = True
         ww.load_scenario(d)
+
+
+def test_the_smoothed_exact_reference_loses_what_the_mean_does_not_see():
+    """The exact reference through a mean over T seconds: what an estimate as good as the
+    truth's mean, lagging by T, would give. With perfect sensors (five seeds of gusty weather
+    that turns by 90 deg) the hold loosens as T grows, from the instantaneous force's few
+    centimetres towards the plain station keeper, and stays tighter than it."""
+    p95 = {t: [] for t in (0.0, 5.0, 60.0)}
+    plain = []
+    for seed in (1, 2, 3, 4, 5):
+        for t in p95:
+            log = _with(seed, EXACT | {"feed_forward_exact_smoothing_s": t}, quiet=True)
+            p95[t].append(np.percentile(position_error_m(log, 60.0), 95))
+        plain.append(np.percentile(position_error_m(_with(seed, quiet=True), 60.0), 95))
+    med = {t: float(np.median(v)) for t, v in p95.items()}
+    assert med[0.0] < med[5.0] < med[60.0] < float(np.median(plain)), (med, plain)
+
+
+def test_the_exact_reference_smoothing_is_checked_naming_the_field():
+    d = scenario(1, None).model_dump(mode="python")
+    cases = (({"feed_forward_exact_smoothing_s": 10.0}, "feed_forward_exact = true"),
+             (EXACT | {"feed_forward_exact_smoothing_s": -1.0}, "greater than or equal to 0"))
+    for ctrl, expected in cases:
+        d["controller"] = ctrl
+        with pytest.raises(ConfigError, match="feed_forward_exact_smoothing_s") as e:
+            ww.load_scenario(d)
+        assert expected in str(e.value)

@@ -109,6 +109,11 @@ pub struct ControllerSpec {
     /// a reference for the simulator only: feed forward the simulator's own environmental
     /// force (the truth, X, Y and N) instead of the estimate, at full gain
     pub feed_forward_exact: bool,
+    /// with `feed_forward_exact`: that force through an exponential mean in NED over this
+    /// time, s (0 = at each step): what an estimate as good as the truth's own mean, lagging
+    /// by that much, would give
+    #[schemars(range(min = 0.0))]
+    pub feed_forward_exact_smoothing_s: f64,
     /// `fixed` (the setpoints' heading) or `weather-optimal`: the heading setpoint follows
     /// the in-loop estimate (the feed_forward method, or kalman) bow into the weather
     pub heading_mode: HeadingMode,
@@ -153,6 +158,7 @@ impl Default for ControllerSpec {
             feed_forward_gain_rate_per_s: 0.1,
             feed_forward_error_rad: 0.0,
             feed_forward_exact: false,
+            feed_forward_exact_smoothing_s: 0.0,
             heading_mode: HeadingMode::Fixed,
             heading_offset_rad: 0.0,
             heading_dead_band_rad: 10f64.to_radians(),
@@ -247,6 +253,21 @@ impl ControllerSpec {
                  beside the truth)",
             ));
         }
+        let smoothing = self.feed_forward_exact_smoothing_s;
+        if !(smoothing.is_finite() && smoothing >= 0.0) {
+            return Err(CoreError::invalid(
+                "controller.feed_forward_exact_smoothing_s",
+                smoothing,
+                "a time >= 0 s",
+            ));
+        }
+        if smoothing > 0.0 && !self.feed_forward_exact {
+            return Err(CoreError::invalid(
+                "controller.feed_forward_exact_smoothing_s",
+                smoothing,
+                "0, or feed_forward_exact = true (it smooths that reference)",
+            ));
+        }
         if self.feed_forward_none_above_rad <= self.feed_forward_full_below_rad {
             return Err(CoreError::invalid(
                 "controller.feed_forward_none_above_deg",
@@ -299,6 +320,7 @@ impl ControllerSpec {
             error_rad: self.feed_forward_error_rad,
             heading,
             exact_disturbance: self.feed_forward_exact,
+            exact_smoothing_s: smoothing,
             vessel: estimator.cloned(),
         }))
     }

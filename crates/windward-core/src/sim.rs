@@ -153,6 +153,8 @@ pub struct InLoop {
     /// the estimate, at full gain; what perfect knowledge of the weather would give. The
     /// estimate is still run and logged. Never available on a boat.
     pub exact_disturbance: bool,
+    /// that force through an exponential mean in NED over this time, s (0 = none)
+    pub exact_smoothing_s: f64,
     /// the boat as the estimator knows it (a calibrated or identified description, with its
     /// uncertainty): its model of the thrust map, the hull and the windage; none = the
     /// simulated vessel itself. Same thrusters, mounts and map kinds, in the same order.
@@ -894,6 +896,8 @@ pub struct SimState {
     est_state: Option<<crate::estimators::Pipeline as crate::estimators::Method>::State>,
     ff_gain: f64,
     ff_force_ne: [f64; 2],
+    /// the exact reference's mean force (N, E, N m), when it is smoothed
+    exact_mean: Option<[f64; 3]>,
     /// the weather-optimal heading setpoint and whether it is turning (hysteresis)
     heading_target: f64,
     heading_turning: bool,
@@ -1016,6 +1020,7 @@ impl<'a> Simulator<'a> {
             est_state,
             ff_gain: 0.0,
             ff_force_ne: [0.0; 2],
+            exact_mean: None,
             heading_target: scn.initial.heading_rad,
             heading_turning: false,
             heading_mean: [0.0; 2],
@@ -1136,12 +1141,28 @@ impl<'a> Simulator<'a> {
                     dt_c,
                 );
                 st.cstate = next;
-                if matches!(&self.in_loop, Some((cfg, _)) if cfg.exact_disturbance) {
-                    // the reference: the true environmental force, cancelled in full
+                if let Some((cfg, _)) = self.in_loop.as_ref().filter(|(c, _)| c.exact_disturbance) {
+                    // the reference: the true environmental force, cancelled in full (its
+                    // mean in NED over the smoothing time, when one is given)
                     let (s, co) = st.x.eta[2].sin_cos();
                     let env = model.env_forces(co, s, &st.x.nu, &st.w.input);
-                    for (j, t) in tau.iter_mut().enumerate() {
-                        *t -= env.wind[j] + env.wave[j] + env.current[j];
+                    let mut f = [0.0; 3];
+                    for (j, fj) in f.iter_mut().enumerate() {
+                        *fj = env.wind[j] + env.wave[j] + env.current[j];
+                    }
+                    if cfg.exact_smoothing_s > 0.0 {
+                        let (n, e) = to_earth(co, s, f[0], f[1]);
+                        let now = [n, e, f[2]];
+                        let a = (dt_c / cfg.exact_smoothing_s).min(1.0);
+                        let m = st.exact_mean.get_or_insert(now);
+                        for (mj, nj) in m.iter_mut().zip(now) {
+                            *mj += a * (nj - *mj);
+                        }
+                        let (x, y) = crate::model::to_body(co, s, m[0], m[1]);
+                        f = [x, y, m[2]];
+                    }
+                    for (t, fj) in tau.iter_mut().zip(f) {
+                        *t -= fj;
                     }
                 } else if self.in_loop.is_some() {
                     // the weather's force counteracted: minus its body-frame components
