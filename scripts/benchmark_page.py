@@ -18,7 +18,7 @@ HEADER = (
     "Regenerate with `windward bench -o docs/benchmark` and `python scripts/benchmark_page.py` "
     "(the bench writes `docs/benchmark/report.md`, of which this page is a copy with the "
     "picture paths adjusted and the notes of `docs/benchmark/notes.md`: the 180° turns, the "
-    "sharp truth's own spread, a cross-check in another simulator; about 110 s on this 2-core "
+    "sharp truth's own spread, a cross-check in another simulator; about 2 minutes on this 2-core "
     "machine, the payoff runs included; `--quick`, a representative subset, about 10 s). The "
     "matrix, the metrics and the choices are described in `python/windward/bench.py`.")
 ANCHOR = "## By vessel (exact model)"

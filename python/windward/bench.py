@@ -197,6 +197,9 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
     return out
 
 
+#: Seeds of each payoff run (the quick bench: 1); its figures are medians over them.
+PAYOFF_SEEDS = 6
+
 #: `exact feed-forward` is a reference, not a mode a boat has: the simulator's own
 #: environmental force fed forward at full gain (what perfect knowledge of the weather gives)
 PAYOFF_MODES = ("fixed", "feed-forward", "exact feed-forward", "weather-optimal")
@@ -300,9 +303,10 @@ def payoff_table(base_seed: int, quick: bool, workers: int | None = None,
                  calib: dict[tuple[str, str], tuple[Vessel | None, str, float]] | None = None
                  ) -> pd.DataFrame:
     """Every vessel that can turn freely (not the otter) in aligned and crossed weather,
-    each mode, 1 (quick) or 2 seeds; medians over the seeds, and each mode's ratio to fixed.
-    With ``calib`` (:func:`calibrated_models`) also the :data:`CALIBRATED_MODES` of each
-    vessel and weather that calibrated."""
+    each mode, 1 (quick) or :data:`PAYOFF_SEEDS` seeds; medians over the seeds, and of each
+    seed's ratio to fixed on the same seed (the same gusts and sensor noise). With ``calib``
+    (:func:`calibrated_models`) also the :data:`CALIBRATED_MODES` of each vessel and weather
+    that calibrated."""
     from windward.sim import simulate_many
 
     vessels = ["thesis-30ft", "supply"] if quick else ["thesis-30ft", "cruiser-50ft", "supply"]
@@ -313,18 +317,18 @@ def payoff_table(base_seed: int, quick: bool, workers: int | None = None,
 
     runs = [(v, k, m, s) for v in vessels for k in ("aligned", "crossed")
             for m in PAYOFF_MODES + tuple(c for c in CALIBRATED_MODES if model(v, k))
-            for s in range(1 if quick else 2)]
+            for s in range(1 if quick else PAYOFF_SEEDS)]
     logs = simulate_many([load_scenario(payoff_scenario(*r, base_seed, model(r[0], r[1])))
                           for r in runs], workers=workers)
-    rows = [{"vessel": v, "weather": k, "mode": m, "seed": s, **payoff_metrics(lg)}
-            for (v, k, m, s), lg in zip(runs, logs, strict=True)]
-    t = pd.DataFrame(rows).groupby(["vessel", "weather", "mode"], sort=False).median(
-        numeric_only=True).drop(columns="seed")
-    fixed = t.xs("fixed", level="mode")
+    rows = pd.DataFrame([{"vessel": v, "weather": k, "mode": m, "seed": s, **payoff_metrics(lg)}
+                         for (v, k, m, s), lg in zip(runs, logs, strict=True)])
+    fixed = rows[rows["mode"] == "fixed"].set_index(["vessel", "weather", "seed"])
+    at = pd.MultiIndex.from_frame(rows[["vessel", "weather", "seed"]])
     for col in ("hold_p95_m", "hold_p95_steady_m", "worst_after_change_m", "thrust_mean_n",
                 "thrust_hold_n"):
-        t[f"{col} / fixed"] = [t.loc[i, col] / fixed.loc[i[:2], col] for i in t.index]
-    return t
+        rows[f"{col} / fixed"] = rows[col].to_numpy() / fixed[col].reindex(at).to_numpy()
+    return rows.groupby(["vessel", "weather", "mode"], sort=False).median(
+        numeric_only=True).drop(columns="seed")
 
 
 def cell_metrics(r: EstimateResult, change_time_s: float | None,
@@ -651,7 +655,8 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
         lines += ["", "## Payoff: fixed heading, feed-forward, weather-optimal heading", "",
                   "Each vessel that can turn freely starts beam-on to its nominal weather "
                   "(aligned, or the wind 90° from the current), which veers by 60° at 480 s; "
-                  "960 s, medians over the seeds. The station keeper holds the heading "
+                  f"960 s, medians over {PAYOFF_SEEDS} seeds (ratios: of each seed's ratio to "
+                  "`fixed` on the same seed). The station keeper holds the heading "
                   "(`fixed`), feeds the Kalman filter's force forward (`feed-forward`), or "
                   "turns the bow into it (`weather-optimal`); `exact feed-forward` is a "
                   "reference no boat has, the simulator's own environmental force fed "
