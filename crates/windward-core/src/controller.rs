@@ -7,7 +7,9 @@
 //! tau = -Kp R(psi)^T e - Kd (nu - R(psi)^T eta_r_dot) - Ki R(psi)^T z,    z_dot = e
 //! ```
 //! Errors act in the body frame through R(psi)^T. Anti-windup: z is frozen while the
-//! previous allocation saturated, and the integral force is bounded per axis.
+//! previous allocation saturated, and the integral force is bounded per body axis (the
+//! integral is kept in NED and turned to the body frame for the bound, so the bound does not
+//! depend on the heading).
 //! Reference filter: a critically damped second-order filter per degree of freedom,
 //! `x_r'' = w_r^2 (x_sp - x_r) - 2 w_r x_r'`, with a speed limit, so that a setpoint change
 //! (a quarter turn, a move to another point) is followed smoothly.
@@ -121,21 +123,86 @@ pub fn step(
         next.z[1] += dt_s * e_e;
         next.z[2] += dt_s * e_psi;
     }
-    // bound the integral force per axis (anti-windup)
-    for i in 0..3 {
-        if p.ki[i] > 0.0 {
-            let zmax = p.integral_limit[i] / p.ki[i];
-            next.z[i] = next.z[i].clamp(-zmax, zmax);
-        }
-    }
-    let z_b = [
+    // bound the integral force per body axis (anti-windup), the integral kept in NED
+    let mut z_b = [
         cp * next.z[0] + sp * next.z[1],
         -sp * next.z[0] + cp * next.z[1],
         next.z[2],
     ];
+    let mut bound = false;
+    for ((z, ki), limit) in z_b.iter_mut().zip(p.ki).zip(p.integral_limit) {
+        if ki > 0.0 {
+            let zmax = limit / ki;
+            if z.abs() > zmax {
+                *z = z.clamp(-zmax, zmax);
+                bound = true;
+            }
+        }
+    }
+    if bound {
+        next.z = [cp * z_b[0] - sp * z_b[1], sp * z_b[0] + cp * z_b[1], z_b[2]];
+    }
     let mut tau = [0.0; 3];
     for i in 0..3 {
         tau[i] = -p.kp[i] * e_b[i] - p.kd[i] * (meas.nu[i] - v_r[i]) - p.ki[i] * z_b[i];
     }
     (next, tau)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A controller whose integral bound binds: unequal surge and sway gains and limits.
+    fn params() -> ControllerParams {
+        ControllerParams {
+            kp: [400.0, 900.0, 2000.0],
+            kd: [800.0, 1500.0, 3000.0],
+            ki: [40.0, 90.0, 200.0],
+            ref_omega: [0.1; 3],
+            ref_speed_limit: [0.5, 0.5, 0.1],
+            integral_limit: [150.0, 60.0, 500.0],
+        }
+    }
+
+    /// Runs 600 steps holding a pose `offset_ne` off a setpoint at the origin, the boat at
+    /// `heading`; returns the last body-frame demand.
+    fn hold(heading: f64, offset_ne: [f64; 2]) -> [f64; 3] {
+        let p = params();
+        let mut s = ControllerState {
+            eta_r: [0.0, 0.0, heading],
+            ..ControllerState::default()
+        };
+        let meas = Measured {
+            eta: [offset_ne[0], offset_ne[1], heading],
+            nu: [0.0; 3],
+        };
+        let mut tau = [0.0; 3];
+        for _ in 0..600 {
+            let (next, t) = step(&p, &s, &meas, &[0.0, 0.0, heading], false, 0.1);
+            s = next;
+            tau = t;
+        }
+        tau
+    }
+
+    #[test]
+    fn the_integral_bound_is_the_same_whatever_the_heading() {
+        // the same error in the body frame (2 m ahead, 1 m to starboard) at two headings:
+        // the demand, bound integral included, must be the same in the body frame
+        let body = [2.0, 1.0];
+        let at = |psi: f64| {
+            let (s, c) = psi.sin_cos();
+            hold(psi, [c * body[0] - s * body[1], s * body[0] + c * body[1]])
+        };
+        let (a, b) = (at(0.0), at(1.1));
+        // the integral has reached its bound on both body axes
+        assert!(a[0].abs() > 150.0 && a[1].abs() > 60.0, "{a:?}");
+        for i in 0..3 {
+            assert!(
+                (a[i] - b[i]).abs() < 1e-6 * (1.0 + a[i].abs()),
+                "{a:?} vs {b:?}"
+            );
+        }
+    }
 }
