@@ -655,8 +655,10 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
         lines += ["", "## Payoff: fixed heading, feed-forward, weather-optimal heading", "",
                   "Each vessel that can turn freely starts beam-on to its nominal weather "
                   "(aligned, or the wind 90° from the current), which veers by 60° at 480 s; "
-                  f"960 s, medians over {PAYOFF_SEEDS} seeds (ratios: of each seed's ratio to "
-                  "`fixed` on the same seed). The station keeper holds the heading "
+                  + ("960 s, one seed. " if quick else
+                     f"960 s, medians over {PAYOFF_SEEDS} seeds (ratios: of each seed's ratio "
+                     "to `fixed` on the same seed). ")
+                  + "The station keeper holds the heading "
                   "(`fixed`), feeds the Kalman filter's force forward (`feed-forward`), or "
                   "turns the bow into it (`weather-optimal`); `exact feed-forward` is a "
                   "reference no boat has, the simulator's own environmental force fed "

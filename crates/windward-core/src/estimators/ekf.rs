@@ -273,8 +273,9 @@ mod tests {
         let at = |t: f64| r[(t / dt) as usize];
         assert!(!at(99.0));
         assert!(at(100.5) && at(210.0));
-        assert!(!at(221.0)); // 120 s after the second episode began
-                             // two episodes further apart than RECUR_S are not evidence
+        // 120 s after the second episode began the evidence lapses
+        assert!(!at(221.0));
+        // two episodes further apart than RECUR_S are not evidence
         let r = run(&flags(&[(30.0, 35.0), (160.0, 164.0)], 400.0, dt), dt);
         assert!(r.iter().all(|&x| !x));
     }

@@ -274,15 +274,9 @@ impl Kalman {
     /// form): mean `x+ = x + dt f(x + dt/2 f(x, tau), tau)` (midpoint rule on thesis eq. 4.1),
     /// covariance `P+ = F P F^T + Q dt` with `F = I + dt J`, `J = df/dx`; the bias's walk
     /// density is `bias_gain` times its own while the innovations say the weather changed, and
-    /// with `to_prior` at least its prior's width per adaptation time ([`ekf::walk_density`]).
-    fn predict(
-        &self,
-        x: &V9,
-        p: &M9,
-        tau: &[f64; 3],
-        dt: f64,
-        (bias_gain, to_prior): (f64, bool),
-    ) -> (V9, M9) {
+    /// with `adapt_to_prior` at least its prior's width per adaptation time
+    /// ([`ekf::walk_density`]).
+    fn predict(&self, x: &V9, p: &M9, tau: &[f64; 3], dt: f64, bias_gain: f64) -> (V9, M9) {
         // x+ = x + dt f(x_mid): the midpoint rule for the mean
         let k1 = self.f(x, tau);
         let xm = x + k1 * (0.5 * dt);
@@ -305,17 +299,18 @@ impl Kalman {
         }
         // + Q dt: the unmodelled acceleration on u, v, r; the bias's walk on b_N, b_E, b_psi
         for i in 0..6 {
-            p_next[(3 + i, 3 + i)] += if i >= 3 {
+            let q = if i >= 3 {
                 ekf::walk_density(
                     self.q[i],
                     self.p0_std[3 + i],
                     bias_gain,
                     self.adapt_time_s,
-                    to_prior,
+                    self.adapt_to_prior,
                 )
             } else {
                 self.q[i]
-            } * dt;
+            };
+            p_next[(3 + i, 3 + i)] += q * dt;
         }
         (x_next, p_next)
     }
@@ -370,7 +365,6 @@ impl Method for Kalman {
                 self.adapt_factor,
             );
             ekf::adaptation_episodes(&mut next.innovations, bias_gain, dt);
-            let to_prior = self.adapt_to_prior;
             let z = ekf::measurements(s);
             if dt > super::GAP_S {
                 // a gap: the motion is unknown, the weather persists and walks over the gap
@@ -383,8 +377,7 @@ impl Method for Kalman {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
                 for _ in 0..n {
-                    let (x, p) =
-                        self.predict(&next.x, &next.p, &next.tau, h, (bias_gain, to_prior));
+                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h, bias_gain);
                     next.x = x;
                     next.p = p;
                 }

@@ -565,7 +565,7 @@ impl<const N: usize> EnvironmentFilter<N> {
         p: &Mx<N>,
         act: &Drive,
         dt: f64,
-        (walk_gain, to_prior): (f64, bool),
+        walk_gain: f64,
     ) -> (Vx<N>, Mx<N>) {
         // midpoint rule for the mean (the weather states are constant over the step)
         let k1 = self.f(x, act);
@@ -602,7 +602,7 @@ impl<const N: usize> EnvironmentFilter<N> {
                     self.p0_std[i],
                     walk_gain,
                     self.adapt_time_s,
-                    to_prior,
+                    self.adapt_to_prior,
                 )
             } else {
                 self.q[i]
@@ -735,7 +735,6 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 self.adapt_factor,
             );
             ekf::adaptation_episodes(&mut next.innovations, walk_gain, dt);
-            let to_prior = self.adapt_to_prior;
             let z = ekf::measurements(s);
             if dt > GAP_S {
                 // a gap: restart the motion states, let the weather walk over it
@@ -748,8 +747,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
                 for _ in 0..n {
-                    let (x, p) =
-                        self.predict(&next.x, &next.p, &next.drive, h, (walk_gain, to_prior));
+                    let (x, p) = self.predict(&next.x, &next.p, &next.drive, h, walk_gain);
                     next.x = x;
                     next.p = p;
                 }
