@@ -190,3 +190,30 @@ def test_the_least_thrust_heading_holds_nearly_as_cheaply_as_the_best_fixed_one(
     p95 = [float(np.percentile(np.hypot(x["true_north_m"], x["true_east_m"])[x["time_s"] >= 60],
                                95)) for x in (f, g)]
     assert p95[0] < 1.2 * p95[1] + 0.2, p95
+
+
+def test_the_bow_into_the_weather_with_its_force_fed_forward_holds_tighter_than_beam_on():
+    """Both uses of the estimate at once (``heading_mode = "weather-optimal"`` with
+    ``feed_forward = "kalman"``) on the bench's payoff run of the supply vessel: beam-on to
+    aligned weather that veers by 60° half way. Turning alone halves the hold's thrust but
+    holds about as loosely as beam-on (the turns and the veer; median ratio about 1.0 on
+    these seeds); with the force fed forward the hold p95 over the run falls below fixed on
+    every seed (0.52-0.77 × on seeds 20-27). A statement over six seeds the bench does not
+    use (its seeds are 0-5)."""
+    from windward.bench import load_scenario, payoff_metrics, payoff_scenario
+
+    seeds = range(40, 46)
+    modes = ("fixed", "weather-optimal", "weather-optimal + feed-forward")
+    runs = [(s, m) for s in seeds for m in modes]
+    logs = ww.simulate_many([load_scenario(payoff_scenario("supply", "aligned", m, s, 0))
+                             for s, m in runs])
+    got = {r: payoff_metrics(lg) for r, lg in zip(runs, logs, strict=True)}
+    ratio = {m: np.array([got[(s, m)]["hold_p95_m"] / got[(s, "fixed")]["hold_p95_m"]
+                          for s in seeds]) for m in modes[1:]}
+    both = "weather-optimal + feed-forward"
+    assert np.all(ratio[both] < 1.0), ratio
+    assert np.median(ratio[both]) <= 0.8, ratio
+    assert np.median(ratio[both]) < np.median(ratio["weather-optimal"]) - 0.1, ratio
+    thrust = [got[(s, both)]["thrust_hold_n"] / got[(s, "fixed")]["thrust_hold_n"]
+              for s in seeds]
+    assert np.median(thrust) <= 0.55, thrust

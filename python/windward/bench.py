@@ -202,11 +202,16 @@ PAYOFF_SEEDS = 6
 
 #: `exact feed-forward` is a reference, not a mode a boat has: the simulator's own
 #: environmental force fed forward at full gain (what perfect knowledge of the weather gives)
-PAYOFF_MODES = ("fixed", "feed-forward", "exact feed-forward", "weather-optimal")
+#: `weather-optimal + feed-forward` is both at once: the bow turned into the estimated
+#: weather and the same estimate's force fed forward (what a boat that knows its weather would
+#: do with it; each can be had alone)
+PAYOFF_MODES = ("fixed", "feed-forward", "exact feed-forward", "weather-optimal",
+                "weather-optimal + feed-forward")
 #: the same two modes with the in-loop estimator on the boat as one sweep calibrated it
 #: (`estimator_vessel`: the perturbed model after `windward calibrate`, its standard errors
 #: as its uncertainty), what a boat that learnt itself from its own logs would have
-CALIBRATED_MODES = ("feed-forward, calibrated model", "weather-optimal, calibrated model")
+CALIBRATED_MODES = ("feed-forward, calibrated model", "weather-optimal, calibrated model",
+                    "weather-optimal + feed-forward, calibrated model")
 #: the weather veers by 60° half way through a payoff run, long enough for the slowest
 #: turner (the supply vessel, 0.42°/s) to bring its bow round and hold before and after
 PAYOFF_DURATION_S = 960.0
@@ -248,7 +253,9 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     d["controller"] = {
         "feed-forward": {"feed_forward": "kalman"},
         "exact feed-forward": {"feed_forward": "kalman", "feed_forward_exact": True},
-        "weather-optimal": {"heading_mode": "weather-optimal"}}.get(base_mode, {})
+        "weather-optimal": {"heading_mode": "weather-optimal"},
+        "weather-optimal + feed-forward": {"heading_mode": "weather-optimal",
+                                           "feed_forward": "kalman"}}.get(base_mode, {})
     if mode in CALIBRATED_MODES:
         if calibrated is None:
             raise ValueError(f"payoff mode {mode!r} needs the calibrated vessel")
@@ -660,7 +667,8 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                      "to `fixed` on the same seed). ")
                   + "The station keeper holds the heading "
                   "(`fixed`), feeds the Kalman filter's force forward (`feed-forward`), or "
-                  "turns the bow into it (`weather-optimal`); `exact feed-forward` is a "
+                  "turns the bow into it (`weather-optimal`), or both at once "
+                  "(`weather-optimal + feed-forward`); `exact feed-forward` is a "
                   "reference no boat has, the simulator's own environmental force fed "
                   "forward at full gain (what perfect knowledge of the weather gives); the "
                   "in-loop estimator is told the uncertainty one calibration sweep leaves "
@@ -680,7 +688,8 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "turns and the veer), and ratios to `fixed`. "
                   "Targets: feed-forward hold p95 and worst excursion ≤ 0.7 × fixed; "
                   "weather-optimal thrust in the holds ≤ 0.5 × fixed with a hold p95 no "
-                  "worse; the estimate within 10° through the boat's own heading changes. "
+                  "worse (the weather-optimal modes); the estimate within 10° through the "
+                  "boat's own heading changes. "
                   "Data: `payoff.csv`.", "",
                   _md(payoff.reset_index().assign(
                       row=lambda d: d["vessel"] + " / " + d["weather"] + " / " + d["mode"])
