@@ -27,7 +27,8 @@ def accuracy(seeds: list[int]) -> None:
             log = ww.simulate(ww.load_scenario(name).with_changes(seed=seed))
             for m, r in ww.estimate(log, "thesis-30ft").items():
                 rows.setdefault(m, []).append(r.metrics())
-    print(f"accuracy over {len(SCENARIOS)} thesis scenarios x seeds {seeds} (exact model)")
+    print(f"accuracy over {len(SCENARIOS)} thesis scenarios x seeds {seeds} (the simulator's "
+          "vessel, with its default map uncertainty)")
     print(f"{'method':<22}{'median':>8}{'p95':>8}{'->22.5':>8}{'->10':>8}{'cover':>8}"
           f"{'worst med':>10}{'worst p95':>10}")
     for m, ms in rows.items():

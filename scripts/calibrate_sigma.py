@@ -22,7 +22,7 @@ from windward.angles import signed_deg
 SCENARIOS = ("thesis-facing", "thesis-away", "thesis-quarter-turn")
 SEEDS = (101, 102, 103)
 #: the factors in the core now (what the rerun is compared with)
-CURRENT = {"baseline": 0.85, "passive-observer": 1.3, "disturbance-velocity": 1.4}
+CURRENT = {"baseline": 0.56, "passive-observer": 1.3, "disturbance-velocity": 1.4}
 
 
 def main() -> None:

@@ -182,25 +182,33 @@ def test_nan_rows_and_gaps_are_skipped_and_marked_not_spread(logs, method):
 @pytest.mark.parametrize("scenario,gap_start_s", [("thesis-facing", 100.0),
                                                   ("thesis-away", 140.0),
                                                   ("thesis-quarter-turn", 60.0)])
-def test_after_a_30_s_gap_the_weather_is_kept_not_lost(logs, method, scenario, gap_start_s):
-    # no rows for 30 s (a logger stopped, a server restarted): predicting the motion open loop
-    # across it, or letting one sample's force stand for the whole gap, threw the estimates
-    # 20-90 deg off; restarting the motion and keeping the weather holds them
-    f = logs[scenario].frame
-    keep = ~((f["time_s"] > gap_start_s) & (f["time_s"] < gap_start_s + 30.0))
-    log = ww.Log(f[keep].reset_index(drop=True))
-    r = ww.estimate(log.without_truth(), VESSEL, methods=[method])[method]
-    t = log["time_s"].to_numpy()
-    truth = log["true_weather_from_deg"].to_numpy()
-    err = np.abs(circular_diff_deg(r.weather_from_deg, truth))
-    # from 3 s after the gap on, within 12 deg; in those first 3 s (the quarter turn happened
-    # inside the gap, and a model whose force turns with the hull must first see the new
-    # heading's balance) every sample is either not "ok" or within 3 sigma
-    after = (t > gap_start_s + 33.0) & (t < gap_start_s + 60.0)
-    assert err[after].max() < 12.0, (method, scenario, err[after].max())
-    first = (t > gap_start_s + 30.0) & (t <= gap_start_s + 33.0)
-    ok = np.asarray(r.status == "ok")[first]
-    assert np.all(~ok | (err[first] <= 3.0 * r.sigma_deg[first])), (method, scenario)
+def test_after_a_30_s_gap_the_weather_is_kept_not_lost(method, scenario, gap_start_s):
+    """No rows for 30 s (a logger stopped, a server restarted): predicting the motion open
+    loop across it, or letting one sample's force stand for the whole gap, threw the estimates
+    20-90 deg off; restarting the motion and keeping the weather holds them. Over seeds 1-10:
+    from 3 s after the gap to 30 s after it the largest error is at most 10 deg in the median
+    and within 15 deg on at least 8 of the 10 (on the quarter turn the boat turns inside the
+    gap: the largest errors were 4-18 deg, median 8.5); and on at least 8 of the 10, in the
+    first 3 s every sample is either not "ok" or within 3 sigma (a model whose force turns
+    with the hull must first see the new heading's balance; on the quarter turn one or two
+    seeds of ten have a few samples past it). One seed was the test until 2026-12-15, and
+    2 of 12 seeds were beyond its 12 deg on the quarter turn even then."""
+    worst, clean = [], 0
+    for seed in range(1, 11):
+        f = ww.simulate(ww.load_scenario(scenario).with_changes(seed=seed)).frame
+        keep = ~((f["time_s"] > gap_start_s) & (f["time_s"] < gap_start_s + 30.0))
+        log = ww.Log(f[keep].reset_index(drop=True))
+        r = ww.estimate(log.without_truth(), VESSEL, methods=[method])[method]
+        t = log["time_s"].to_numpy()
+        err = np.abs(circular_diff_deg(r.weather_from_deg, log["true_weather_from_deg"]
+                                       .to_numpy()))
+        worst.append(float(err[(t > gap_start_s + 33.0) & (t < gap_start_s + 60.0)].max()))
+        first = (t > gap_start_s + 30.0) & (t <= gap_start_s + 33.0)
+        ok = np.asarray(r.status == "ok")[first]
+        clean += int(not np.any(ok & (err[first] > 3.0 * r.sigma_deg[first])))
+    assert np.median(worst) <= 10.0, (method, scenario, worst)
+    assert np.sum(np.array(worst) <= 15.0) >= 8, (method, scenario, worst)
+    assert clean >= 8, (method, scenario, clean)
 
 
 @pytest.mark.parametrize("method", MODEL_METHODS)

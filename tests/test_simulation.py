@@ -196,3 +196,43 @@ def test_sensor_bias_shifts_the_measurement_only():
     biased = scn.with_changes(sensors={"heading": {"bias_deg": 2.0, "noise_std_deg": 0.0}})
     f = ww.simulate(biased).frame
     assert np.allclose(circular_diff_deg(f["heading_deg"], f["true_heading_deg"]), 2.0)
+
+
+def _shifts(f, drive: str) -> np.ndarray:
+    """The times of a drive's gear changes, s."""
+    g = f[f"{drive}_gear"].to_numpy()
+    return f["time_s"].to_numpy()[1:][np.diff(g) != 0]
+
+
+@pytest.mark.parametrize("seed", [41, 42, 43])
+def test_the_helm_pulses_its_gears_no_faster_than_the_gearbox_shifts(seed):
+    """Bow into moderate weather the thesis boat's drives need less than their idle thrust, so
+    the helm pulses them (`[controller] gear_dwell_s`, 0.5 s by default). No gear is held less
+    than the dwell, none goes from ahead to astern without neutral, and the position is held
+    about as tightly as with a gearbox that could shift at every control step (which then
+    shifts several times a second: what no boat does)."""
+    base = ww.load_scenario("thesis-facing").with_changes(seed=seed, duration_s=240.0)
+
+    def run(dwell: float):
+        d = base.model_dump(mode="python")
+        d["controller"]["gear_dwell_s"] = dwell
+        return ww.simulate(ww.load_scenario(d)).frame
+
+    pulsed, free = run(0.5), run(0.0)
+    late = pulsed["time_s"] >= 60.0
+    for drive in ("port", "stbd"):
+        t = _shifts(pulsed, drive)
+        assert len(t) > 20, "below idle it pulses"
+        assert np.all(np.diff(t) >= 0.5 - 1e-6), np.diff(t).min()
+        g = pulsed[f"{drive}_gear"].to_numpy()
+        assert np.all(np.abs(np.diff(g)) <= 1), "ahead to astern through neutral"
+        # the gearbox that shifts at any step does so many times a second
+        assert len(_shifts(free, drive)) > 4 * len(t)
+
+    def hold_p95(f):
+        k = f["time_s"] >= 60.0
+        return float(np.percentile(np.hypot(f.loc[k, "true_north_m"], f.loc[k, "true_east_m"]),
+                                   95))
+
+    assert late.any()
+    assert hold_p95(pulsed) <= 1.25 * hold_p95(free) + 0.05, (hold_p95(pulsed), hold_p95(free))

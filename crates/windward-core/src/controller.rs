@@ -31,6 +31,10 @@ pub struct ControllerConfig {
     /// Bound of the integral force per axis as a share of the axis' capacity.
     pub integral_limit_fraction: f64,
     pub rate_hz: f64,
+    /// The helm's gear logic: after a shift a drive keeps its gear at least this long, s,
+    /// and goes between ahead and astern through neutral
+    /// ([`crate::thruster::Thruster::helm_command`]); 0 = shift at any step.
+    pub gear_dwell_s: f64,
 }
 
 /// Placed gains and limits (immutable parameters).

@@ -92,6 +92,11 @@ pub struct ControllerSpec {
     /// control steps per second
     #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub rate_hz: f64,
+    /// the helm's gear logic (throttle-and-gear drives): after a shift a drive keeps its
+    /// gear at least this long, s, and goes between ahead and astern through neutral, as a
+    /// gearbox and a joystick system's shift logic require; 0 = shift at any control step
+    #[schemars(range(min = 0.0))]
+    pub gear_dwell_s: f64,
     /// an estimator in the loop (a method that estimates a force) whose force is fed
     /// forward; none = off
     pub feed_forward: Option<String>,
@@ -152,6 +157,7 @@ impl Default for ControllerSpec {
             reference_yaw_rate_radps: 5f64.to_radians(),
             integral_limit_fraction: 0.7,
             rate_hz: 10.0,
+            gear_dwell_s: 0.5,
             feed_forward: None,
             feed_forward_full_below_rad: 10f64.to_radians(),
             feed_forward_none_above_rad: 30f64.to_radians(),
@@ -218,6 +224,7 @@ impl ControllerSpec {
             ],
             integral_limit_fraction: self.integral_limit_fraction,
             rate_hz: self.rate_hz,
+            gear_dwell_s: self.gear_dwell_s,
         }
     }
 

@@ -854,6 +854,8 @@ pub struct Simulator<'a> {
     log_every: usize,
     channels: [&'a Channel; 4],
     ctrl: Option<(ControllerParams, usize)>,
+    /// the helm's gear logic ([`crate::controller::ControllerConfig::gear_dwell_s`])
+    gear_dwell_s: f64,
     setpoints: &'a [Setpoint],
     segments: &'a [Segment],
     in_loop: Option<(&'a InLoop, crate::estimators::Pipeline)>,
@@ -907,6 +909,10 @@ pub struct SimState {
     /// next search
     least_offset_rad: f64,
     least_due_s: f64,
+    /// per drive the time since its last shift, s, and the helm's state (its gear logic:
+    /// [`crate::thruster::Thruster::helm_command`])
+    gear_held_s: [f64; MAX_THRUSTERS],
+    helm: [crate::thruster::HelmState; MAX_THRUSTERS],
 }
 
 /// Noise index (north, east, u, v, psi, r) to its sensor channel.
@@ -1026,6 +1032,8 @@ impl<'a> Simulator<'a> {
             heading_mean: [0.0; 2],
             least_offset_rad: 0.0,
             least_due_s: 0.0,
+            gear_held_s: [f64::INFINITY; MAX_THRUSTERS],
+            helm: [crate::thruster::HelmState::default(); MAX_THRUSTERS],
         };
         Ok((
             Simulator {
@@ -1036,6 +1044,10 @@ impl<'a> Simulator<'a> {
                 log_every,
                 channels,
                 ctrl,
+                gear_dwell_s: match &scn.control {
+                    Control::StationKeeping { controller, .. } => controller.gear_dwell_s,
+                    Control::OpenLoop { .. } => 0.0,
+                },
                 setpoints,
                 segments,
                 in_loop,
@@ -1183,8 +1195,21 @@ impl<'a> Simulator<'a> {
                 st.demand = tau;
                 for i in 0..nt {
                     let th = &thrusters[i];
-                    st.cmd[i] = th
-                        .command_from_thrust(a.thrust_n[i], th.angle_for_direction(a.alpha_rad[i]));
+                    let (gear, held) = (st.cmd[i].gear, st.gear_held_s[i]);
+                    st.cmd[i] = th.helm_command(
+                        a.thrust_n[i],
+                        th.angle_for_direction(a.alpha_rad[i]),
+                        gear,
+                        held,
+                        &mut st.helm[i],
+                        dt_c,
+                        self.gear_dwell_s,
+                    );
+                    st.gear_held_s[i] = if st.cmd[i].gear == gear {
+                        held + dt_c
+                    } else {
+                        0.0
+                    };
                     st.input.thrust_cmd_n[i] = th.thrust_from_command(&st.cmd[i]);
                 }
             }

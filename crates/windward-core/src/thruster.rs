@@ -419,6 +419,23 @@ impl ThrusterUncertainty {
     }
 }
 
+/// A drive's helm state for [`Thruster::helm_command`]: the wanted thrust's mean over the
+/// dwell, N, and the impulse the drive owes, N s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HelmState {
+    pub mean_n: f64,
+    pub debt_ns: f64,
+}
+
+impl Default for HelmState {
+    fn default() -> Self {
+        HelmState {
+            mean_n: f64::NAN,
+            debt_ns: 0.0,
+        }
+    }
+}
+
 /// One helm command to one thruster, as a boat's control system logs it.
 ///
 /// Fields a thruster does not use stay zero: `throttle` and `gear` for a linear map,
@@ -627,6 +644,115 @@ impl Thruster {
         cmd
     }
 
+    /// The idle thrusts in gear at zero throttle, ahead and astern (magnitudes), N, of a
+    /// throttle-and-gear map; zero for an rpm map.
+    #[inline]
+    pub fn idle_thrusts_n(&self) -> (f64, f64) {
+        match self.map {
+            ThrustMap::Linear {
+                idle_ahead_n,
+                idle_astern_n,
+                ..
+            } => (idle_ahead_n, idle_astern_n),
+            ThrustMap::Table(t) if t.input == TableInput::Throttle => {
+                (t.ahead.thrust_at(0.0), t.astern.thrust_at(0.0))
+            }
+            _ => (0.0, 0.0),
+        }
+    }
+
+    /// The helm's command for a wanted thrust through its gear logic: a gearbox cannot shift
+    /// at every control step (a shift takes its time, and ahead to astern wants a pause in
+    /// neutral), and a joystick system's shift logic does not.
+    ///
+    /// `gear` is the gear engaged, `held_s` how long it has been, `helm` the drive's state
+    /// (the impulse it owes, N s: the wanted minus the given thrust, integrated), `dt_s`
+    /// the control step. The wanted thrust is first taken through an exponential mean over
+    /// `dwell_s` (`helm.mean_n`: a gearbox cannot follow what the station keeper's derivative
+    /// makes of the sensors' noise, and without it the loop and the dwell fall into a limit
+    /// cycle). The rules, after [`Self::command_from_thrust`] of that mean:
+    /// * within `dwell_s` of the last shift the drive keeps its gear; where another gear is
+    ///   wanted it gives that gear's least thrust (idle in gear, or none in neutral);
+    /// * between ahead and astern it goes through neutral, which then holds `dwell_s` too;
+    /// * a thrust below idle in gear (zero throttle gives idle thrust, the boat's smallest
+    ///   push) is given by pulses, as joystick systems pulse their gears: once the dwell has
+    ///   passed, the drive takes whichever of staying, neutral or (from neutral) the gear on
+    ///   the wanted side leaves the smallest debt after one more dwell, so the mean thrust is
+    ///   the wanted one and each pulse lasts at least `dwell_s` (sigma-delta modulation, its
+    ///   debt bounded by one dwell's idle impulse).
+    ///
+    /// A drive without a gear (an rpm map) or a zero `dwell_s` take the command as it is.
+    #[allow(clippy::too_many_arguments)]
+    pub fn helm_command(
+        &self,
+        thrust_n: f64,
+        angle_rad: f64,
+        gear: i8,
+        held_s: f64,
+        helm: &mut HelmState,
+        dt_s: f64,
+        dwell_s: f64,
+    ) -> ThrusterCommand {
+        if !self.map.uses_throttle() || dwell_s <= 0.0 {
+            *helm = HelmState::default();
+            return self.command_from_thrust(thrust_n, angle_rad);
+        }
+        // the wanted thrust through a mean over the dwell: a gearbox cannot follow what the
+        // station keeper's derivative makes of the sensors' noise
+        let a = (dt_s / dwell_s).min(1.0);
+        helm.mean_n = if helm.mean_n.is_finite() {
+            helm.mean_n + a * (thrust_n - helm.mean_n)
+        } else {
+            thrust_n
+        };
+        let thrust_n = helm.mean_n;
+        let debt_ns = &mut helm.debt_ns;
+        let want = self.command_from_thrust(thrust_n, angle_rad);
+        let (idle_a, idle_s) = self.idle_thrusts_n();
+        let in_gear = |g: i8| ThrusterCommand {
+            gear: g,
+            throttle: 0.0,
+            ..want
+        };
+        let may_shift = held_s >= dwell_s;
+        if thrust_n >= idle_a || -thrust_n >= idle_s {
+            // above idle: the wanted gear with its throttle, once the gearbox may shift
+            *debt_ns = 0.0;
+            if want.gear == gear {
+                want
+            } else if !may_shift {
+                in_gear(gear)
+            } else if gear != 0 && want.gear == -gear {
+                in_gear(0)
+            } else {
+                want
+            }
+        } else {
+            // below idle: pulses of idle thrust whose mean is the wanted thrust
+            let given = |g: i8| match g {
+                1 => idle_a,
+                -1 => -idle_s,
+                _ => 0.0,
+            };
+            let mut pick = gear;
+            if may_shift {
+                let owed = |g: i8| (*debt_ns + (thrust_n - given(g)) * dwell_s).abs();
+                // a pulse on the wanted side only (the other would pay back one pulse's
+                // overshoot with another's)
+                let side = if thrust_n > 0.0 { 1 } else { -1 };
+                let options = if gear == 0 { [0, side] } else { [gear, 0] };
+                for g in options {
+                    if owed(g) < owed(pick) - 1e-9 {
+                        pick = g;
+                    }
+                }
+            }
+            let bound = dwell_s * idle_a.max(idle_s);
+            *debt_ns = (*debt_ns + (thrust_n - given(pick)) * dt_s).clamp(-bound, bound);
+            in_gear(pick)
+        }
+    }
+
     /// Body-frame thrust direction alpha for the thruster's (steering or azimuth) angle.
     #[inline]
     pub fn thrust_direction_rad(&self, angle_rad: f64) -> f64 {
@@ -722,6 +848,88 @@ mod tests {
         }
         assert_eq!(t.command_from_thrust(100.0, 0.0).gear, 0);
         assert!((t.max_thrust_astern_n() - (250.0 + 0.6 * 4000.0)).abs() < 1e-12);
+    }
+
+    /// Runs the helm logic for a wanted thrust over `secs` at 10 Hz from `gear`: the gears
+    /// given and the mean thrust.
+    fn helm_run(
+        t: &Thruster,
+        wants: impl Fn(usize) -> f64,
+        secs: f64,
+        dwell: f64,
+    ) -> (Vec<i8>, f64) {
+        let dt = 0.1;
+        let (mut gear, mut held, mut helm) = (0i8, f64::INFINITY, HelmState::default());
+        let (mut gears, mut sum) = (vec![], 0.0);
+        let n = (secs / dt) as usize;
+        for k in 0..n {
+            let c = t.helm_command(wants(k), 0.0, gear, held, &mut helm, dt, dwell);
+            held = if c.gear == gear { held + dt } else { 0.0 };
+            gear = c.gear;
+            gears.push(gear);
+            sum += t.thrust_from_command(&c);
+        }
+        (gears, sum / n as f64)
+    }
+
+    /// The lengths of the runs of one gear, s, but the first (begun before the run) and the
+    /// last (still running).
+    fn dwells(gears: &[i8]) -> Vec<f64> {
+        let mut out = vec![];
+        let mut len = 1;
+        for w in gears.windows(2) {
+            if w[1] == w[0] {
+                len += 1;
+            } else {
+                out.push(len as f64 * 0.1);
+                len = 1;
+            }
+        }
+        out.into_iter().skip(1).collect()
+    }
+
+    #[test]
+    fn a_thrust_below_idle_is_given_by_pulses_of_idle_whose_mean_it_is() {
+        let t = outboard(); // idle 300 N ahead, 250 N astern
+        for (want, dwell) in [(60.0, 0.5), (150.0, 0.5), (-100.0, 1.0), (20.0, 1.0)] {
+            let (gears, mean) = helm_run(&t, |_| want, 600.0, dwell);
+            assert!((mean - want).abs() < 0.02 * 300.0, "{want}: mean {mean}");
+            let d = dwells(&gears);
+            assert!(d.len() > 10, "{want}: it pulses");
+            assert!(d.iter().all(|&s| s >= dwell - 1e-9), "{want}: {d:?}");
+            // the pulses are of the wanted side only
+            assert!(gears.iter().all(|&g| g == 0 || g as f64 == want.signum()));
+        }
+        // at zero demand it stays in neutral
+        let (gears, mean) = helm_run(&t, |_| 0.0, 60.0, 0.5);
+        assert!(gears.iter().all(|&g| g == 0) && mean == 0.0);
+    }
+
+    #[test]
+    fn the_gear_holds_its_dwell_and_reverses_through_neutral() {
+        let t = outboard();
+        // ahead and astern beyond idle, alternating every 0.3 s: no gear is held less than
+        // the dwell, and every reversal passes through neutral
+        let (gears, _) = helm_run(
+            &t,
+            |k| if (k / 3) % 2 == 0 { 1500.0 } else { -1500.0 },
+            60.0,
+            0.5,
+        );
+        assert!(dwells(&gears).iter().all(|&s| s >= 0.5 - 1e-9));
+        assert!(
+            gears.windows(2).all(|w| (w[1] - w[0]).abs() <= 1),
+            "never ahead to astern at once"
+        );
+        assert!(gears.contains(&1) && gears.contains(&-1));
+        // a steady demand above idle is given exactly once the gear is in
+        let (gears, mean) = helm_run(&t, |_| 1500.0, 30.0, 0.5);
+        assert!(gears.iter().all(|&g| g == 1));
+        assert!((mean - 1500.0).abs() < 0.05 * 1500.0, "{mean}");
+        // no dwell, or an rpm drive: the command as it is
+        let mut h = HelmState::default();
+        let c = t.helm_command(1500.0, 0.1, -1, 0.0, &mut h, 0.1, 0.0);
+        assert_eq!(c, t.command_from_thrust(1500.0, 0.1));
     }
 
     #[test]

@@ -33,8 +33,10 @@ use crate::angle::ssa;
 use crate::model::{Model, Vessel};
 
 /// Batch-means sigma times this matches the errors on the calibration runs (seeds 101-103
-/// of the thesis scenarios): block means of 5 s are slightly anti-correlated here.
-pub const SIGMA_SCALE: f64 = 0.85;
+/// of the thesis scenarios, `scripts/calibrate_sigma.py`): block means of 5 s are
+/// anti-correlated here, the more since the helm pulses its gears below idle thrust (a pulse
+/// short in one block is made up in the next; 0.85 before 2026-12-15).
+pub const SIGMA_SCALE: f64 = 0.56;
 
 /// An estimate made on the same thrust model as the model-based baseline `c` beside it, with
 /// something of its own the model does not check (the gain-free variant's unit gains, the
