@@ -225,7 +225,7 @@ PAYOFF_HOLD_S = 120.0
 #: calibration does not fit, keeps the default rule's
 CALIBRATED_UNCERTAINTY = {"gain_rel": 0.12, "reverse_factor_rel": 0.12}
 #: ... and its idle thrusts ahead and astern, as shares of each drive's largest thrust ahead
-CALIBRATED_IDLE_SHARE = (0.013, 0.011)
+CALIBRATED_IDLE_SHARE = (0.011, 0.011)
 
 
 def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: int,
@@ -234,7 +234,7 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     at 480 s (960 s in all); the station keeper holds a fixed heading, feeds the Kalman
     filter's force forward, or turns the bow into the weather. The in-loop estimator is told the
     uncertainty a calibration sweep leaves (:data:`CALIBRATED_UNCERTAINTY`: 12 % gain, 12 %
-    reverse factor, idle thrusts 1.3 % and 1.1 % of each drive's largest thrust); the boat
+    reverse factor, idle thrusts 1.1 % and 1.1 % of each drive's largest thrust); the boat
     itself is the preset. In the
     ``..., calibrated model`` modes the estimator runs on ``calibrated`` instead (its values
     and its standard errors: :data:`CALIBRATED_MODES`)."""
