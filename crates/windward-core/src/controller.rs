@@ -35,6 +35,8 @@ pub struct ControllerConfig {
     /// and goes between ahead and astern through neutral
     /// ([`crate::thruster::Thruster::helm_command`]); 0 = shift at any step.
     pub gear_dwell_s: f64,
+    /// The helm's mean of the wanted thrust before its gear logic, s.
+    pub gear_mean_s: f64,
 }
 
 /// Placed gains and limits (immutable parameters).

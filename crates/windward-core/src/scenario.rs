@@ -97,6 +97,10 @@ pub struct ControllerSpec {
     /// gearbox and a joystick system's shift logic require; 0 = shift at any control step
     #[schemars(range(min = 0.0))]
     pub gear_dwell_s: f64,
+    /// the mean the helm takes of the wanted thrust before its gear logic, s; none = one
+    /// dwell (`HELM_MEAN_DWELLS`)
+    #[schemars(range(min = 0.0))]
+    pub gear_mean_s: Option<f64>,
     /// an estimator in the loop (a method that estimates a force) whose force is fed
     /// forward; none = off
     pub feed_forward: Option<String>,
@@ -158,6 +162,7 @@ impl Default for ControllerSpec {
             integral_limit_fraction: 0.7,
             rate_hz: 10.0,
             gear_dwell_s: 0.5,
+            gear_mean_s: None,
             feed_forward: None,
             feed_forward_full_below_rad: 10f64.to_radians(),
             feed_forward_none_above_rad: 30f64.to_radians(),
@@ -225,6 +230,9 @@ impl ControllerSpec {
             integral_limit_fraction: self.integral_limit_fraction,
             rate_hz: self.rate_hz,
             gear_dwell_s: self.gear_dwell_s,
+            gear_mean_s: self
+                .gear_mean_s
+                .unwrap_or(crate::thruster::HELM_MEAN_DWELLS * self.gear_dwell_s),
         }
     }
 

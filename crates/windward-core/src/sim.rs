@@ -854,8 +854,10 @@ pub struct Simulator<'a> {
     log_every: usize,
     channels: [&'a Channel; 4],
     ctrl: Option<(ControllerParams, usize)>,
-    /// the helm's gear logic ([`crate::controller::ControllerConfig::gear_dwell_s`])
+    /// the helm's gear logic ([`crate::controller::ControllerConfig::gear_dwell_s`]) and its
+    /// mean of the wanted thrust
     gear_dwell_s: f64,
+    gear_mean_s: f64,
     setpoints: &'a [Setpoint],
     segments: &'a [Segment],
     in_loop: Option<(&'a InLoop, crate::estimators::Pipeline)>,
@@ -1048,6 +1050,10 @@ impl<'a> Simulator<'a> {
                     Control::StationKeeping { controller, .. } => controller.gear_dwell_s,
                     Control::OpenLoop { .. } => 0.0,
                 },
+                gear_mean_s: match &scn.control {
+                    Control::StationKeeping { controller, .. } => controller.gear_mean_s,
+                    Control::OpenLoop { .. } => 0.0,
+                },
                 setpoints,
                 segments,
                 in_loop,
@@ -1204,6 +1210,7 @@ impl<'a> Simulator<'a> {
                         &mut st.helm[i],
                         dt_c,
                         self.gear_dwell_s,
+                        self.gear_mean_s,
                     );
                     st.gear_held_s[i] = if st.cmd[i].gear == gear {
                         held + dt_c

@@ -419,6 +419,13 @@ impl ThrusterUncertainty {
     }
 }
 
+/// The helm's mean of the wanted thrust, in dwells ([`Thruster::helm_command`]): one, set a
+/// priori (the gearbox's own time). `benchmarks/helm_mean.py` prints the trade: two dwells
+/// hold the twin-outboard presets 5 % tighter bow-on (worst hold p95 0.74 m against 0.78 m),
+/// but slow the Kalman filter's recovery after a 30 s gap of data across a quarter turn
+/// (its worst error in the 30 s after, median over ten seeds, 8.6 deg against 11.4 deg).
+pub const HELM_MEAN_DWELLS: f64 = 1.0;
+
 /// A drive's helm state for [`Thruster::helm_command`]: the wanted thrust's mean over the
 /// dwell, N, and the impulse the drive owes, N s.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -668,9 +675,10 @@ impl Thruster {
     /// `gear` is the gear engaged, `held_s` how long it has been, `helm` the drive's state
     /// (the impulse it owes, N s: the wanted minus the given thrust, integrated), `dt_s`
     /// the control step. The wanted thrust is first taken through an exponential mean over
-    /// `dwell_s` (`helm.mean_n`: a gearbox cannot follow what the station keeper's derivative
-    /// makes of the sensors' noise, and without it the loop and the dwell fall into a limit
-    /// cycle). The rules, after [`Self::command_from_thrust`] of that mean:
+    /// `mean_s` (`helm.mean_n`; [`HELM_MEAN_DWELLS`] dwells by default: a gearbox cannot
+    /// follow what the station keeper's derivative makes of the sensors' noise, and without
+    /// it the loop and the dwell fall into a limit cycle). The rules, after
+    /// [`Self::command_from_thrust`] of that mean:
     /// * within `dwell_s` of the last shift the drive keeps its gear; where another gear is
     ///   wanted it gives that gear's least thrust (idle in gear, or none in neutral);
     /// * between ahead and astern it goes through neutral, which then holds `dwell_s` too;
@@ -692,6 +700,7 @@ impl Thruster {
         helm: &mut HelmState,
         dt_s: f64,
         dwell_s: f64,
+        mean_s: f64,
     ) -> ThrusterCommand {
         if !self.map.uses_throttle() || dwell_s <= 0.0 {
             *helm = HelmState::default();
@@ -699,7 +708,7 @@ impl Thruster {
         }
         // the wanted thrust through a mean over the dwell: a gearbox cannot follow what the
         // station keeper's derivative makes of the sensors' noise
-        let a = (dt_s / dwell_s).min(1.0);
+        let a = (dt_s / mean_s.max(dt_s)).min(1.0);
         helm.mean_n = if helm.mean_n.is_finite() {
             helm.mean_n + a * (thrust_n - helm.mean_n)
         } else {
@@ -863,7 +872,7 @@ mod tests {
         let (mut gears, mut sum) = (vec![], 0.0);
         let n = (secs / dt) as usize;
         for k in 0..n {
-            let c = t.helm_command(wants(k), 0.0, gear, held, &mut helm, dt, dwell);
+            let c = t.helm_command(wants(k), 0.0, gear, held, &mut helm, dt, dwell, dwell);
             held = if c.gear == gear { held + dt } else { 0.0 };
             gear = c.gear;
             gears.push(gear);
@@ -928,7 +937,7 @@ mod tests {
         assert!((mean - 1500.0).abs() < 0.05 * 1500.0, "{mean}");
         // no dwell, or an rpm drive: the command as it is
         let mut h = HelmState::default();
-        let c = t.helm_command(1500.0, 0.1, -1, 0.0, &mut h, 0.1, 0.0);
+        let c = t.helm_command(1500.0, 0.1, -1, 0.0, &mut h, 0.1, 0.0, 0.0);
         assert_eq!(c, t.command_from_thrust(1500.0, 0.1));
     }
 
