@@ -911,9 +911,7 @@ pub struct SimState {
     /// next search
     least_offset_rad: f64,
     least_due_s: f64,
-    /// per drive the time since its last shift, s, and the helm's state (its gear logic:
-    /// [`crate::thruster::Thruster::helm_command`])
-    gear_held_s: [f64; MAX_THRUSTERS],
+    /// per drive the helm's state (its gear logic: [`crate::thruster::Thruster::helm_command`])
     helm: [crate::thruster::HelmState; MAX_THRUSTERS],
 }
 
@@ -971,6 +969,12 @@ impl<'a> Simulator<'a> {
         let segments: &[Segment] = match &scn.control {
             Control::OpenLoop { segments } => segments.as_slice(),
             _ => &[],
+        };
+        let (gear_dwell_s, gear_mean_s) = match &scn.control {
+            Control::StationKeeping { controller, .. } => {
+                (controller.gear_dwell_s, controller.gear_mean_s)
+            }
+            Control::OpenLoop { .. } => (0.0, 0.0),
         };
         // the in-loop estimator: made here, stepped without allocation on every log row
         let in_loop = match &scn.in_loop {
@@ -1034,7 +1038,6 @@ impl<'a> Simulator<'a> {
             heading_mean: [0.0; 2],
             least_offset_rad: 0.0,
             least_due_s: 0.0,
-            gear_held_s: [f64::INFINITY; MAX_THRUSTERS],
             helm: [crate::thruster::HelmState::default(); MAX_THRUSTERS],
         };
         Ok((
@@ -1046,14 +1049,8 @@ impl<'a> Simulator<'a> {
                 log_every,
                 channels,
                 ctrl,
-                gear_dwell_s: match &scn.control {
-                    Control::StationKeeping { controller, .. } => controller.gear_dwell_s,
-                    Control::OpenLoop { .. } => 0.0,
-                },
-                gear_mean_s: match &scn.control {
-                    Control::StationKeeping { controller, .. } => controller.gear_mean_s,
-                    Control::OpenLoop { .. } => 0.0,
-                },
+                gear_dwell_s,
+                gear_mean_s,
                 setpoints,
                 segments,
                 in_loop,
@@ -1201,22 +1198,15 @@ impl<'a> Simulator<'a> {
                 st.demand = tau;
                 for i in 0..nt {
                     let th = &thrusters[i];
-                    let (gear, held) = (st.cmd[i].gear, st.gear_held_s[i]);
                     st.cmd[i] = th.helm_command(
                         a.thrust_n[i],
                         th.angle_for_direction(a.alpha_rad[i]),
-                        gear,
-                        held,
+                        st.cmd[i].gear,
                         &mut st.helm[i],
                         dt_c,
                         self.gear_dwell_s,
                         self.gear_mean_s,
                     );
-                    st.gear_held_s[i] = if st.cmd[i].gear == gear {
-                        held + dt_c
-                    } else {
-                        0.0
-                    };
                     st.input.thrust_cmd_n[i] = th.thrust_from_command(&st.cmd[i]);
                 }
             }

@@ -426,12 +426,13 @@ impl ThrusterUncertainty {
 /// (its worst error in the 30 s after, median over ten seeds, 8.6 deg against 11.4 deg).
 pub const HELM_MEAN_DWELLS: f64 = 1.0;
 
-/// A drive's helm state for [`Thruster::helm_command`]: the wanted thrust's mean over the
-/// dwell, N, and the impulse the drive owes, N s.
+/// A drive's helm state for [`Thruster::helm_command`]: the wanted thrust's mean, N, the
+/// impulse the drive owes, N s, and how long it has been in its gear, s.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HelmState {
     pub mean_n: f64,
     pub debt_ns: f64,
+    pub held_s: f64,
 }
 
 impl Default for HelmState {
@@ -439,6 +440,7 @@ impl Default for HelmState {
         HelmState {
             mean_n: f64::NAN,
             debt_ns: 0.0,
+            held_s: f64::INFINITY,
         }
     }
 }
@@ -630,7 +632,7 @@ impl Thruster {
             ThrustMap::Table(t) => match t.input {
                 TableInput::Throttle => {
                     // as the linear map: below half the idle thrust in gear, neutral
-                    let (idle_a, idle_s) = (t.ahead.thrust_at(0.0), t.astern.thrust_at(0.0));
+                    let (idle_a, idle_s) = self.idle_thrusts_n();
                     if thrust_n >= 0.5 * idle_a && thrust_n > 0.0 {
                         cmd.gear = 1;
                         cmd.throttle = t.ahead.x_for(thrust_n).clamp(0.0, 1.0);
@@ -672,9 +674,9 @@ impl Thruster {
     /// at every control step (a shift takes its time, and ahead to astern wants a pause in
     /// neutral), and a joystick system's shift logic does not.
     ///
-    /// `gear` is the gear engaged, `held_s` how long it has been, `helm` the drive's state
-    /// (the impulse it owes, N s: the wanted minus the given thrust, integrated), `dt_s`
-    /// the control step. The wanted thrust is first taken through an exponential mean over
+    /// `gear` is the gear engaged, `helm` the drive's state (how long it has been in that
+    /// gear, and the impulse it owes, N s: the wanted minus the given thrust, integrated),
+    /// `dt_s` the control step. The wanted thrust is first taken through an exponential mean over
     /// `mean_s` (`helm.mean_n`; [`HELM_MEAN_DWELLS`] dwells by default: a gearbox cannot
     /// follow what the station keeper's derivative makes of the sensors' noise, and without
     /// it the loop and the dwell fall into a limit cycle). The rules, after
@@ -696,7 +698,6 @@ impl Thruster {
         thrust_n: f64,
         angle_rad: f64,
         gear: i8,
-        held_s: f64,
         helm: &mut HelmState,
         dt_s: f64,
         dwell_s: f64,
@@ -706,8 +707,8 @@ impl Thruster {
             *helm = HelmState::default();
             return self.command_from_thrust(thrust_n, angle_rad);
         }
-        // the wanted thrust through a mean over the dwell: a gearbox cannot follow what the
-        // station keeper's derivative makes of the sensors' noise
+        // the wanted thrust through its mean: a gearbox cannot follow what the station
+        // keeper's derivative makes of the sensors' noise
         let a = (dt_s / mean_s.max(dt_s)).min(1.0);
         helm.mean_n = if helm.mean_n.is_finite() {
             helm.mean_n + a * (thrust_n - helm.mean_n)
@@ -715,6 +716,7 @@ impl Thruster {
             thrust_n
         };
         let thrust_n = helm.mean_n;
+        let may_shift = helm.held_s >= dwell_s;
         let debt_ns = &mut helm.debt_ns;
         let want = self.command_from_thrust(thrust_n, angle_rad);
         let (idle_a, idle_s) = self.idle_thrusts_n();
@@ -723,8 +725,7 @@ impl Thruster {
             throttle: 0.0,
             ..want
         };
-        let may_shift = held_s >= dwell_s;
-        if thrust_n >= idle_a || -thrust_n >= idle_s {
+        let cmd = if thrust_n >= idle_a || -thrust_n >= idle_s {
             // above idle: the wanted gear with its throttle, once the gearbox may shift
             *debt_ns = 0.0;
             if want.gear == gear {
@@ -759,7 +760,13 @@ impl Thruster {
             let bound = dwell_s * idle_a.max(idle_s);
             *debt_ns = (*debt_ns + (thrust_n - given(pick)) * dt_s).clamp(-bound, bound);
             in_gear(pick)
-        }
+        };
+        helm.held_s = if cmd.gear == gear {
+            helm.held_s + dt_s
+        } else {
+            0.0
+        };
+        cmd
     }
 
     /// Body-frame thrust direction alpha for the thruster's (steering or azimuth) angle.
@@ -868,12 +875,11 @@ mod tests {
         dwell: f64,
     ) -> (Vec<i8>, f64) {
         let dt = 0.1;
-        let (mut gear, mut held, mut helm) = (0i8, f64::INFINITY, HelmState::default());
+        let (mut gear, mut helm) = (0i8, HelmState::default());
         let (mut gears, mut sum) = (vec![], 0.0);
         let n = (secs / dt) as usize;
         for k in 0..n {
-            let c = t.helm_command(wants(k), 0.0, gear, held, &mut helm, dt, dwell, dwell);
-            held = if c.gear == gear { held + dt } else { 0.0 };
+            let c = t.helm_command(wants(k), 0.0, gear, &mut helm, dt, dwell, dwell);
             gear = c.gear;
             gears.push(gear);
             sum += t.thrust_from_command(&c);
@@ -937,7 +943,7 @@ mod tests {
         assert!((mean - 1500.0).abs() < 0.05 * 1500.0, "{mean}");
         // no dwell, or an rpm drive: the command as it is
         let mut h = HelmState::default();
-        let c = t.helm_command(1500.0, 0.1, -1, 0.0, &mut h, 0.1, 0.0, 0.0);
+        let c = t.helm_command(1500.0, 0.1, -1, &mut h, 0.1, 0.0, 0.0);
         assert_eq!(c, t.command_from_thrust(1500.0, 0.1));
     }
 
