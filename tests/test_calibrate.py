@@ -143,3 +143,50 @@ def test_a_table_map_is_calibrated_by_its_level_ahead_and_astern():
         r = ww.estimate(test.without_truth(), v, methods=["kalman"])["kalman"]
         errs[name] = float(np.median(np.abs(circular_error_deg(r.weather_from_deg, tr))[1200:]))
     assert errs["calibrated"] < 0.5 * errs["planted"], errs
+
+
+def with_offsets(v: ww.Vessel, offsets_deg: tuple[float, float], prior_deg: float | None = None
+                 ) -> ww.Vessel:
+    """The vessel with each drive's angle offset set (and its 1σ, when given)."""
+    d = v.model_dump(mode="python")
+    for t, off in zip(d["thrusters"], offsets_deg, strict=True):
+        t["angle_offset_deg"] = off
+        if prior_deg is not None:
+            t["uncertainty"] = {"angle_deg": prior_deg}
+    d["name"] = "offset"
+    return ww.load_vessel(d)
+
+
+@pytest.mark.parametrize("seed", [2, 5])
+def test_an_angle_offset_is_the_steering_sensors_zero_for_simulator_and_estimator_alike(seed):
+    # a boat whose steering sensors read 4 deg short: told so, kalman is as right as on the
+    # boat without; told nothing, its direction turns by about the offset
+    boat = with_offsets(BOAT, (4.0, 4.0))
+    scn = ww.load_scenario("thesis-facing").with_changes(
+        vessel=boat.model_dump(mode="json", exclude_none=True), seed=seed, duration_s=240.0,
+        initial={"heading_deg": 60.0}, setpoints=[{"time_s": 0.0, "heading_deg": 60.0}],
+        wind={"speed_mps": 5.0, "from_deg": 20.0}, current={"speed_mps": 0.2, "to_deg": 200.0})
+    log = ww.simulate(scn)
+    truth = log["true_weather_from_deg"].to_numpy()
+    err = {}
+    for name, v in (("told", boat.exactly_known()), ("untold", BOAT.exactly_known())):
+        r = ww.estimate(log.without_truth(), v, methods=["kalman"])["kalman"]
+        e = circular_error_deg(r.weather_from_deg, truth)
+        err[name] = float(np.median(e[len(e) // 2:]))
+    assert abs(err["told"]) < 1.5, err
+    assert 2.0 < abs(err["untold"]) < 8.0, err
+
+
+@pytest.mark.parametrize("seed", [3, 7])
+def test_a_common_steering_offset_stays_out_of_the_force_balances_reach(seed):
+    # turning every drive's thrust by d in the body turns their sum by d in NED at any
+    # heading, as a weather turned by d would (rotations of the plane commute): a sweep
+    # barely reaches a common offset, and the fit must say so rather than claim it
+    res = calibrate(sweep(seed).without_truth(), with_offsets(BOAT, (6.0, 6.0), prior_deg=10.0))
+    p = res.parameters.set_index("name")
+    for i in (0, 1):
+        r = p.loc[f"thrusters[{i}].angle_offset_deg"]
+        assert abs(r["value"] - 0.0) < 2.5 * r["std_error"], r.to_dict()
+        assert r["std_error"] > 0.4 * r["prior_std"], r.to_dict()
+    assert res.vessel.thrusters[0].uncertainty.angle_deg == pytest.approx(
+        p.loc["thrusters[0].angle_offset_deg", "std_error"])

@@ -152,6 +152,9 @@ def test_trials_program_checklist_and_scenario():
     # fixed propellers and shaft speed: the Otter's program has no idle steps
     otter = idn.trials_program("otter")
     assert not [m for m in otter.manoeuvres if m.special and m.special.startswith("idle")]
+    # the dock check of each steering sensor's zero, for the drives that steer, and only them
+    assert "angle_offset_deg" in text and "port, stbd" in text
+    assert "angle_offset_deg" not in otter.checklist()
 
 
 def test_a_boat_without_sway_force_holds_sway_at_the_base():

@@ -213,7 +213,9 @@ def test_the_linear_and_quadratic_maps_and_the_uncertainty_are_the_core_s():
 
 def test_the_thruster_is_the_core_s_struct_with_the_file_format_s_rules():
     props = SCHEMAS["thruster"]["properties"]
-    assert list(Thruster.model_fields) == list(props)
+    # the core's fields under their file names (radians in the core, degrees in files)
+    assert list(Thruster.model_fields) == [k.removesuffix("_rad") + "_deg" if k.endswith(
+        "_rad") else k for k in props]
     d = {"id": "port", "x_m": -1.0, "y_m": 0.5,
          "mount": {"kind": "fixed"},
          "map": {"kind": "linear", "gain_n": 1000.0, "reverse_factor": 0.6,
@@ -221,6 +223,9 @@ def test_the_thruster_is_the_core_s_struct_with_the_file_format_s_rules():
     t = Thruster(**d)
     assert t.time_constant_s == props["time_constant_s"]["default"] == 0.5
     assert t.rpm_source == props["rpm_source"]["default"] == "commanded"
+    assert t.angle_offset_deg == props["angle_offset_rad"]["default"] == 0.0
+    assert Thruster(**d, angle_offset_deg=3.0).to_core()["angle_offset_rad"] == pytest.approx(
+        math.radians(3.0))
     assert t.to_core()["mount"] == {"kind": "fixed", "angle_rad": 0.0}
     with pytest.raises(ValidationError):
         Thruster(**d, rpm_source="guessed")

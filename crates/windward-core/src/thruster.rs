@@ -280,6 +280,12 @@ pub struct Thruster {
     /// follows through `time_constant_s`, or the measured shaft speed, which it follows at once
     #[serde(default)]
     pub rpm_source: RpmSource,
+    /// how far the logged steering or azimuth angle falls short of the actual one (the zero
+    /// of its sensor): the thrust points along the logged angle plus this offset (movable
+    /// mounts; a fixed mount's direction is its `angle_rad`). What `windward calibrate` fits
+    /// beside the map; 0 by default
+    #[serde(default)]
+    pub angle_offset_rad: f64,
 }
 
 impl Thruster {
@@ -773,8 +779,8 @@ impl Thruster {
     #[inline]
     pub fn thrust_direction_rad(&self, angle_rad: f64) -> f64 {
         match self.mount {
-            Mount::Steerable { .. } => -angle_rad,
-            Mount::Azimuth { .. } => angle_rad,
+            Mount::Steerable { .. } => -(angle_rad + self.angle_offset_rad),
+            Mount::Azimuth { .. } => angle_rad + self.angle_offset_rad,
             Mount::Fixed { angle_rad: a } => a,
         }
     }
@@ -783,8 +789,8 @@ impl Thruster {
     #[inline]
     pub fn angle_for_direction(&self, alpha_rad: f64) -> f64 {
         match self.mount {
-            Mount::Steerable { .. } => -alpha_rad,
-            Mount::Azimuth { .. } => alpha_rad,
+            Mount::Steerable { .. } => -alpha_rad - self.angle_offset_rad,
+            Mount::Azimuth { .. } => alpha_rad - self.angle_offset_rad,
             Mount::Fixed { .. } => 0.0,
         }
     }
@@ -849,6 +855,7 @@ mod tests {
             time_constant_s: 0.5,
             uncertainty: None,
             rpm_source: RpmSource::Commanded,
+            angle_offset_rad: 0.0,
         }
     }
 
@@ -980,5 +987,24 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("not decreasing"), "{e}");
+    }
+
+    #[test]
+    fn an_angle_offset_turns_the_thrust_and_the_helm_angle_for_a_direction_undoes_it() {
+        let mut t = outboard();
+        let plain = t.thrust_direction_rad(0.2);
+        t.angle_offset_rad = 0.05;
+        // the thrust points along the logged angle plus the offset (rudder convention:
+        // the body direction of a steerable drive is minus its angle)
+        assert!((t.thrust_direction_rad(0.2) - (plain - 0.05)).abs() < 1e-12);
+        for alpha in [-0.4, 0.0, 0.3] {
+            let angle = t.angle_for_direction(alpha);
+            assert!((t.thrust_direction_rad(angle) - alpha).abs() < 1e-12);
+        }
+        t.mount = Mount::Azimuth {
+            azimuth_rate_radps: 0.2,
+        };
+        assert!((t.thrust_direction_rad(1.0) - 1.05).abs() < 1e-12);
+        assert!((t.thrust_direction_rad(t.angle_for_direction(-2.0)) + 2.0).abs() < 1e-12);
     }
 }

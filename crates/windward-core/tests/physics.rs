@@ -27,6 +27,7 @@ fn drive(id: &str, y_m: f64) -> Thruster {
         time_constant_s: 0.5,
         uncertainty: None,
         rpm_source: Default::default(),
+        angle_offset_rad: 0.0,
     }
 }
 

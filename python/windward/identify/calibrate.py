@@ -14,7 +14,8 @@ of 20 s, one every 10 s; the boat's acceleration taken by parts onto the window,
 velocity is differentiated: :func:`_blocks`). It fits
 per drive the gain, the reverse factor and the idle thrusts ahead and astern (a linear map)
 or the level ahead and astern (a quadratic or table map, every knot of a side scaled
-together: a sweep fixes a drive's level, not its curve's shape), and per log a
+together: a sweep fixes a drive's level, not its curve's shape) and a movable drive's angle
+offset, and per log a
 current, a wind and a small constant NED force (the waves, what the model lacks). It is
 regularised toward the given vessel by that vessel's 1σ uncertainty (docs/vessels.md): a
 parameter the data do not reach stays at its prior with its prior sigma. The fitted vessel
@@ -40,6 +41,7 @@ from windward.config import Vessel, load_vessel
 from windward.errors import WindwardError
 from windward.estimate import check_columns, core_columns
 from windward.identify.parameters import (
+    AngleOffset,
     DriveMapValue,
     DriveScale,
     Parameter,
@@ -225,7 +227,9 @@ def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
 def _params(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
     """Per drive what decides the direction, with its prior (the vessel's value) and prior
     sigma (its uncertainty, docs/vessels.md): a linear map's gain, reverse factor and idle
-    thrusts; a quadratic or table map's level ahead and astern (:class:`DriveScale`)."""
+    thrusts; a quadratic or table map's level ahead and astern (:class:`DriveScale`); a
+    movable drive's angle offset (:class:`AngleOffset`; a common offset is beyond a sweep's
+    reach: docs/identification.md)."""
     params: list[Parameter] = []
     prior, prior_std = [], []
     hint = "a sweep of the heading while holding station"
@@ -249,6 +253,11 @@ def _params(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
                 params.append(p)
                 prior.append(level)
                 prior_std.append(max(rel * level, 1e-9))
+        if t.mount.kind != "fixed":  # a movable drive: the zero of its angle sensor
+            params.append(AngleOffset(f"thrusters[{i}].angle_offset_deg", -90.0, hint,
+                                      thruster=i))
+            prior.append(float(t.angle_offset_deg))
+            prior_std.append(max(math.degrees(u["angle_rad"]), 1e-9))
     return params, np.array(prior), np.array(prior_std)
 
 

@@ -133,6 +133,24 @@ class DriveMapValue(Parameter):
 
 
 @dataclass(frozen=True)
+class AngleOffset(Parameter):
+    """One movable drive's angle offset (``angle_offset_deg``: the zero of its steering or
+    azimuth sensor; the thrust points along the logged angle plus it), in degrees as the
+    file gives it. Its standard error becomes the thruster's ``angle_deg`` uncertainty."""
+
+    thruster: int = 0
+
+    def value(self, v: Vessel) -> float:
+        return float(v.thrusters[self.thruster].angle_offset_deg)
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        d["thrusters"][self.thruster]["angle_offset_deg"] = float(max(value, self.lower))
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        return [(self.thruster, "angle_deg", False)]
+
+
+@dataclass(frozen=True)
 class DriveScale(Parameter):
     """One drive's thrust ahead or astern (``side``) of a quadratic or table map, scaled as a
     whole: the value is ``k_ahead_n_per_rpm2`` / ``k_astern_n_per_rpm2``, or the table's

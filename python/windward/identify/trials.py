@@ -70,6 +70,17 @@ class TrialsProgram:
                   "factor and idle thrusts from it (docs/identification.md). The normal "
                   "heading changes of a day at anchor-hold do as well, once they span "
                   "40 deg or more."]
+        movable = [t.id for t in self.vessel.thrusters if t.mount.kind != "fixed"]
+        if movable:
+            lines += ["", "## At the dock: the zero of each steering or azimuth sensor", "",
+                      "A sweep cannot tell an angle sensor's zero error shared by the "
+                      "drives from the weather's direction (`windward identify` does not fit "
+                      "it either), and it goes into the direction one for one. With each "
+                      "drive ("
+                      + ", ".join(movable) + ") set straight ahead by eye or by its "
+                      "mechanical stop's centre, read its logged angle, and write the "
+                      "negative of the reading as the drive's `angle_offset_deg` in the "
+                      "vessel file (docs/vessels.md)."]
         return "\n".join(lines) + "\n"
 
     def scenario_dict(self, *, name: str = "trials", seed: int = 0,

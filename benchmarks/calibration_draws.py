@@ -1,0 +1,75 @@
+"""The bench's calibration row over several draws of the perturbed model.
+
+The bench (``windward bench``) scores one perturbation draw (``[seed, 99]``). A change to
+``windward calibrate`` is judged here over ``--draws`` draws: each vessel's perturbed model
+(every vessel but the otter) calibrated from the bench's own 200 s sweep in each kind of
+weather, then ``kalman`` scored on that weather's steady cells of seed 0 (12 headings).
+Prints per vessel and weather the median cell median, and over all cells the median, the
+90th percentile, the share beyond 30° and the calibration time.
+Run: ``python benchmarks/calibration_draws.py [--draws 3]``; record it in
+docs/identification.md when calibration changes.
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pandas as pd
+
+from windward import bench
+from windward.config import load_scenario, load_vessel
+from windward.estimate import estimate
+from windward.perturb import perturbed_vessel
+from windward.sim import simulate_many
+
+VESSELS = ("cruiser-50ft", "supply", "thesis-30ft")
+
+
+def main(draws: int, seed: int) -> None:
+    nominal = {v: load_vessel(v) for v in bench.NOMINAL}
+    cells = [c for c in bench.matrix(False, 1) if c.vessel in VESSELS and not c.turn_deg
+             and not c.change]
+    logs = simulate_many([load_scenario(bench.scenario_of(c, seed)) for c in cells])
+    rows = []
+    for draw in range(draws):
+        rng = np.random.default_rng([draw, 99])  # the bench's rule, draw by draw
+        pert = {v: perturbed_vessel(nominal[v], rng) for v in bench.NOMINAL}
+        calib = bench.calibrated_models(list(VESSELS), pert, list(bench.WEATHER_KINDS), seed)
+
+        def score(i: int, calib=calib, draw=draw) -> dict:
+            c, lg = cells[i], logs[i]
+            model, _, secs = calib[(c.vessel, c.weather)]
+            r = estimate(lg.without_truth(), model, methods=["kalman"])["kalman"]
+            r.truth_from_deg = lg["true_weather_from_deg"].to_numpy()
+            m = bench.cell_metrics(r, None, None, lg["true_weather_from_10s_deg"].to_numpy())
+            return {"draw": draw, "vessel": c.vessel, "weather": c.weather,
+                    "median_error_deg": m["median_error_deg"],
+                    "coverage": m["coverage_1sigma"], "calibrate_s": secs}
+
+        with ThreadPoolExecutor() as pool:
+            rows += list(pool.map(score, range(len(cells))))
+    df = pd.DataFrame(rows)
+    print(df.pivot_table(index=["vessel", "weather"], columns="draw",
+                         values="median_error_deg", aggfunc="median").round(1).to_string())
+    e = df.median_error_deg
+    print(f"\n{len(df)} cells over {draws} draws: median {e.median():.2f}°, "
+          f"p90 {e.quantile(0.9):.2f}°, beyond 30° {100 * (e > 30).mean():.1f} %, "
+          f"coverage {df.coverage.median():.2f}, calibration {df.calibrate_s.median():.1f} s "
+          f"median ({df.calibrate_s.max():.1f} s max)")
+    for d, g in df.groupby("draw"):
+        print(f"draw {d}: median {g.median_error_deg.median():.2f}°, "
+              f"p90 {g.median_error_deg.quantile(0.9):.2f}°")
+    light = df[df.weather == "light"].median_error_deg
+    rest = df[df.weather != "light"].median_error_deg
+    print(f"light cells: median {light.median():.2f}°; the others: median "
+          f"{rest.median():.2f}°, p90 {rest.quantile(0.9):.2f}°")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--draws", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    main(a.draws, a.seed)
