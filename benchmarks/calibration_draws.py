@@ -5,7 +5,8 @@ The bench (``windward bench``) scores one perturbation draw (``[seed, 99]``). A 
 (every vessel but the otter) calibrated from the bench's own 200 s sweep in each kind of
 weather, then ``kalman`` scored on that weather's steady cells of seed 0 (12 headings).
 Prints per vessel and weather the median cell median, and over all cells the median, the
-90th percentile, the share beyond 30° and the calibration time.
+90th percentile, the share beyond 30°, the ±1σ coverage, the median σ, the share of cells
+mostly `ok` (and how many of them are beyond 3σ) and the calibration time.
 Run: ``python benchmarks/calibration_draws.py [--draws 3]``; record it in
 docs/identification.md when calibration changes.
 """
@@ -44,9 +45,13 @@ def main(draws: int, seed: int) -> None:
             r = estimate(lg.without_truth(), model, methods=["kalman"])["kalman"]
             r.truth_from_deg = lg["true_weather_from_deg"].to_numpy()
             m = bench.cell_metrics(r, None, None, lg["true_weather_from_10s_deg"].to_numpy())
+            half = len(r.sigma_deg) // 2
             return {"draw": draw, "vessel": c.vessel, "weather": c.weather,
                     "median_error_deg": m["median_error_deg"],
-                    "coverage": m["coverage_1sigma"], "calibrate_s": secs}
+                    "sigma_deg": float(np.median(r.sigma_deg[half:])),
+                    "coverage": m["coverage_1sigma"], "ok_share": m["ok_share"],
+                    "dishonest": m["ok_share"] > 0.5 and m["ok_error_over_sigma"] > 3,
+                    "calibrate_s": secs}
 
         with ThreadPoolExecutor() as pool:
             rows += list(pool.map(score, range(len(cells))))
@@ -58,6 +63,9 @@ def main(draws: int, seed: int) -> None:
           f"p90 {e.quantile(0.9):.2f}°, beyond 30° {100 * (e > 30).mean():.1f} %, "
           f"coverage {df.coverage.median():.2f}, calibration {df.calibrate_s.median():.1f} s "
           f"median ({df.calibrate_s.max():.1f} s max)")
+    print(f"median sigma {df.sigma_deg.median():.1f}° (the others than light: "
+          f"{df[df.weather != 'light'].sigma_deg.median():.1f}°), cells mostly ok "
+          f"{100 * (df.ok_share > 0.5).mean():.0f} %, of them beyond 3σ: {int(df.dishonest.sum())}")
     for d, g in df.groupby("draw"):
         print(f"draw {d}: median {g.median_error_deg.median():.2f}°, "
               f"p90 {g.median_error_deg.quantile(0.9):.2f}°")

@@ -190,3 +190,39 @@ def test_a_common_steering_offset_stays_out_of_the_force_balances_reach(seed):
         assert r["std_error"] > 0.4 * r["prior_std"], r.to_dict()
     assert res.vessel.thrusters[0].uncertainty.angle_deg == pytest.approx(
         p.loc["thrusters[0].angle_offset_deg", "std_error"])
+
+
+def test_the_calibrated_boat_says_how_its_errors_go_together_so_its_sigma_narrows_honestly():
+    # the sweep knows the two drives' gains together far better than either: written as
+    # independent standard errors the boat's sigma is about 50 deg; with the fit's
+    # correlation it narrows, the estimate is the same, and the truth still lies within it
+    cells = []
+    for seed in (3, 7):
+        res = calibrate(sweep(seed).without_truth(), planted())
+        c = res.vessel.uncertainty_correlation
+        fitted = {f"{BOAT.thrusters[i].id}.{k}" for i in (0, 1) for k in
+                  ("gain", "reverse_factor", "idle_ahead", "idle_astern", "angle")}
+        assert set(c.parameters) == fitted
+        m = np.array(c.matrix)
+        assert np.allclose(m, m.T) and np.allclose(np.diag(m), 1.0)
+        assert np.all(np.linalg.eigvalsh(m) > -1e-9)
+        independent = res.vessel.model_copy(update={"uncertainty_correlation": None})
+        for heading, wfrom in ((120.0, 70.0), (0.0, 200.0), (60.0, 0.0), (200.0, 90.0)):
+            test = ww.simulate(ww.load_scenario("thesis-facing").with_changes(
+                initial={"heading_deg": heading},
+                setpoints=[{"time_s": 0.0, "heading_deg": heading}],
+                wind={"speed_mps": 5.0, "from_deg": wfrom},
+                current={"speed_mps": 0.2, "to_deg": wfrom + 180}, duration_s=240.0))
+            truth = test["true_weather_from_deg"].to_numpy()
+            r = {name: ww.estimate(test.without_truth(), v, methods=["kalman"])["kalman"]
+                 for name, v in (("with", res.vessel), ("independent", independent))}
+            np.testing.assert_array_equal(r["with"].weather_from_deg,
+                                          r["independent"].weather_from_deg)
+            half = len(truth) // 2
+            err = np.abs(circular_error_deg(r["with"].weather_from_deg, truth))[half:]
+            cells.append((np.median(r["with"].sigma_deg[half:]),
+                          np.median(r["independent"].sigma_deg[half:]),
+                          np.mean(err <= r["with"].sigma_deg[half:])))
+    cells = np.array(cells)
+    assert np.all(cells[:, 0] <= 0.75 * cells[:, 1]), cells
+    assert np.mean(cells[:, 2] >= 0.68) >= 7 / 8, cells

@@ -360,6 +360,13 @@ Thruster = core_section("thruster", "Thruster", base=_ThrusterRules, composite={
     "uncertainty": (ThrusterUncertainty | None, None)})
 
 
+#: How the thrusters' errors go together (the core's ``UncertaintyCorrelation``): what
+#: ``windward calibrate`` writes beside the standard errors (docs/vessels.md)
+UncertaintyCorrelation = core_section(
+    "uncertainty_correlation", "UncertaintyCorrelation",
+    composite={"matrix": (list[list[float]], ...)})
+
+
 class _VesselRules(_Strict):
     """What the vessel file adds to the core's vessel: unique thruster ids, the core's
     checks when a file is loaded, the exact copy and the core's form."""
@@ -399,6 +406,8 @@ class _VesselRules(_Strict):
             "damping": self.damping.to_core(),
             "windage": self.windage.model_dump(),
             "thrusters": [t.to_core() for t in self.thrusters],
+            "uncertainty_correlation": (None if self.uncertainty_correlation is None
+                                        else core_form(self.uncertainty_correlation)),
         }
 
     def to_core_json(self) -> str:
@@ -411,12 +420,13 @@ class _VesselRules(_Strict):
 Vessel = core_section(
     "vessel", "Vessel", base=_VesselRules,
     doc="A vessel description (the schema of the files in ``presets/vessels``).",
-    composite={"windage": (Windage, ...), "thrusters": (list[Thruster], ...)},
+    composite={"windage": (Windage, ...), "thrusters": (list[Thruster], ...),
+               "uncertainty_correlation": (UncertaintyCorrelation | None, None)},
     file_only={"description": (str, ""), "beam_m": (PositiveFloat | None, None),
                "mass": (MassProperties, ...), "damping": (DampingCoefficients, ...),
                "sources": (dict[str, str], Field(default_factory=dict))},
     order=["name", "description", "length_m", "beam_m", "mass", "damping", "windage",
-           "thrusters", "sources"])
+           "thrusters", "uncertainty_correlation", "sources"])
 
 
 # ----------------------------------------------------------------------------- scenario

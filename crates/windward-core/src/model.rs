@@ -227,6 +227,9 @@ pub struct Vessel {
     /// the thrusters, 1 to [`crate::MAX_THRUSTERS`]
     #[schemars(length(min = 1, max = 8))]
     pub thrusters: Vec<Thruster>,
+    /// how the thrusters' errors go together (none: independent)
+    #[serde(default)]
+    pub uncertainty_correlation: Option<crate::thruster::UncertaintyCorrelation>,
 }
 
 /// Weather held constant over one integration step, in the earth frame.
@@ -409,6 +412,7 @@ impl Model {
                 }
             }
         }
+        crate::estimators::correlation_matrix(&vessel)?;
         let m_inv = m.try_inverse().ok_or(CoreError::SingularMass)?;
         let mut lag_inv_per_s = [0.0; MAX_THRUSTERS];
         for (l, t) in lag_inv_per_s.iter_mut().zip(&vessel.thrusters) {

@@ -31,6 +31,10 @@ pub fn file_sections() -> Vec<(&'static str, Schema)> {
         ("thrust_map", schema_for!(crate::thruster::ThrustMap)),
         ("uncertainty", schema_for!(crate::thruster::UncertaintySpec)),
         ("thruster", schema_for!(crate::thruster::Thruster)),
+        (
+            "uncertainty_correlation",
+            schema_for!(crate::thruster::UncertaintyCorrelation),
+        ),
         ("vessel", schema_for!(crate::model::Vessel)),
         (
             "weather_change",

@@ -294,6 +294,35 @@ impl Thruster {
     }
 }
 
+/// The names of a thruster's uncertain parameters, in the estimators' order
+/// ([`crate::estimators::PARAMS_PER_THRUSTER`]): a linear map's gain (a quadratic map's k
+/// ahead, a table's level ahead), its reverse factor (k astern, the level astern), the idle
+/// thrusts ahead and astern, and the angle offset.
+pub const UNCERTAIN_PARAMETERS: [&str; 5] = [
+    "gain",
+    "reverse_factor",
+    "idle_ahead",
+    "idle_astern",
+    "angle",
+];
+
+/// How the thrusters' errors go together: the correlation of some of their uncertain
+/// parameters (a calibrated or identified vessel's fit knows, say, the ratio of two drives'
+/// gains far better than either); every pair it does not name is independent.
+///
+/// The vessel file's `[uncertainty_correlation]` table is generated from this struct
+/// ([`crate::schema`]).
+#[derive(Debug, Clone, PartialEq, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintyCorrelation {
+    /// the parameters, each `<thruster id>.<gain | reverse_factor | idle_ahead | idle_astern
+    /// | angle>`
+    pub parameters: Vec<String>,
+    /// their correlation matrix, row by row in the order of `parameters`: symmetric, ones on
+    /// the diagonal, positive semi-definite
+    pub matrix: Vec<Vec<f64>>,
+}
+
 /// How well a thruster's map is known: the 1-sigma of each parameter that shapes its force.
 ///
 /// For a linear map (eq. 3.15) the gain and the reverse factor as shares of their values and

@@ -187,3 +187,63 @@ fn the_least_thrust_search_finds_the_heading_where_the_force_is_smallest() {
     // no force to ask for (NaN, an estimator that has not started): no search
     assert!(adv.least_thrust(|_| [f64::NAN; 2], 0.3, 1.05).is_none());
 }
+
+/// The thesis boat's two drives in opposite gears (port ahead, starboard astern, straight):
+/// the net force is a small difference of two large thrusts.
+fn opposed() -> Sample {
+    let mut s = both_ahead(0.0, 0.0);
+    s.gear[1] = -1.0;
+    s.throttle[1] = 0.5 / 0.6; // astern at the reverse factor 0.6: as much thrust as ahead
+    s
+}
+
+fn correlated(r: f64) -> Vessel {
+    let mut v = vessel();
+    v.uncertainty_correlation = Some(windward_core::thruster::UncertaintyCorrelation {
+        parameters: vec!["port.gain".into(), "stbd.gain".into()],
+        matrix: vec![vec![1.0, r], vec![r, 1.0]],
+    });
+    v
+}
+
+#[test]
+fn correlated_errors_of_two_drives_add_as_their_correlation_says() {
+    // port pushes ahead by g kappa, starboard astern by rf g kappa': with both gains wrong by
+    // the same share (correlation 1), their errors cancel along the hull as their thrusts
+    // do; uncorrelated they add in squares; anti-correlated they add
+    let xx = |v: &Vessel| {
+        let act = ActuatorModel::new(v, false);
+        let (st, _) = act.tau(&ActuatorState::default(), &opposed(), 0.0).unwrap();
+        act.model_cov(&st)[0][0]
+    };
+    let independent = xx(&vessel());
+    let g = 0.15 * 8600.0 * 0.5; // each drive's gain share, the astern one through rf
+    let rest = independent - 2.0 * g * g; // the reverse factor's and idle thrusts' shares
+    assert!(rest > 0.0 && (xx(&correlated(0.0)) - independent).abs() < 1e-6 * independent);
+    assert!((xx(&correlated(1.0)) - rest).abs() < 1e-6 * independent);
+    assert!((xx(&correlated(-1.0)) - (rest + 4.0 * g * g)).abs() < 1e-6 * independent);
+    assert!((xx(&correlated(0.5)) - (rest + g * g)).abs() < 1e-6 * independent);
+}
+
+#[test]
+fn a_correlation_that_is_not_one_is_refused_naming_the_field() {
+    let model = |v: Vessel| {
+        windward_core::model::Model::new(v)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string()
+    };
+    assert!(model(correlated(1.5)).contains("uncertainty_correlation.matrix[0][1]"));
+    let mut v = correlated(0.3);
+    v.uncertainty_correlation.as_mut().unwrap().parameters[1] = "bow.gain".into();
+    assert!(model(v).contains("uncertainty_correlation.parameters[1]"));
+    let mut v = correlated(0.9);
+    let c = v.uncertainty_correlation.as_mut().unwrap();
+    c.parameters.push("port.angle".into());
+    c.matrix = vec![
+        vec![1.0, 0.9, 0.9],
+        vec![0.9, 1.0, -0.9],
+        vec![0.9, -0.9, 1.0],
+    ];
+    assert!(model(v).contains("not positive semi-definite"));
+}

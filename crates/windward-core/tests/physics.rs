@@ -59,6 +59,7 @@ fn boat() -> Vessel {
             c_n: 0.1,
         },
         thrusters: vec![drive("port", -0.34), drive("stbd", 0.34)],
+        uncertainty_correlation: None,
     }
 }
 

@@ -45,6 +45,7 @@ from windward.identify.parameters import (
     DriveMapValue,
     DriveScale,
     Parameter,
+    with_correlation,
     with_uncertainty,
     with_values,
 )
@@ -83,6 +84,8 @@ class CalibrationResult:
     #: per log the fitted current and wind as NED velocities
     weather_ne: list[tuple[tuple[float, float], tuple[float, float]]] = field(
         default_factory=list)
+    #: the fitted parameters' correlation (their order: ``parameters``)
+    correlation: np.ndarray | None = None
 
     def summary(self) -> str:
         lines = [f"calibration from {self.blocks} windows ({2 * BLOCK_S:g} s, every "
@@ -280,6 +283,16 @@ def _weather_ne(v: Vessel, blocks: _Blocks, current: np.ndarray, wind: np.ndarra
     return blocks.mean_ne(body)
 
 
+def _correlation(cov: np.ndarray) -> np.ndarray:
+    """The correlation matrix of a covariance (a zero variance: uncorrelated)."""
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = cov / np.outer(sd, sd)
+    c = np.where(np.isfinite(c), c, 0.0)
+    np.fill_diagonal(c, 1.0)
+    return np.clip(c, -1.0, 1.0)
+
+
 def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str | Path | Vessel,
               *, name: str | None = None) -> CalibrationResult:
     """Fits the vessel's thrust map to logs of it holding station in unknown weather.
@@ -360,7 +373,9 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     se_z = np.sqrt(np.clip(np.diag(cov_z), 0.0, None))
     x, w = unpack(fit.x)
     se = se_z[:len(params)] * prior_std
-    out = with_uncertainty(with_values(v, params, x), params, x, se)
+    correlation = _correlation(cov_z[:len(params), :len(params)])
+    out = with_correlation(with_uncertainty(with_values(v, params, x), params, x, se), params,
+                           correlation)
     if name:
         out = out.model_copy(update={"name": name})
     weather_ne = [(tuple(float(x) for x in w[6 * j:6 * j + 2]),
@@ -371,4 +386,5 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     return CalibrationResult(out, table, weather, float(np.sqrt(np.mean(before ** 2))),
                              float(np.sqrt(np.mean(after ** 2))), span,
                              int(sum(np.isfinite(b.heading_deg).sum() for b in blocks)),
-                             weather_ne=weather_ne)
+                             weather_ne=weather_ne,
+                             correlation=correlation)

@@ -381,6 +381,34 @@ def with_uncertainty(v: Vessel, params: Sequence[Parameter], values: Sequence[fl
     return load_vessel(d)
 
 
+#: The thrusters' uncertainty fields (docs/vessels.md) by the names the vessel's
+#: ``uncertainty_correlation`` gives their parameters (the core's ``UNCERTAIN_PARAMETERS``).
+_CORRELATED = {"gain_rel": "gain", "reverse_factor_rel": "reverse_factor",
+               "idle_ahead_n": "idle_ahead", "idle_astern_n": "idle_astern", "angle_deg": "angle"}
+
+
+def with_correlation(v: Vessel, params: Sequence[Parameter], correlation: np.ndarray) -> Vessel:
+    """The vessel carrying the fitted parameters' correlation as its
+    ``uncertainty_correlation``, for the uncertainty fields :func:`with_uncertainty` wrote
+    their standard errors to. A parameter that reaches several fields (one map shared by
+    every drive) makes them correlated by one; a field reached by several parameters takes
+    the first's."""
+    d = v.model_dump(mode="python")
+    names: list[str] = []
+    owner: list[int] = []
+    for k, p in enumerate(params):
+        for i, field, _ in p.uncertainty(d):
+            name = f"{d['thrusters'][i]['id']}.{_CORRELATED[field]}"
+            if name not in names:
+                names.append(name)
+                owner.append(k)
+    c = np.asarray(correlation, dtype=float)
+    matrix = [[1.0 if a == b else float(np.clip(c[owner[a], owner[b]], -1.0, 1.0))
+               for b in range(len(names))] for a in range(len(names))]
+    d["uncertainty_correlation"] = {"parameters": names, "matrix": matrix} if names else None
+    return load_vessel(d)
+
+
 def damping_forces(v: Vessel) -> np.ndarray:
     """Damping force (N, N m) at speeds the standard trials reach: surge 0.3 and 1 m/s ahead,
     0.3 and 0.8 m/s astern, sway 0.2 and 0.4 m/s, yaw 0.05 and 0.2 rad/s. Linear and quadratic

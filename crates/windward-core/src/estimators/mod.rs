@@ -14,8 +14,9 @@
 //! position and velocity over ground, yaw rate if present. A NaN means missing: a sample
 //! that lacks what a method needs is skipped (its state is held) and marked.
 use crate::angle::{from_direction_rad, ssa};
+use crate::error::CoreError;
 use crate::model::Vessel;
-use crate::thruster::{Mount, Thruster, ThrusterCommand};
+use crate::thruster::{Mount, Thruster, ThrusterCommand, UNCERTAIN_PARAMETERS};
 use crate::MAX_THRUSTERS;
 use serde::Deserialize;
 
@@ -374,6 +375,87 @@ pub struct ActuatorModel {
     pub n: usize,
     /// the thesis' gain-free variant: throttle (signed by gear) times geometry, no offsets
     pub gain_free: bool,
+    /// the parameters' correlation in the estimators' order (none: independent)
+    correlation: Option<Box<Correlation>>,
+}
+
+/// A correlation matrix of every uncertain parameter, in the estimators' order (thruster i's
+/// parameter k at `i * PARAMS_PER_THRUSTER + k`).
+pub type Correlation = [[f64; MAX_PARAMS]; MAX_PARAMS];
+
+/// The vessel's `uncertainty_correlation` in the estimators' order, or None without one;
+/// an error naming the field when a name is unknown or the matrix is not a correlation
+/// (square, symmetric, ones on the diagonal, entries within [-1, 1], positive
+/// semi-definite). Built once, when a model is made.
+pub fn correlation_matrix(vessel: &Vessel) -> Result<Option<Box<Correlation>>, CoreError> {
+    let Some(spec) = &vessel.uncertainty_correlation else {
+        return Ok(None);
+    };
+    let field = "vessel.uncertainty_correlation";
+    let mut index = Vec::with_capacity(spec.parameters.len());
+    for (k, name) in spec.parameters.iter().enumerate() {
+        let found = name.split_once('.').and_then(|(id, p)| {
+            let i = vessel.thrusters.iter().position(|t| t.id == id)?;
+            let j = UNCERTAIN_PARAMETERS.iter().position(|q| *q == p)?;
+            Some(i * PARAMS_PER_THRUSTER + j)
+        });
+        match found {
+            Some(ix) if !index.contains(&ix) => index.push(ix),
+            _ => {
+                return Err(CoreError::invalid(
+                    format!("{field}.parameters[{k}]"),
+                    name.as_str(),
+                    format!(
+                        "a thruster's id and one of {} (each named once), as `port.gain`",
+                        UNCERTAIN_PARAMETERS.join(", ")
+                    ),
+                ))
+            }
+        }
+    }
+    let n = index.len();
+    let m = &spec.matrix;
+    if m.len() != n || m.iter().any(|row| row.len() != n) {
+        return Err(CoreError::invalid(
+            format!("{field}.matrix"),
+            format!("{} rows", m.len()),
+            format!("a {n} x {n} matrix, one row and column per parameter"),
+        ));
+    }
+    for (a, row) in m.iter().enumerate() {
+        for (b, &x) in row.iter().enumerate() {
+            let ok = x.is_finite()
+                && x.abs() <= 1.0 + 1e-9
+                && (a != b || (x - 1.0).abs() <= 1e-9)
+                && (x - m[b][a]).abs() <= 1e-9;
+            if !ok {
+                return Err(CoreError::invalid(
+                    format!("{field}.matrix[{a}][{b}]"),
+                    x,
+                    "a correlation: within [-1, 1], symmetric, 1 on the diagonal",
+                ));
+            }
+        }
+    }
+    let dm =
+        nalgebra::DMatrix::from_fn(n, n, |a, b| m[a][b]) + nalgebra::DMatrix::identity(n, n) * 1e-9;
+    if n > 0 && dm.cholesky().is_none() {
+        return Err(CoreError::invalid(
+            format!("{field}.matrix"),
+            "a matrix that is not positive semi-definite",
+            "a correlation matrix (the correlations of a fit's covariance)",
+        ));
+    }
+    let mut out = Box::new([[0.0; MAX_PARAMS]; MAX_PARAMS]);
+    for (p, row) in out.iter_mut().enumerate() {
+        row[p] = 1.0;
+    }
+    for (a, &ia) in index.iter().enumerate() {
+        for (b, &ib) in index.iter().enumerate() {
+            out[ia][ib] = m[a][b];
+        }
+    }
+    Ok(Some(out))
 }
 
 #[derive(Debug, Clone)]
@@ -425,6 +507,9 @@ impl ActuatorModel {
             thrusters,
             n: vessel.thrusters.len().min(MAX_THRUSTERS),
             gain_free,
+            // a vessel is checked when its model is made (`Model::new`); one that never was
+            // (a bare actuator model) falls back to independent parameters
+            correlation: correlation_matrix(vessel).ok().flatten(),
         }
     }
 
@@ -590,10 +675,12 @@ impl ActuatorModel {
     }
 
     /// Covariance (NED, N^2) of the mean actuator force that the thrust map's uncertainty
-    /// gives: `sum_p g_p g_p^T` over the parameters' mean sensitivities g_p (independent
-    /// parameters). Every method adds it to the covariance of its own force estimate, so
-    /// near-cancelling drives (a small net force from large opposed thrusts) show a wide
-    /// sigma rather than a confident wrong direction.
+    /// gives: `sum_pq R_pq g_p g_q^T` over the parameters' mean sensitivities g_p and their
+    /// correlation R (the vessel's `uncertainty_correlation`; without one the parameters are
+    /// independent, `sum_p g_p g_p^T`). Every method adds it to the covariance of its own
+    /// force estimate, so near-cancelling drives (a small net force from large opposed
+    /// thrusts) show a wide sigma rather than a confident wrong direction, unless the vessel
+    /// knows how their errors go together.
     pub fn model_cov(&self, state: &ActuatorState) -> [[f64; 2]; 2] {
         self.model_cov_without_gains(state, 0)
     }
@@ -601,17 +688,28 @@ impl ActuatorModel {
     /// [`Self::model_cov`] without the gains of the first `n_learnt` thrusters: those a
     /// filter estimates as thrust scales, whose uncertainty is then in its own covariance.
     pub fn model_cov_without_gains(&self, state: &ActuatorState, n_learnt: usize) -> [[f64; 2]; 2] {
+        let np = self.n * PARAMS_PER_THRUSTER;
+        let kept = |p: usize| {
+            !(p.is_multiple_of(PARAMS_PER_THRUSTER) && p / PARAMS_PER_THRUSTER < n_learnt)
+        };
+        let g = &state.model_sensitivity_ne;
         let mut c = [[0.0; 2]; 2];
-        for (p, g) in state.model_sensitivity_ne[..self.n * PARAMS_PER_THRUSTER]
-            .iter()
-            .enumerate()
-        {
-            if p % PARAMS_PER_THRUSTER == 0 && p / PARAMS_PER_THRUSTER < n_learnt {
-                continue;
-            }
-            c[0][0] += g[0] * g[0];
-            c[0][1] += g[0] * g[1];
-            c[1][1] += g[1] * g[1];
+        for p in (0..np).filter(|&p| kept(p)) {
+            // h = sum_q R_pq g_q: the sensitivity of the parameters that go with p
+            let h = match &self.correlation {
+                None => g[p],
+                Some(r) => {
+                    let mut h = [0.0; 2];
+                    for q in (0..np).filter(|&q| kept(q) && r[p][q] != 0.0) {
+                        h[0] += r[p][q] * g[q][0];
+                        h[1] += r[p][q] * g[q][1];
+                    }
+                    h
+                }
+            };
+            c[0][0] += g[p][0] * h[0];
+            c[0][1] += g[p][0] * h[1];
+            c[1][1] += g[p][1] * h[1];
         }
         c[1][0] = c[0][1];
         c
