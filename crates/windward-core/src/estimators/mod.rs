@@ -379,9 +379,15 @@ pub struct ActuatorModel {
     correlation: Option<Box<Correlation>>,
 }
 
-/// A correlation matrix of every uncertain parameter, in the estimators' order (thruster i's
-/// parameter k at `i * PARAMS_PER_THRUSTER + k`).
-pub type Correlation = [[f64; MAX_PARAMS]; MAX_PARAMS];
+/// The correlated parameters (the rest are independent): `n` of them, the estimators' index
+/// of each (thruster i's parameter k at `i * PARAMS_PER_THRUSTER + k`) and their correlation
+/// in that order (only its first `n` rows and columns are used).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Correlation {
+    pub n: usize,
+    pub index: [usize; MAX_PARAMS],
+    pub matrix: [[f64; MAX_PARAMS]; MAX_PARAMS],
+}
 
 /// The vessel's `uncertainty_correlation` in the estimators' order, or None without one;
 /// an error naming the field when a name is unknown or the matrix is not a correlation
@@ -446,14 +452,14 @@ pub fn correlation_matrix(vessel: &Vessel) -> Result<Option<Box<Correlation>>, C
             "a correlation matrix (the correlations of a fit's covariance)",
         ));
     }
-    let mut out = Box::new([[0.0; MAX_PARAMS]; MAX_PARAMS]);
-    for (p, row) in out.iter_mut().enumerate() {
-        row[p] = 1.0;
-    }
-    for (a, &ia) in index.iter().enumerate() {
-        for (b, &ib) in index.iter().enumerate() {
-            out[ia][ib] = m[a][b];
-        }
+    let mut out = Box::new(Correlation {
+        n,
+        index: [0; MAX_PARAMS],
+        matrix: [[0.0; MAX_PARAMS]; MAX_PARAMS],
+    });
+    out.index[..n].copy_from_slice(&index);
+    for (a, row) in m.iter().enumerate() {
+        out.matrix[a][..n].copy_from_slice(row);
     }
     Ok(Some(out))
 }
@@ -694,22 +700,24 @@ impl ActuatorModel {
         };
         let g = &state.model_sensitivity_ne;
         let mut c = [[0.0; 2]; 2];
+        let mut add = |r: f64, a: &[f64; 2], b: &[f64; 2]| {
+            c[0][0] += r * a[0] * b[0];
+            c[0][1] += r * a[0] * b[1];
+            c[1][1] += r * a[1] * b[1];
+        };
+        // each parameter with itself, then the correlated pairs (both orders: R symmetric)
         for p in (0..np).filter(|&p| kept(p)) {
-            // h = sum_q R_pq g_q: the sensitivity of the parameters that go with p
-            let h = match &self.correlation {
-                None => g[p],
-                Some(r) => {
-                    let mut h = [0.0; 2];
-                    for q in (0..np).filter(|&q| kept(q) && r[p][q] != 0.0) {
-                        h[0] += r[p][q] * g[q][0];
-                        h[1] += r[p][q] * g[q][1];
+            add(1.0, &g[p], &g[p]);
+        }
+        if let Some(r) = &self.correlation {
+            for a in 0..r.n {
+                for b in (0..r.n).filter(|&b| b != a) {
+                    let (p, q) = (r.index[a], r.index[b]);
+                    if p < np && q < np && kept(p) && kept(q) {
+                        add(r.matrix[a][b], &g[p], &g[q]);
                     }
-                    h
                 }
-            };
-            c[0][0] += g[p][0] * h[0];
-            c[0][1] += g[p][0] * h[1];
-            c[1][1] += g[p][1] * h[1];
+            }
         }
         c[1][0] = c[0][1];
         c
