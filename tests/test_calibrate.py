@@ -94,6 +94,10 @@ def test_calibrate_command_writes_the_vessel_and_refuses_in_one_line(tmp_path):
     assert r.returncode == 0, r.stderr
     v = ww.load_vessel(out)
     assert abs(v.thrusters[0].map.gain_n - 8600.0) < abs(9890.0 - 8600.0)
+    # the file keeps the fit's correlation as the fit left it
+    direct = calibrate(sweep(3).without_truth(), planted()).vessel.uncertainty_correlation
+    assert v.uncertainty_correlation.parameters == direct.parameters
+    np.testing.assert_allclose(v.uncertainty_correlation.matrix, direct.matrix, atol=1e-6)
     assert (tmp_path / "r" / "calibration.md").exists()
     still = tmp_path / "still.parquet"
     sweep(3, span=2.0).without_truth().write(still)
