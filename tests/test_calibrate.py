@@ -230,3 +230,21 @@ def test_the_calibrated_boat_says_how_its_errors_go_together_so_its_sigma_narrow
     cells = np.array(cells)
     assert np.all(cells[:, 0] <= 0.75 * cells[:, 1]), cells
     assert np.mean(cells[:, 2] >= 0.68) >= 7 / 8, cells
+
+
+def test_holds_at_two_headings_calibrate_only_when_they_share_one_weather():
+    # two holds 60 deg apart with no heading change within either: each log's own weather
+    # takes all its imbalance, so they are refused as they are; told they share one weather,
+    # the change between them separates the map from it as a sweep does
+    holds = [sweep(seed, h0=h0, span=0.0).without_truth() for seed, h0 in ((3, 0.0), (4, 60.0))]
+    with pytest.raises(CalibrationError, match=r"widest log spans \d+ deg.*--one-weather") as e:
+        calibrate(holds, planted())
+    assert "\n" not in str(e.value)
+    res = calibrate(holds, planted(), one_weather=True)
+    p = res.parameters.set_index("name")
+    for i in (0, 1):
+        r = p.loc[f"thrusters[{i}].gain_n"]
+        assert abs(r["value"] - 8600.0) < 2.5 * r["std_error"], r.to_dict()
+    assert abs(p.loc["thrusters[0].gain_n", "value"] - 8600.0) < abs(9890.0 - 8600.0)
+    assert res.rms_after_n < 0.3 * res.rms_before_n
+    assert len(res.weather) == 2 and res.weather[0] == res.weather[1]

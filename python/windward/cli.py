@@ -470,6 +470,9 @@ def calibrate(
     output: Annotated[Path, typer.Option("-o", "--output", help="calibrated vessel .toml")] = Path(
         "calibrated.toml"),
     report: Annotated[Path | None, typer.Option("--report", help="report folder")] = None,
+    one_weather: Annotated[bool, typer.Option(
+        "--one-weather", help="the logs share one weather (holds at different headings on one "
+                              "outing): the heading changes between them count too")] = False,
 ) -> None:
     """Fit the thrust map to ordinary station keeping with heading changes (no trials)."""
     from windward.identify import calibrate as run
@@ -480,7 +483,7 @@ def calibrate(
             raise WindwardError(f"--output {str(output)!r}: expected a .toml file path")
         read = [import_log(p)[0] for p in logs]
         with out.status("calibrating"):
-            res = run(read, vessel, name=output.stem)
+            res = run(read, vessel, name=output.stem, one_weather=one_weather)
         res.write_vessel(output)
         if report is not None:
             res.report(report)

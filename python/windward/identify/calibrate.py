@@ -293,12 +293,27 @@ def _correlation(cov: np.ndarray) -> np.ndarray:
     return np.clip(c, -1.0, 1.0)
 
 
+def _span_deg(headings: np.ndarray) -> float:
+    """The span of a set of headings (largest minus smallest about their circular mean), deg."""
+    h = headings[np.isfinite(headings)]
+    if len(h) == 0:
+        return 0.0
+    ref = math.atan2(np.sin(np.radians(h)).mean(), np.cos(np.radians(h)).mean())
+    rel = signed_deg(h - math.degrees(ref))
+    return float(rel.max() - rel.min())
+
+
 def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str | Path | Vessel,
-              *, name: str | None = None) -> CalibrationResult:
+              *, name: str | None = None, one_weather: bool = False) -> CalibrationResult:
     """Fits the vessel's thrust map to logs of it holding station in unknown weather.
 
-    Raises :class:`CalibrationError` when the logs span less than ``MIN_SPAN_DEG`` of
-    heading."""
+    Each log has a weather of its own (a current, a wind and an other force), so only the
+    heading changes within a log tell the map from the weather; with ``one_weather`` the logs
+    share one (logs of one outing, a few holds at different headings in the same weather),
+    and the heading changes between them count as well.
+
+    Raises :class:`CalibrationError` when the heading spans less than ``MIN_SPAN_DEG`` under
+    one weather."""
     from scipy.optimize import least_squares
 
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
@@ -311,18 +326,26 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
         raise CalibrationError(f"calibrate: {len(headings)} windows of {2 * BLOCK_S:g} s "
                                "with heading and velocity; expected at least 3 minutes of "
                                "station keeping")
-    ref = math.atan2(np.sin(np.radians(headings)).mean(), np.cos(np.radians(headings)).mean())
-    rel = signed_deg(headings - math.degrees(ref))
-    span = float(rel.max() - rel.min())
+    together = _span_deg(headings)
+    span = together if one_weather or len(blocks) == 1 else max(
+        _span_deg(b.heading_deg) for b in blocks)
     if span < MIN_SPAN_DEG:
+        if len(blocks) > 1 and not one_weather:
+            raise CalibrationError(
+                f"calibrate: each log has a weather of its own, and the widest log spans "
+                f"{span:.0f} deg of heading (the logs together {together:.0f} deg); expected "
+                f"a sweep of at least {MIN_SPAN_DEG:.0f} deg within a log, or logs of one "
+                "weather (--one-weather) that span as much together")
         raise CalibrationError(
             f"calibrate: the logs span {span:.0f} deg of heading; expected a sweep of at "
             f"least {MIN_SPAN_DEG:.0f} deg (e.g. ±45 deg in 3 minutes: see the sweep in "
             "`windward trials`)")
     total = sum(t.map.max_thrust_ahead_n for t in v.thrusters) or 1.0
-    nw = 6 * len(blocks)
+    n_weathers = 1 if one_weather else len(blocks)
+    weather_of = [0 if one_weather else j for j in range(len(blocks))]
+    nw = 6 * n_weathers
     w_scale = np.tile([PRIOR_CURRENT_MPS] * 2 + [PRIOR_WIND_MPS] * 2
-                      + [PRIOR_OTHER_SHARE * total] * 2, len(blocks))
+                      + [PRIOR_OTHER_SHARE * total] * 2, n_weathers)
 
     def unpack(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return prior + z[:len(params)] * prior_std, z[len(params):] * w_scale
@@ -332,8 +355,8 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
         vv = with_values(v, params, x)
         res = []
         for j, b in enumerate(blocks):
-            cur, wind, other = w[6 * j:6 * j + 2], w[6 * j + 2:6 * j + 4], w[6 * j + 4:6 * j + 6]
-            r = _tau_ne(vv, b) + _weather_ne(vv, b, cur, wind) + other - b.lhs_ne
+            wj = w[6 * weather_of[j]:6 * weather_of[j] + 6]
+            r = _tau_ne(vv, b) + _weather_ne(vv, b, wj[0:2], wj[2:4]) + wj[4:6] - b.lhs_ne
             res.append(r[np.all(np.isfinite(r), axis=1)].ravel())
         return np.concatenate(res)
 
@@ -346,11 +369,12 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     # the mean imbalance, and a light current and wind push the same way (a wind or current
     # of exactly zero has no gradient: the forces are quadratic in them)
     z0 = np.zeros(len(params) + nw)
-    for j, b in enumerate(blocks):
-        gap = -np.nanmean(_tau_ne(v, b) - b.lhs_ne, axis=0)
+    for g in range(n_weathers):
+        mine = [b for j, b in enumerate(blocks) if weather_of[j] == g]
+        gap = -np.nanmean(np.concatenate([_tau_ne(v, b) - b.lhs_ne for b in mine]), axis=0)
         push = gap / max(float(np.hypot(*gap)), 1e-9)
         start = np.r_[0.1 * push, 3.0 * push, gap]  # wind and current go where they push
-        z0[len(params) + 6 * j:len(params) + 6 * j + 6] = start / w_scale[6 * j:6 * j + 6]
+        z0[len(params) + 6 * g:len(params) + 6 * g + 6] = start / w_scale[6 * g:6 * g + 6]
     before = balance(np.r_[np.zeros(len(params)), np.zeros(nw)])
     fit = least_squares(residuals, z0, x_scale=1.0, method="trf")
     # the balance's noise from the first fit's residuals: per degree of freedom, with the
@@ -378,8 +402,8 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
                            correlation)
     if name:
         out = out.model_copy(update={"name": name})
-    weather_ne = [(tuple(float(x) for x in w[6 * j:6 * j + 2]),
-                   tuple(float(x) for x in w[6 * j + 2:6 * j + 4])) for j in range(len(blocks))]
+    weather_ne = [(tuple(float(x) for x in w[6 * g:6 * g + 2]),
+                   tuple(float(x) for x in w[6 * g + 2:6 * g + 4])) for g in weather_of]
     weather = [describe_weather(c, wd) for c, wd in weather_ne]
     table = pd.DataFrame({"name": [p.name for p in params], "prior": prior, "value": x,
                           "std_error": se, "prior_std": prior_std})

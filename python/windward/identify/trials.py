@@ -69,7 +69,8 @@ class TrialsProgram:
                   f"{self.vessel.name}.toml -o calibrated.toml` fits each drive's gain, reverse "
                   "factor and idle thrusts from it (docs/identification.md). The normal "
                   "heading changes of a day at anchor-hold do as well, once they span "
-                  "40 deg or more."]
+                  "40 deg or more within a log (or across the logs of one outing in the "
+                  "same weather, with `--one-weather`)."]
         movable = [t.id for t in self.vessel.thrusters if t.mount.kind != "fixed"]
         if movable:
             lines += ["", "## At the dock: the zero of each steering or azimuth sensor", "",
