@@ -90,6 +90,15 @@ def test_writes_a_vessel_file_the_estimators_and_simulator_read(calm_log, tmp_pa
     assert r.metrics()["median_error_deg"] < 5.0
 
 
+def test_identification_drops_a_calibration_s_correlation_of_the_base(calm_log):
+    # the correlation of a calibrated base belongs to its errors, not to the identified ones
+    d = BASE.model_dump(mode="python")
+    d["uncertainty_correlation"] = {"parameters": ["port.gain", "stbd.gain"],
+                                    "matrix": [[1.0, 0.6], [0.6, 1.0]]}
+    res = idn.identify(calm_log, ww.load_vessel(d))
+    assert res.vessel.uncertainty_correlation is None
+
+
 def test_arx_fit_predicts_validation_data(calm_log, tmp_path):
     fit = idn.fit_arx(calm_log, BASE)
     assert fit.validation["one_step_u"] < 0.3 and fit.validation["one_step_v"] < 0.5

@@ -284,6 +284,8 @@ def _result(b: Vessel, method: str, params: list[Parameter], x: np.ndarray, fit,
     values = [vals[p.name] for p in params]
     vessel = with_uncertainty(with_values(b, params, values, name=name or f"{b.name}-identified"),
                               params, values, se, gain_rel=0.10, reverse_factor_rel=0.20)
+    # the base's correlation (a calibration's) belongs to the errors it had, not to these
+    vessel = vessel.model_copy(update={"uncertainty_correlation": None})
     sim = simulate(x)
     segs = []
     stds = np.nanstd(meas, axis=0)
