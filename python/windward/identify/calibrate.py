@@ -96,6 +96,14 @@ class CalibrationResult:
         for _, r in self.parameters.iterrows():
             lines.append(f"{r['name']:<26}{r['prior']:>12.5g}{r['value']:>12.5g}"
                          f"{r['std_error']:>10.3g}{r['prior_std']:>10.3g}")
+        if self.correlation is not None and len(self.parameters) > 1:
+            names = list(self.parameters["name"])
+            pairs = sorted(((abs(self.correlation[a, b]), a, b) for a in range(len(names))
+                            for b in range(a)), reverse=True)[:4]
+            lines.append("strongest correlations of the fitted errors (written to the vessel "
+                         "as [uncertainty_correlation]): " + ", ".join(
+                             f"{names[a]} ~ {names[b]} {self.correlation[a, b]:+.2f}"
+                             for _, a, b in pairs))
         for i, (c, w) in enumerate(self.weather_ne):
             lines.append(f"log {i}: " + weather_line(c, w))
         return "\n".join(lines + self.notes) + "\n"
