@@ -2,7 +2,9 @@
 
 Accuracy and ±1σ coverage per method over the built-in thesis scenarios with other seeds
 (the tests use the built-in seeds), and samples per second per method, batch and streaming.
-Run: ``python benchmarks/bench_estimators.py``; record the numbers in docs/performance.md.
+Run: ``python benchmarks/bench_estimators.py`` (``--correlated``: the speed only, the vessel
+carrying a correlation of all its thrust-map parameters, as a calibrated one does); record the
+numbers in docs/performance.md.
 """
 
 from __future__ import annotations
@@ -41,10 +43,24 @@ def accuracy(seeds: list[int]) -> None:
               f"{np.max(g('p95_error_deg')):>10.2f}")
 
 
-def speed(hours: float) -> None:
+def correlated(v: ww.Vessel, r: float = 0.3) -> ww.Vessel:
+    """The vessel with every pair of its thrusters' uncertain parameters correlated by ``r``
+    (what a calibrated vessel carries: its cost, not its numbers)."""
+    names = [f"{t.id}.{p}" for t in v.thrusters
+             for p in ("gain", "reverse_factor", "idle_ahead", "idle_astern", "angle")]
+    d = v.model_dump(mode="python")
+    d["uncertainty_correlation"] = {
+        "parameters": names,
+        "matrix": [[1.0 if a == b else r for b in range(len(names))] for a in range(len(names))]}
+    return ww.load_vessel(d)
+
+
+def speed(hours: float, with_correlation: bool = False) -> None:
     scn = ww.load_scenario("thesis-facing").with_changes(duration_s=3600.0 * hours)
     log = ww.simulate(scn).without_truth()
-    v = scn.vessel
+    v = correlated(scn.vessel) if with_correlation else scn.vessel
+    if with_correlation:
+        print("\nthe vessel's thrusters' parameters all correlated ([uncertainty_correlation])")
     cols = core_columns(log, v)
     n = len(cols["time_s"])
     print(f"\nspeed over a {hours:g} h 10 Hz log ({n} samples), best of 3")
@@ -82,6 +98,9 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102, 103, 104, 105])
     ap.add_argument("--hours", type=float, default=1.0)
+    ap.add_argument("--correlated", action="store_true",
+                    help="speed only, with every thrust-map parameter correlated")
     a = ap.parse_args()
-    accuracy(a.seeds)
-    speed(a.hours)
+    if not a.correlated:
+        accuracy(a.seeds)
+    speed(a.hours, a.correlated)
