@@ -101,11 +101,30 @@ fn no_estimator_allocates_per_sample() {
     .unwrap();
     let mut scales = windward_core::estimators::kalman::KalmanSettings::default();
     scales.environment.thrust_scales = true;
+    // and every method again on the vessel with its thrusters' errors correlated (a
+    // calibrated vessel's `uncertainty_correlation`)
+    let mut correlated = scn.vessel.clone();
+    let names: Vec<String> = correlated
+        .thrusters
+        .iter()
+        .flat_map(|t| ["gain", "reverse_factor", "idle_ahead"].map(|p| format!("{}.{p}", t.id)))
+        .collect();
+    let n = names.len();
+    correlated.uncertainty_correlation = Some(windward_core::thruster::UncertaintyCorrelation {
+        parameters: names,
+        matrix: (0..n)
+            .map(|a| (0..n).map(|b| if a == b { 1.0 } else { 0.3 }).collect())
+            .collect(),
+    });
+    assert!(windward_core::estimators::correlation_matrix(&correlated)
+        .unwrap()
+        .is_some());
     let runs = METHOD_NAMES
         .iter()
-        .map(|n| (*n, None))
-        .chain([("kalman", Some(scales))]);
-    for (name, kalman) in runs {
+        .map(|n| (*n, None, &scn.vessel))
+        .chain([("kalman", Some(scales), &scn.vessel)])
+        .chain(METHOD_NAMES.iter().map(|n| (*n, None, &correlated)));
+    for (name, kalman, vessel) in runs {
         let cfg = MethodConfig {
             name: name.to_string(),
             rls_lambda_per_s: Some(0.95),
@@ -113,7 +132,7 @@ fn no_estimator_allocates_per_sample() {
             kalman,
             model_check: true,
         };
-        let mut est = Streaming::new(Pipeline::new(&cfg, &scn.vessel).unwrap());
+        let mut est = Streaming::new(Pipeline::new(&cfg, vessel).unwrap());
         let before = allocations();
         for s in &samples {
             est.update(s);
