@@ -164,6 +164,8 @@ def test_trials_program_checklist_and_scenario():
     # the dock check of each steering sensor's zero, for the drives that steer, and only them
     assert "angle_offset_deg" in text and "port, stbd" in text
     assert "angle_offset_deg" not in otter.checklist()
+    # and of each idle thrust, for the drives with a linear map (the otter's are quadratic)
+    assert "idle_astern_n" in text and "idle thrust (for light" not in otter.checklist()
 
 
 def test_a_boat_without_sway_force_holds_sway_at_the_base():

@@ -66,8 +66,9 @@ class TrialsProgram:
                   "Hold station (joystick or DP hold) in whatever weather there is, and turn "
                   "the heading setpoint: +45 deg, back, -45 deg, back, about 40 s at each, "
                   "3 minutes in all. Log the same signals. `windward calibrate LOG --vessel "
-                  f"{self.vessel.name}.toml -o calibrated.toml` fits each drive's gain, reverse "
-                  "factor and idle thrusts from it (docs/identification.md). The normal "
+                  f"{self.vessel.name}.toml -o calibrated.toml` fits each drive's thrust map "
+                  "(its gain, reverse factor and idle thrusts, or its levels ahead and "
+                  "astern) and angle offset from it (docs/identification.md). The normal "
                   "heading changes of a day at anchor-hold do as well, once they span "
                   "40 deg or more within a log (or across the logs of one outing in the "
                   "same weather, with `--one-weather`)."]
@@ -82,6 +83,17 @@ class TrialsProgram:
                       "mechanical stop's centre, read its logged angle, and write the "
                       "negative of the reading as the drive's `angle_offset_deg` in the "
                       "vessel file (docs/vessels.md)."]
+        idling = [t.id for t in self.vessel.thrusters if t.map.kind == "linear"]
+        if idling:
+            lines += ["", "## At the dock: each drive's idle thrust (for light weather)", "",
+                      "In light weather the drives work at idle, and their idle thrusts "
+                      "decide the direction; a heading sweep pins them only to about 0.8 of "
+                      "their default uncertainty. Made fast to the dock through a load cell, "
+                      "put each drive (" + ", ".join(idling) + ") in gear at idle, ahead and "
+                      "then astern, for a minute each: the mean pull is its `idle_ahead_n` "
+                      "or `idle_astern_n`, and its spread over the minute (or the cell's "
+                      "accuracy, if larger) the uncertainty's `idle_ahead_n` or "
+                      "`idle_astern_n` (docs/vessels.md)."]
         return "\n".join(lines) + "\n"
 
     def scenario_dict(self, *, name: str = "trials", seed: int = 0,
