@@ -78,6 +78,10 @@ def test_without_heading_diversity_it_refuses_naming_the_sweep():
     with pytest.raises(CalibrationError, match=r"span \d+ deg of heading; expected a sweep") as e:
         calibrate(sweep(3, span=5.0).without_truth(), planted())
     assert "\n" not in str(e.value)
+    # two such logs, at one heading together: the same message (not --one-weather's)
+    still = sweep(3, span=5.0).without_truth()
+    with pytest.raises(CalibrationError, match=r"the logs span \d+ deg of heading; expected"):
+        calibrate([still, still], planted())
 
 
 def test_calibrate_command_writes_the_vessel_and_refuses_in_one_line(tmp_path):

@@ -338,14 +338,14 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     span = together if one_weather or len(blocks) == 1 else max(
         _span_deg(b.heading_deg) for b in blocks)
     if span < MIN_SPAN_DEG:
-        if len(blocks) > 1 and not one_weather:
+        if len(blocks) > 1 and not one_weather and together >= MIN_SPAN_DEG:
             raise CalibrationError(
                 f"calibrate: each log has a weather of its own, and the widest log spans "
                 f"{span:.0f} deg of heading (the logs together {together:.0f} deg); expected "
                 f"a sweep of at least {MIN_SPAN_DEG:.0f} deg within a log, or logs of one "
                 "weather (--one-weather) that span as much together")
         raise CalibrationError(
-            f"calibrate: the logs span {span:.0f} deg of heading; expected a sweep of at "
+            f"calibrate: the logs span {together:.0f} deg of heading; expected a sweep of at "
             f"least {MIN_SPAN_DEG:.0f} deg (e.g. ±45 deg in 3 minutes: see the sweep in "
             "`windward trials`)")
     total = sum(t.map.max_thrust_ahead_n for t in v.thrusters) or 1.0
