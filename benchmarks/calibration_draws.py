@@ -89,20 +89,16 @@ def main(draws: int, seed: int, idle_angle: bool = False) -> None:
                 rows += list(pool.map(lambda i, s=score: s(i, kind="perturbed"),
                                       range(len(cells))))
     df = pd.DataFrame(rows)
+    calibrated = df[df.model == "calibrated"]
+    print(calibrated.pivot_table(index=["vessel", "weather"], columns="draw",
+                                 values="median_error_deg", aggfunc="median").round(1).to_string())
     if idle_angle:
-        summary(df[df.model == "perturbed"], "perturbed (idle thrusts and angle offsets too)")
-        summary(df[df.model == "calibrated"], "calibrated")
-    df = df[df.model == "calibrated"]
-    print(df.pivot_table(index=["vessel", "weather"], columns="draw",
-                         values="median_error_deg", aggfunc="median").round(1).to_string())
-    e = df.median_error_deg
-    print(f"\n{len(df)} cells over {draws} draws: median {e.median():.2f}°, "
-          f"p90 {e.quantile(0.9):.2f}°, beyond 30° {100 * (e > 30).mean():.1f} %, "
-          f"coverage {df.coverage.median():.2f}, calibration {df.calibrate_s.median():.1f} s "
-          f"median ({df.calibrate_s.max():.1f} s max)")
-    print(f"median sigma {df.sigma_deg.median():.1f}° (the others than light: "
-          f"{df[df.weather != 'light'].sigma_deg.median():.1f}°), cells mostly ok "
-          f"{100 * (df.ok_share > 0.5).mean():.0f} %, of them beyond 3σ: {int(df.dishonest.sum())}")
+        summary(df[df.model == "perturbed"], "\nperturbed (idle thrusts and angle offsets too)")
+    summary(calibrated, f"\ncalibrated, {draws} draws")
+    df = calibrated
+    print(f"median sigma outside light weather "
+          f"{df[df.weather != 'light'].sigma_deg.median():.1f}°; calibration "
+          f"{df.calibrate_s.median():.1f} s median ({df.calibrate_s.max():.1f} s max)")
     for d, g in df.groupby("draw"):
         print(f"draw {d}: median {g.median_error_deg.median():.2f}°, "
               f"p90 {g.median_error_deg.quantile(0.9):.2f}°")

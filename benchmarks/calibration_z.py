@@ -2,7 +2,7 @@
 
     python benchmarks/calibration_z.py [--draws 4] [--first 10]
 
-Simulates the bench's 200 s sweep (`bench.calibrated_models`' programme) for each vessel but
+Simulates the bench's 200 s sweep (`bench.sweep_scenario`) for each vessel but
 the otter in each kind of weather, calibrates each draw of the perturbed model (draws
 ``first`` .. ``first + draws - 1`` of the bench's rule) from it, and prints per parameter
 (and per vessel and parameter) the median of |fitted - true| / SE, which is 0.67 for a
@@ -22,35 +22,24 @@ import pandas as pd
 from windward import bench
 from windward.config import load_scenario, load_vessel
 from windward.identify import calibrate
-from windward.identify.calibrate import _params
+from windward.identify.calibrate import calibration_parameters
 from windward.perturb import perturbed_vessel
 from windward.sim import simulate_many
 
 VESSELS = ("cruiser-50ft", "supply", "thesis-30ft")
 
 
-def sweep_scenario(vessel: str, weather: str) -> dict:
-    d = bench.scenario_of(bench.Cell(vessel, weather, 0.0, 97), 0)
-    h = d["initial"]["heading_deg"]
-    d.update(name=f"{vessel}-{weather}-sweep", duration_s=200.0, setpoints=[
-        {"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": h},
-        {"time_s": 40.0, "heading_deg": h + 45.0}, {"time_s": 80.0, "heading_deg": h},
-        {"time_s": 120.0, "heading_deg": h - 45.0}, {"time_s": 160.0, "heading_deg": h}])
-    d.pop("weather_change", None)
-    return d
-
-
 def main(draws: int, first: int) -> None:
     nominal = {v: load_vessel(v) for v in bench.NOMINAL}
     jobs = [(v, k) for v in VESSELS for k in bench.WEATHER_KINDS]
-    logs = simulate_many([load_scenario(sweep_scenario(v, k)) for v, k in jobs])
+    logs = simulate_many([load_scenario(bench.sweep_scenario(v, k, 0)) for v, k in jobs])
     rows = []
     for draw in range(first, first + draws):
         rng = np.random.default_rng([draw, 99])  # the bench's rule, draw by draw
         pert = {v: perturbed_vessel(nominal[v], rng) for v in bench.NOMINAL}
         for (v, k), log in zip(jobs, logs, strict=True):
             res = calibrate(log.without_truth(), pert[v])
-            params, _, _ = _params(nominal[v])
+            params, _, _ = calibration_parameters(nominal[v])
             for p, (_, r) in zip(params, res.parameters.iterrows(), strict=True):
                 rows.append({"vessel": v, "weather": k, "parameter": r["name"].split(".")[-1],
                              "z": (r["value"] - p.value(nominal[v])) / r["std_error"],

@@ -162,6 +162,19 @@ def identified_models(vessels: list[str], base_seed: int) -> dict[str, tuple[Any
     return out
 
 
+def sweep_scenario(vessel: str, weather: str, base_seed: int) -> dict[str, Any]:
+    """The calibration row's sweep (a dict in the scenario schema): the vessel holding station
+    in that kind of weather while its heading steps +45, back, -45, back (200 s)."""
+    d = scenario_of(Cell(vessel, weather, 0.0, 97), base_seed)
+    h = d["initial"]["heading_deg"]
+    d.update(name=f"{vessel}-{weather}-sweep", duration_s=200.0, setpoints=[
+        {"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": h},
+        {"time_s": 40.0, "heading_deg": h + 45.0}, {"time_s": 80.0, "heading_deg": h},
+        {"time_s": 120.0, "heading_deg": h - 45.0}, {"time_s": 160.0, "heading_deg": h}])
+    d.pop("weather_change", None)
+    return d
+
+
 def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers: list[str],
                       base_seed: int, workers: int | None = None
                       ) -> dict[tuple[str, str], tuple[Vessel | None, str, float]]:
@@ -176,16 +189,7 @@ def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers
 
     out: dict[tuple[str, str], tuple[Vessel | None, str, float]] = {}
     jobs = [(v, k) for v in vessels for k in weathers if v != "otter"]
-    scns = []
-    for v, k in jobs:
-        d = scenario_of(Cell(v, k, 0.0, 97), base_seed)
-        h = d["initial"]["heading_deg"]
-        d.update(name=f"{v}-{k}-sweep", duration_s=200.0, setpoints=[
-            {"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": h},
-            {"time_s": 40.0, "heading_deg": h + 45.0}, {"time_s": 80.0, "heading_deg": h},
-            {"time_s": 120.0, "heading_deg": h - 45.0}, {"time_s": 160.0, "heading_deg": h}])
-        d.pop("weather_change", None)
-        scns.append(load_scenario(d))
+    scns = [load_scenario(sweep_scenario(v, k, base_seed)) for v, k in jobs]
     logs = simulate_many(scns, workers=workers) if scns else []
     for (v, k), log in zip(jobs, logs, strict=True):
         t0 = time.perf_counter()

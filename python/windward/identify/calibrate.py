@@ -235,7 +235,7 @@ def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
     return blocks
 
 
-def _params(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
+def calibration_parameters(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.ndarray]:
     """Per drive what decides the direction, with its prior (the vessel's value) and prior
     sigma (its uncertainty, docs/vessels.md): a linear map's gain, reverse factor and idle
     thrusts; a quadratic or table map's level ahead and astern (:class:`DriveScale`); a
@@ -326,7 +326,7 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
 
     v = vessel if isinstance(vessel, Vessel) else load_vessel(vessel)
     logs = logs if isinstance(logs, list) else [logs]
-    params, prior, prior_std = _params(v)
+    params, prior, prior_std = calibration_parameters(v)
     blocks = [_blocks(lg, v) for lg in logs]
     headings = np.concatenate([b.heading_deg for b in blocks])
     headings = headings[np.isfinite(headings)]

@@ -403,8 +403,8 @@ def with_correlation(v: Vessel, params: Sequence[Parameter], correlation: np.nda
                 names.append(name)
                 owner.append(k)
     c = np.asarray(correlation, dtype=float)
-    matrix = [[1.0 if a == b else float(np.clip(c[owner[a], owner[b]], -1.0, 1.0))
-               for b in range(len(names))] for a in range(len(names))]
+    matrix = [[1.0 if a == b else float(c[owner[a], owner[b]]) for b in range(len(names))]
+              for a in range(len(names))]
     d["uncertainty_correlation"] = {"parameters": names, "matrix": matrix} if names else None
     return load_vessel(d)
 
