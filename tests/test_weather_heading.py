@@ -88,6 +88,62 @@ def test_the_advice_predicts_the_saving_the_turn_then_gives():
     assert np.isnan(r.extra["suggested_heading_deg"][np.asarray(r.status != "ok")]).all()
 
 
+def rib() -> dict:
+    """A 7 m RIB with one steerable outboard and an electric bow thruster: held obliquely
+    to the weather its sideways force needs a yaw moment (the outboard's steering limit ties
+    its sideways force to its lengthwise one), which the weather's own moment supplies."""
+    linear = {"kind": "linear", "reverse_factor": 0.55}
+    return {"name": "rib-7m", "length_m": 7.0,
+            "mass": {"mass_kg": 1800.0, "inertia_z_kgm2": 5500.0, "added_mass_surge_kg": 180.0,
+                     "added_mass_sway_kg": 1400.0, "added_mass_yaw_kgm2": 3300.0},
+            "damping": {"surge_linear_ahead": 100.0, "surge_linear_astern": 150.0,
+                        "sway_linear": 350.0, "yaw_linear": 2500.0,
+                        "surge_quadratic_ahead": 120.0, "surge_quadratic_astern": 240.0,
+                        "sway_quadratic": 1200.0, "yaw_quadratic": 15000.0},
+            "windage": {"frontal_area_m2": 2.5, "lateral_area_m2": 6.0, "c_x": 0.6,
+                        "c_y": 0.9, "c_n": 0.1},
+            "thrusters": [
+                {"id": "main", "x_m": -3.3, "y_m": 0.0, "time_constant_s": 0.4,
+                 "mount": {"kind": "steerable", "max_steering_deg": 35.0,
+                           "steering_rate_dps": 40.0},
+                 "map": linear | {"gain_n": 4500.0, "idle_ahead_n": 250.0,
+                                  "idle_astern_n": 200.0}},
+                {"id": "bow", "x_m": 2.8, "y_m": 0.0, "time_constant_s": 0.3,
+                 "mount": {"kind": "fixed", "angle_deg": 90.0},
+                 "map": {"kind": "linear", "gain_n": 600.0, "reverse_factor": 1.0,
+                         "idle_ahead_n": 0.0, "idle_astern_n": 0.0}}]}
+
+
+@pytest.mark.parametrize("seed", [61, 62])
+def test_a_single_outboard_with_a_bow_thruster_gets_advice_off_the_weather(seed):
+    """Held 60 deg off the weather, the RIB's drives cannot make the force with no yaw
+    moment; the advice still suggests the bow into the weather and a saving, with the
+    moment that suits the drives best: a lower bound on the saving the turn then gives."""
+    def run(mode: str) -> ww.Log:
+        return ww.simulate(ww.load_scenario({
+            "name": "rib", "vessel": rib(), "duration_s": 300.0, "seed": seed,
+            "initial": {"heading_deg": 140.0}, "controller": {"heading_mode": mode},
+            "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0,
+                           "heading_deg": 140.0}],
+            "wind": {"speed_mps": 5.0, "from_deg": 200.0, "gust_std_mps": 0.8},
+            "current": {"speed_mps": 0.2, "to_deg": 20.0},
+            "waves": {"mean_force_n": 40.0, "from_deg": 200.0, "oscillation_std_n": 20.0}}))
+
+    fixed = run("fixed")
+    r = ww.estimate(fixed.without_truth(), ww.load_vessel(rib()), methods=["kalman"])["kalman"]
+    ok = np.asarray(r.status == "ok")
+    assert ok[len(ok) // 2:].mean() > 0.9
+    saving = r.extra["thrust_saving_pct"][ok]
+    assert np.isfinite(saving).mean() > 0.95, np.isfinite(saving).mean()
+    truth = fixed["true_weather_from_deg"].to_numpy()[ok]
+    off = circular_error_deg(r.extra["suggested_heading_deg"][ok], truth)
+    assert np.median(np.abs(off)) < 10.0
+    turned = run("weather-optimal")
+    actual = 100.0 * (1.0 - summed_thrust_n(turned, 150.0) / summed_thrust_n(fixed, 150.0))
+    late = np.median(saving[len(saving) // 2:])
+    assert 0.0 < late <= actual, (late, actual)
+
+
 @pytest.mark.parametrize("seed", [41, 42, 43])
 def test_the_hysteresis_holds_under_gusts(seed):
     """Strong gusts (35 % of the wind speed) swing the estimate; the heading setpoint starts

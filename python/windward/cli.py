@@ -146,7 +146,9 @@ def _fmt(v: float, unit: str = "") -> str:
 
 def _advice(final: dict) -> str:
     h, p = final.get("suggested_heading_deg", math.nan), final.get("thrust_saving_pct", math.nan)
-    return "–" if not (math.isfinite(h) and math.isfinite(p)) else f"{h:.0f}° −{p:.0f}%"
+    if not math.isfinite(h):
+        return "–"
+    return f"{h:.0f}° −{p:.0f}%" if math.isfinite(p) else f"{h:.0f}°"
 
 
 def _estimate_table(title: str, results: dict) -> Table:

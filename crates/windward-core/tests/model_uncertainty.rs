@@ -247,3 +247,54 @@ fn a_correlation_that_is_not_one_is_refused_naming_the_field() {
     ];
     assert!(model(v).contains("not positive semi-definite"));
 }
+
+/// A 7 m RIB (the thesis boat's hull data): one steerable outboard (35 deg) at the stern
+/// and a bow thruster.
+fn rib() -> Vessel {
+    serde_json::from_str(include_str!("data/vessel-rib-7m.json")).unwrap()
+}
+
+#[test]
+fn an_oblique_force_a_single_outboard_cannot_hold_without_a_moment_gets_the_cheapest_one() {
+    use windward_core::advice::Advisor;
+    let adv = Advisor::new(&rib(), 0.0).unwrap();
+    // 200 N pushing 70 deg off the bow: 68 N ahead, 188 N abeam. With no yaw moment the
+    // outboard (sideways at most tan 35 deg of its lengthwise force) and the bow thruster
+    // cannot share it; with one they can
+    let (psi, push) = (0.0_f64, 70f64.to_radians() + PI);
+    let f = [200.0 * push.cos(), 200.0 * push.sin()];
+    assert!(adv.thrust_to_hold_n(f, psi).is_nan());
+    let free = adv.thrust_to_hold_free_moment_n(f, psi);
+    assert!(free.is_finite(), "{free}");
+    // the least over the moments: no moment on a fine grid needs less, beyond the 1 % of
+    // the force a hold may fall short by (which the grid may spend, the search does not)
+    let mut least = f64::INFINITY;
+    for k in -2000..=2000 {
+        let t = adv.thrust_to_hold_with_moment_n(f, psi, k as f64);
+        if t.is_finite() {
+            least = least.min(t);
+        }
+    }
+    assert!(least.is_finite());
+    assert!(free <= least + 0.01 * 200.0, "{free} against {least}");
+    assert!(free >= least - 0.01 * 200.0, "{free} against {least}");
+    // at least the force itself (every newton of it comes from some drive)
+    assert!(free >= 200.0 * (1.0 - 1e-9));
+    // bow-on, no moment is needed and the two agree
+    let ahead = [-200.0, 0.0];
+    let zero = adv.thrust_to_hold_n(ahead, psi);
+    assert!(zero.is_finite());
+    assert_eq!(adv.thrust_to_hold_free_moment_n(ahead, psi), zero);
+    // and the advice gives a saving where it gave none
+    let est = windward_core::estimators::Estimate {
+        weather_from_rad: 70f64.to_radians(),
+        force_n: 200.0,
+        status: windward_core::estimators::Status::Ok,
+        ..Default::default()
+    };
+    let a = adv.advise(&est, psi);
+    assert!(
+        a.thrust_saving_pct > 0.0 && a.thrust_saving_pct < 100.0,
+        "{a:?}"
+    );
+}

@@ -146,3 +146,27 @@ fn no_estimator_allocates_per_sample() {
         );
     }
 }
+
+#[test]
+fn the_advice_allocates_nothing_per_sample_even_when_it_searches_a_yaw_moment() {
+    use windward_core::advice::Advisor;
+    use windward_core::estimators::{Estimate, Status};
+    // a RIB held 70 deg off the weather: its force needs a yaw moment, which the advice
+    // searches for (advice.rs)
+    let v: windward_core::model::Vessel =
+        serde_json::from_str(include_str!("data/vessel-rib-7m.json")).unwrap();
+    let adv = Advisor::new(&v, 0.0).unwrap();
+    let est = Estimate {
+        weather_from_rad: 70f64.to_radians(),
+        force_n: 200.0,
+        status: Status::Ok,
+        ..Default::default()
+    };
+    let before = allocations();
+    let mut saving = 0.0;
+    for k in 0..100 {
+        saving += adv.advise(&est, 1e-3 * k as f64).thrust_saving_pct;
+    }
+    assert_eq!(allocations() - before, 0);
+    assert!(saving.is_finite() && saving > 0.0);
+}
