@@ -182,3 +182,38 @@ def test_a_boat_without_sway_force_holds_sway_at_the_base():
               "yaw_linear"):
         assert abs(tab.loc[n, "value"] / _value(truth, n) - 1) < 0.05, n
     assert "held at the base" in res.summary()
+
+
+def test_a_bow_thruster_beside_the_main_drive_keeps_a_map_of_its_own():
+    """A 7 m RIB: one outboard and an electric bow thruster (no idle thrust, as much thrust
+    astern as ahead). Identification fits the outboard's map and the bow thruster's own
+    gain and reverse factor from a base 10 % off in the outboard's gain; the bow thruster's
+    idle thrusts stay 0. (One map shared by both drives, as before, gave the bow thruster
+    the outboard's idle thrust and refused the trials.)"""
+    from test_weather_heading import rib
+
+    truth = ww.load_vessel(rib())
+    d = rib()
+    d["thrusters"][0]["map"] |= {"gain_n": 1.1 * 4500.0, "reverse_factor": 0.65}
+    # 1.3 x 1.3 would pass the schema's largest reverse factor, 1.5: the check of each
+    # parameter's excitation steps down instead
+    d["thrusters"][1]["map"]["reverse_factor"] = 1.3
+    base = ww.load_vessel(d)
+    log = idn.simulate_trials(idn.trials_program(truth), seed=2, truth=truth)
+    res = idn.identify(log, base)
+    tab = res.parameters.set_index("name")
+    assert "bow.gain_n" in tab.index and "bow.reverse_factor" in tab.index
+    assert "bow.idle_ahead_n" not in tab.index and "bow.idle_astern_n" not in tab.index
+    for name, true in (("thrust_gain", 4500.0), ("reverse_factor", 0.55),
+                       ("idle_ahead_n", 250.0), ("idle_astern_n", 200.0),
+                       ("bow.gain_n", 600.0), ("bow.reverse_factor", 1.0)):
+        r = tab.loc[name]
+        assert abs(r["value"] - true) < 0.025 * true, (name, r)
+        assert abs(r["value"] - true) < 5.0 * r["std_error"], (name, r)
+    main, bow = res.vessel.thrusters
+    assert bow.map.idle_ahead_n == 0.0 and bow.map.idle_astern_n == 0.0
+    assert bow.map.gain_n == pytest.approx(tab.loc["bow.gain_n", "value"])
+    # each drive's gain uncertainty is its own parameter's standard error
+    for t, name in ((main, "thrust_gain"), (bow, "bow.gain_n")):
+        se = tab.loc[name, "std_error"] / tab.loc[name, "value"]
+        assert t.resolved_uncertainty()["gain_rel"] == pytest.approx(se)

@@ -95,6 +95,6 @@ def _identifiable(vessel: Vessel, rng: np.random.Generator, rule: Rule, name: st
               for p in params]
     vals = [p.value(vessel) * (1.0 + rng.uniform(-s, s)) for p, s in
             zip(params, spread, strict=True)]
-    vals = [min(x, 1.2) if p.name == "reverse_factor" else x
+    vals = [min(x, 1.2) if p.name.endswith("reverse_factor") else x
             for p, x in zip(params, vals, strict=True)]
     return with_values(vessel, params, vals, name=name)

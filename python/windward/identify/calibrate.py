@@ -41,6 +41,7 @@ from windward.config import Vessel, load_vessel
 from windward.errors import WindwardError
 from windward.estimate import check_columns, core_columns
 from windward.identify.parameters import (
+    REVERSE_FACTOR_MAX,
     AngleOffset,
     DriveMapValue,
     DriveScale,
@@ -253,8 +254,9 @@ def calibration_parameters(v: Vessel) -> tuple[list[Parameter], np.ndarray, np.n
                                      u["reverse_factor_rel"] * m.reverse_factor),
                                     ("idle_ahead_n", 0.0, u["idle_ahead_n"]),
                                     ("idle_astern_n", 0.0, u["idle_astern_n"])):
-                params.append(DriveMapValue(f"thrusters[{i}].{key}", lower, hint,
-                                            thruster=i, key=key))
+                params.append(DriveMapValue(
+                    f"thrusters[{i}].{key}", lower, hint, thruster=i, key=key,
+                    upper=REVERSE_FACTOR_MAX if key == "reverse_factor" else math.inf))
                 prior.append(float(getattr(m, key)))
                 prior_std.append(max(float(std), 1e-9))
         else:

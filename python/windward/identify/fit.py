@@ -17,6 +17,7 @@ from windward.identify.parameters import (
     IdentificationError,
     Parameter,
     TableKnot,
+    drive_families,
     parameter,
     table_knot_weights,
     vessel_parameters,
@@ -187,8 +188,8 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
 
     x0 = np.concatenate([base_vals / scale, np.zeros(7)])
     lower = np.concatenate([np.array([p.lower for p in params]) / scale, np.full(7, -np.inf)])
-    upper = np.full_like(lower, np.inf)
-    x0 = np.maximum(x0, lower + 1e-9)
+    upper = np.concatenate([np.array([p.upper for p in params]) / scale, np.full(7, np.inf)])
+    x0 = np.clip(x0, lower + 1e-9, upper - 1e-9)
     if method == "stepwise":
         x0[:n_p] = _stepwise_start(b, params, logs, cols, seg, labels) / scale
         x = _stepwise_refine(x0, params, labels, seg, meas, simulate)
@@ -199,7 +200,7 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
         return res
     if method != "joint":
         raise IdentificationError(f"method: got {method!r}; expected joint or stepwise")
-    _check_excitation(params, x0, residuals)
+    _check_excitation(params, x0, upper, residuals)
     fit = least_squares(residuals, x0, bounds=(lower, upper), x_scale=1.0, max_nfev=100,
                         xtol=1e-10, ftol=1e-10)
     if verbose:
@@ -230,13 +231,15 @@ def _held_knots_keep_their_doubt(v: Vessel, base: Vessel, held: list[str]) -> Ve
     return load_vessel(d)
 
 
-def _check_excitation(params: list[Parameter], x0: np.ndarray, residuals) -> None:
+def _check_excitation(params: list[Parameter], x0: np.ndarray, upper: np.ndarray,
+                      residuals) -> None:
     """A parameter whose change moves no residual cannot be identified: say which trial."""
     r0 = residuals(x0)
     for i, p in enumerate(params):
         x = x0.copy()
-        # a 30 % change, or 0.3 scale units for a parameter at (nearly) zero
-        x[i] = 0.3 if abs(x[i]) < 1e-6 else 1.3 * x[i]
+        # a 30 % change (down, where up would pass the schema's bound), or 0.3 scale units
+        # for a parameter at (nearly) zero
+        x[i] = 0.3 if abs(x[i]) < 1e-6 else 1.3 * x[i] if 1.3 * x[i] <= upper[i] else 0.7 * x[i]
         moved = np.abs(residuals(x) - r0)
         if np.sqrt(np.sum(moved**2)) < 1e-3 * max(1.0, math.sqrt(len(r0))):
             raise IdentificationError(
@@ -398,19 +401,25 @@ def _stepwise_start(b: Vessel, params: list[Parameter], logs, cols, seg, labels)
         return d.surge_linear_astern * uu - d.surge_quadratic_astern * uu * uu
 
     lin = [t.map for t in b.thrusters if t.map.kind == "linear"]
-    n = len(b.thrusters)
     if lin:
+        # the idle thrusts are the first family's (the boat's map); the other drives keep
+        # their own (a bow thruster's), which the steady speed at idle also carries
+        fam = drive_families(b)[0]
+        base_idle = {key: sum(getattr(m, key) for m in lin)
+                     for key in ("idle_ahead_n", "idle_astern_n")}
+        others = {key: base_idle[key] - len(fam) * getattr(lin[0], key) for key in base_idle}
         for nm, key in (("idle-ahead", "idle_ahead_n"), ("idle-astern", "idle_astern_n")):
             k = steady(nm)
-            if k.any():
-                vals[key] = abs(drag(float(np.nanmean(u[k])))) / n
+            if k.any() and key in vals:
+                vals[key] = max(abs(drag(float(np.nanmean(u[k])))) - others[key], 0.0) / len(fam)
         k = steady("accelerate-ahead")
         if k.any():
             # tau at base gain; the gain part scales, the idle part is the identified one
             t_model = float(np.nanmean(x_n[k]))
-            idle_part = n * lin[0].idle_ahead_n
-            g = (drag(float(np.nanmean(u[k]))) - n * vals["idle_ahead_n"]) / max(
-                t_model - idle_part, 1e-9) * lin[0].gain_n
+            idle_now = others["idle_ahead_n"] + len(fam) * vals.get("idle_ahead_n",
+                                                                    lin[0].idle_ahead_n)
+            g = (drag(float(np.nanmean(u[k]))) - idle_now) / max(
+                t_model - base_idle["idle_ahead_n"], 1e-9) * parameter("thrust_gain", b).value(b)
             vals["thrust_gain"] = max(g, 1e-3)
         k = steady("sideways-starboard")
         if k.any():

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from windward.config import Vessel, load_vessel
+from windward.config import LinearMap, Vessel, load_vessel
 from windward.errors import WindwardError
 
 
@@ -33,6 +33,7 @@ class Parameter:
     name: str
     lower: float
     manoeuvre: str  # what excites it, for the message when it is not identifiable
+    upper: float = math.inf  # the vessel schema's own bound, where it has one
 
     def value(self, v: Vessel) -> float:
         raise NotImplementedError
@@ -57,7 +58,11 @@ def _linear(d: dict[str, Any]) -> list[int]:
 @dataclass(frozen=True)
 class ThrustGain(Parameter):
     """Every drive's gain ahead scaled together (a linear map's ``gain_n`` or a quadratic
-    one's ``k_ahead_n_per_rpm2``); the value is the first drive's."""
+    one's ``k_ahead_n_per_rpm2``); the value is the first drive's. Its standard error is the
+    uncertainty of the drives in ``known`` (None: every drive); the others (a bow thruster
+    beside the mains) have a :class:`FamilyGain` of their own."""
+
+    known: tuple[int, ...] | None = None
 
     def value(self, v: Vessel) -> float:
         m = v.thrusters[0].map
@@ -70,7 +75,29 @@ class ThrustGain(Parameter):
             t["map"][key] = t["map"][key] / g0 * value
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
-        return [(i, "gain_rel", True) for i in range(len(d["thrusters"]))]
+        drives = range(len(d["thrusters"])) if self.known is None else self.known
+        return [(i, "gain_rel", True) for i in drives]
+
+
+@dataclass(frozen=True)
+class FamilyGain(Parameter):
+    """The gain ahead of one family of alike linear drives beside the boat's first (a bow
+    thruster beside the mains, :func:`drive_families`), its drives scaled together; the
+    value is the family's first drive's ``gain_n``. Set after :class:`ThrustGain`, which
+    scales every drive, so it overrides that for its family."""
+
+    thrusters: tuple[int, ...] = ()
+
+    def value(self, v: Vessel) -> float:
+        return float(v.thrusters[self.thrusters[0]].map.gain_n)
+
+    def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
+        g0 = self.value(base)
+        for i in self.thrusters:
+            d["thrusters"][i]["map"]["gain_n"] = base.thrusters[i].map.gain_n / g0 * value
+
+    def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
+        return [(i, "gain_rel", True) for i in self.thrusters]
 
 
 @dataclass(frozen=True)
@@ -97,20 +124,52 @@ _UNCERTAINTY = {"gain_n": ("gain_rel", True), "reverse_factor": ("reverse_factor
 
 @dataclass(frozen=True)
 class SharedMapValue(Parameter):
-    """A linear map's ``reverse_factor``, ``idle_ahead_n`` or ``idle_astern_n``, one value for
-    every linear drive (the name is the key)."""
+    """A linear map's ``reverse_factor``, ``idle_ahead_n`` or ``idle_astern_n`` (``key``),
+    one value for every drive of one family of alike drives (:func:`drive_families`; the
+    first drive of the family reads it)."""
+
+    key: str = "reverse_factor"
+    thrusters: tuple[int, ...] = (0,)
 
     def value(self, v: Vessel) -> float:
-        return float(getattr(next(t.map for t in v.thrusters if t.map.kind == "linear"),
-                             self.name))
+        return float(getattr(v.thrusters[self.thrusters[0]].map, self.key))
 
     def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
-        for i in _linear(d):
-            d["thrusters"][i]["map"][self.name] = value
+        for i in self.thrusters:
+            d["thrusters"][i]["map"][self.key] = value
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
-        field, rel = _UNCERTAINTY[self.name]
-        return [(i, field, rel) for i in _linear(d)]
+        field, rel = _UNCERTAINTY[self.key]
+        return [(i, field, rel) for i in self.thrusters]
+
+
+#: The vessel schema's largest reverse factor (``LinearMap.reverse_factor``).
+REVERSE_FACTOR_MAX = next(m.le for m in LinearMap.model_fields["reverse_factor"].metadata
+                          if hasattr(m, "le"))
+
+
+def drive_families(v: Vessel) -> list[tuple[int, ...]]:
+    """The linear drives grouped into families of alike drives, in the thrusters' order:
+    the same kind of mount (for a fixed one, a parallel line of thrust) and gains within a
+    factor of 2 of the family's first. Twin outboards are one family; a bow thruster beside
+    them is one of its own, whose reverse factor and idle thrusts are not the outboards'."""
+    families: list[list[int]] = []
+    for i, t in enumerate(v.thrusters):
+        if t.map.kind != "linear":
+            continue
+        for fam in families:
+            f = v.thrusters[fam[0]]
+            if f.mount.kind != t.mount.kind:
+                continue
+            parallel = (t.mount.kind != "fixed" or abs(math.cos(math.radians(
+                t.mount.angle_deg - f.mount.angle_deg))) > 0.9)
+            if (parallel
+                    and 0.5 <= t.map.gain_n / f.map.gain_n <= 2.0):
+                fam.append(i)
+                break
+        else:
+            families.append([i])
+    return [tuple(f) for f in families]
 
 
 @dataclass(frozen=True)
@@ -125,7 +184,8 @@ class DriveMapValue(Parameter):
         return float(getattr(v.thrusters[self.thruster].map, self.key))
 
     def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
-        d["thrusters"][self.thruster]["map"][self.key] = float(max(value, self.lower))
+        d["thrusters"][self.thruster]["map"][self.key] = float(min(max(value, self.lower),
+                                                                   self.upper))
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
         field, rel = _UNCERTAINTY[self.key]
@@ -302,15 +362,35 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
                                      f"{'%' if maps[0].input == 'throttle_pct' else 'rpm'})",
                                      side=side, knot=j))
     else:
-        out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)"))
+        families = drive_families(v)
+        known = None if len(families) <= 1 else tuple(
+            i for i, t in enumerate(v.thrusters)
+            if t.map.kind != "linear" or i in families[0])
+        out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)",
+                              known=known))
     if "table" in kinds:
         pass  # the knots above are the whole map
     elif "linear" in kinds:
-        out += [SharedMapValue("reverse_factor", 0.05,
-                               "astern or sideways-starboard (a drive in reverse)"),
-                SharedMapValue("idle_ahead_n", 0.0, "idle-ahead (in gear ahead at zero throttle)"),
-                SharedMapValue("idle_astern_n", 0.0,
-                               "idle-astern (in gear astern at zero throttle)")]
+        for k, fam in enumerate(families):
+            # the first family's names are the boat's map's; a second family (a bow
+            # thruster beside the mains) is named by its drives
+            prefix = "" if k == 0 else "+".join(v.thrusters[i].id for i in fam) + "."
+            m = v.thrusters[fam[0]].map
+            if k:
+                out.append(FamilyGain(f"{prefix}gain_n", 1e-6,
+                                      "sideways-starboard / turn-starboard (the drive at work)",
+                                      thrusters=fam))
+            out.append(SharedMapValue(f"{prefix}reverse_factor", 0.05,
+                                      "astern or sideways-starboard (a drive in reverse)",
+                                      upper=REVERSE_FACTOR_MAX, key="reverse_factor",
+                                      thrusters=fam))
+            # an idle thrust the vessel gives as 0 (an electric thruster) stays 0
+            for key, trial in (("idle_ahead_n", "idle-ahead (in gear ahead at zero throttle)"),
+                               ("idle_astern_n",
+                                "idle-astern (in gear astern at zero throttle)")):
+                if getattr(m, key) > 0.0:
+                    out.append(SharedMapValue(f"{prefix}{key}", 0.0, trial, key=key,
+                                              thrusters=fam))
     else:
         out += [AsternGain("astern_gain", 1e-6, "astern (propellers reversed)")]
     D = DampingTerm
