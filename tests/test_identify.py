@@ -217,3 +217,52 @@ def test_a_bow_thruster_beside_the_main_drive_keeps_a_map_of_its_own():
     for t, name in ((main, "thrust_gain"), (bow, "bow.gain_n")):
         se = tab.loc[name, "std_error"] / tab.loc[name, "value"]
         assert t.resolved_uncertainty()["gain_rel"] == pytest.approx(se)
+
+
+def shafts_yacht() -> dict:
+    """A 15 m motor yacht: twin fixed shafts, a bow and a stern thruster (electric)."""
+    def drive(tid, x, y, angle, gain, rf, idle):
+        return {"id": tid, "x_m": x, "y_m": y, "time_constant_s": 1.0 if idle else 0.3,
+                "mount": {"kind": "fixed", "angle_deg": angle},
+                "map": {"kind": "linear", "gain_n": gain, "reverse_factor": rf,
+                        "idle_ahead_n": idle, "idle_astern_n": 0.8 * idle}}
+    return {"name": "shafts-15m", "length_m": 15.0,
+            "mass": {"mass_kg": 20000.0, "inertia_z_kgm2": 280000.0,
+                     "added_mass_surge_kg": 2000.0, "added_mass_sway_kg": 16000.0,
+                     "added_mass_yaw_kgm2": 170000.0},
+            "damping": {"surge_linear_ahead": 1000.0, "surge_linear_astern": 1500.0,
+                        "sway_linear": 3600.0, "yaw_linear": 90000.0,
+                        "surge_quadratic_ahead": 700.0, "surge_quadratic_astern": 1400.0,
+                        "sway_quadratic": 7000.0, "yaw_quadratic": 600000.0},
+            "windage": {"frontal_area_m2": 12.0, "lateral_area_m2": 35.0, "c_x": 0.6,
+                        "c_y": 0.9, "c_n": 0.1},
+            "thrusters": [drive("port", -6.0, -1.1, 0.0, 14000.0, 0.65, 900.0),
+                          drive("stbd", -6.0, 1.1, 0.0, 14000.0, 0.65, 900.0),
+                          drive("bow", 6.5, 0.0, 90.0, 3000.0, 1.0, 0.0),
+                          drive("stern", -5.5, 0.0, 90.0, 2500.0, 1.0, 0.0)]}
+
+
+def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_differ():
+    """The twin shafts are one family (one map), the bow and the stern thruster one each
+    (the yaw moment they share tells their gains apart). The base is off per drive: the
+    twins' gains 7 % and 6 % off in opposite senses, the thrusters' 1 % and 18 %. Each
+    family's drives share the fitted gain, so the twins' base difference does not stay (kept
+    as a ratio, it left the fit in a local minimum where the sway damping went to zero)."""
+    truth = ww.load_vessel(shafts_yacht())
+    d = shafts_yacht()
+    for t, g, rf in zip(d["thrusters"], (13000.0, 14850.0, 3040.0, 2060.0),
+                        (0.54, 0.51, 0.93, 1.0), strict=True):
+        t["map"] |= {"gain_n": g, "reverse_factor": rf}
+    base = ww.load_vessel(d)
+    log = idn.simulate_trials(idn.trials_program(truth), seed=3, truth=truth)
+    res = idn.identify(log, base)
+    tab = res.parameters.set_index("name")
+    for name, true in (("thrust_gain", 14000.0), ("reverse_factor", 0.65),
+                       ("bow.gain_n", 3000.0), ("stern.gain_n", 2500.0),
+                       ("bow.reverse_factor", 1.0), ("stern.reverse_factor", 1.0)):
+        r = tab.loc[name]
+        assert abs(r["value"] - true) < max(4.0 * r["std_error"], 0.01 * true), (name, r)
+    port, stbd, _, _ = res.vessel.thrusters
+    assert port.map.gain_n == stbd.map.gain_n
+    forces = idn.damping_forces(res.vessel) / idn.damping_forces(truth) - 1
+    assert np.abs(forces).max() < 0.1, forces

@@ -58,11 +58,13 @@ def _linear(d: dict[str, Any]) -> list[int]:
 @dataclass(frozen=True)
 class ThrustGain(Parameter):
     """Every drive's gain ahead scaled together (a linear map's ``gain_n`` or a quadratic
-    one's ``k_ahead_n_per_rpm2``); the value is the first drive's. Its standard error is the
-    uncertainty of the drives in ``known`` (None: every drive); the others (a bow thruster
-    beside the mains) have a :class:`FamilyGain` of their own."""
+    one's ``k_ahead_n_per_rpm2``); the value is the first drive's. The drives of its family
+    (``family``, :func:`drive_families`) share it, as they share one map. Its standard
+    error is the uncertainty of the drives in ``known`` (None: every drive); the others (a
+    bow thruster beside the mains) have a :class:`FamilyGain` of their own."""
 
     known: tuple[int, ...] | None = None
+    family: tuple[int, ...] = ()
 
     def value(self, v: Vessel) -> float:
         m = v.thrusters[0].map
@@ -70,9 +72,9 @@ class ThrustGain(Parameter):
 
     def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
         g0 = self.value(base)
-        for t in d["thrusters"]:
+        for i, t in enumerate(d["thrusters"]):
             key = "gain_n" if t["map"]["kind"] == "linear" else "k_ahead_n_per_rpm2"
-            t["map"][key] = t["map"][key] / g0 * value
+            t["map"][key] = value if i in self.family else t["map"][key] / g0 * value
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
         drives = range(len(d["thrusters"])) if self.known is None else self.known
@@ -82,9 +84,9 @@ class ThrustGain(Parameter):
 @dataclass(frozen=True)
 class FamilyGain(Parameter):
     """The gain ahead of one family of alike linear drives beside the boat's first (a bow
-    thruster beside the mains, :func:`drive_families`), its drives scaled together; the
-    value is the family's first drive's ``gain_n``. Set after :class:`ThrustGain`, which
-    scales every drive, so it overrides that for its family."""
+    thruster beside the mains, :func:`drive_families`), shared by its drives; the value is
+    the family's first drive's ``gain_n``. Set after :class:`ThrustGain`, which scales
+    every drive, so it overrides that for its family."""
 
     thrusters: tuple[int, ...] = ()
 
@@ -92,9 +94,8 @@ class FamilyGain(Parameter):
         return float(v.thrusters[self.thrusters[0]].map.gain_n)
 
     def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
-        g0 = self.value(base)
         for i in self.thrusters:
-            d["thrusters"][i]["map"]["gain_n"] = base.thrusters[i].map.gain_n / g0 * value
+            d["thrusters"][i]["map"]["gain_n"] = value
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
         return [(i, "gain_rel", True) for i in self.thrusters]
@@ -150,9 +151,12 @@ REVERSE_FACTOR_MAX = next(m.le for m in LinearMap.model_fields["reverse_factor"]
 
 def drive_families(v: Vessel) -> list[tuple[int, ...]]:
     """The linear drives grouped into families of alike drives, in the thrusters' order:
-    the same kind of mount (for a fixed one, a parallel line of thrust) and gains within a
-    factor of 2 of the family's first. Twin outboards are one family; a bow thruster beside
-    them is one of its own, whose reverse factor and idle thrusts are not the outboards'."""
+    the same kind of mount (for a fixed one, a parallel line of thrust), at the same station
+    along the hull (within a tenth of its length) and with gains within a factor of 2 of the
+    family's first. Twin or triple outboards are one family; a bow thruster beside them is
+    one of its own, whose gain, reverse factor and idle thrusts are not the outboards', and
+    so is a stern thruster beside the bow thruster (the yaw moment they must share tells
+    their gains apart)."""
     families: list[list[int]] = []
     for i, t in enumerate(v.thrusters):
         if t.map.kind != "linear":
@@ -163,7 +167,7 @@ def drive_families(v: Vessel) -> list[tuple[int, ...]]:
                 continue
             parallel = (t.mount.kind != "fixed" or abs(math.cos(math.radians(
                 t.mount.angle_deg - f.mount.angle_deg))) > 0.9)
-            if (parallel
+            if (parallel and abs(t.x_m - f.x_m) <= 0.1 * v.length_m
                     and 0.5 <= t.map.gain_n / f.map.gain_n <= 2.0):
                 fam.append(i)
                 break
@@ -366,8 +370,9 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
         known = None if len(families) <= 1 else tuple(
             i for i, t in enumerate(v.thrusters)
             if t.map.kind != "linear" or i in families[0])
+        first = families[0] if families and 0 in families[0] else ()
         out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)",
-                              known=known))
+                              known=known, family=first))
     if "table" in kinds:
         pass  # the knots above are the whole map
     elif "linear" in kinds:
