@@ -224,3 +224,15 @@ def test_live_stops_on_sigint_or_sigterm_even_started_with_sigint_ignored(sig):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_the_advice_column_says_a_saving_a_cost_or_the_heading_alone():
+    from windward.cli import _advice
+
+    nan = float("nan")
+    assert _advice({"suggested_heading_deg": 201.2, "thrust_saving_pct": 91.4}) == "201° −91%"
+    # a predicted saving a hair below zero is no saving, and no "−-0%"
+    assert _advice({"suggested_heading_deg": 201.2, "thrust_saving_pct": -0.3}) == "201° −0%"
+    assert _advice({"suggested_heading_deg": 201.2, "thrust_saving_pct": -5.2}) == "201° +5%"
+    assert _advice({"suggested_heading_deg": 201.2, "thrust_saving_pct": nan}) == "201°"
+    assert _advice({"suggested_heading_deg": nan, "thrust_saving_pct": nan}) == "–"

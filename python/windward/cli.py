@@ -148,15 +148,18 @@ def _advice(final: dict) -> str:
     h, p = final.get("suggested_heading_deg", math.nan), final.get("thrust_saving_pct", math.nan)
     if not math.isfinite(h):
         return "–"
-    return f"{h:.0f}° −{p:.0f}%" if math.isfinite(p) else f"{h:.0f}°"
+    if not math.isfinite(p):
+        return f"{h:.0f}°"
+    saving = round(p)  # a negative saving: the heading costs more (an azimuth boat, say)
+    return f"{h:.0f}° {'−' if saving >= 0 else '+'}{abs(saving):.0f}%"
 
 
 def _estimate_table(title: str, results: dict) -> Table:
     table = Table(title=title, caption="from, ±1σ, status: final estimate; median, p95: "
                   "|error| after convergence; →22.5°, →10°: time until the error stays within; "
                   "cover: share within ±1σ; advice: the heading with the bow into the weather, "
-                  "and the summed thrust the model predicts it saves (windward commands "
-                  "nothing)")
+                  "and the summed thrust the model predicts it saves (+: costs; windward "
+                  "commands nothing)")
     for col in ("method", "from", "±1σ", "status", "median", "p95", "→22.5°", "→10°", "cover"):
         table.add_column(col, justify="right" if col != "method" else "left", no_wrap=True,
                          min_width=len(max(results, key=len)) if col == "method" else None)
