@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -14,6 +15,7 @@ import pandas as pd
 from windward import _core
 from windward.config import Vessel, load_vessel
 from windward.identify.parameters import (
+    AsternGain,
     IdentificationError,
     Parameter,
     TableKnot,
@@ -142,6 +144,12 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
             idle = [p.name for p in knots if np.sum(w[:, p.knot] > 0.05) * dt < MIN_KNOT_S]
             held += idle
             params = [p for p in params if p.name not in idle]
+    # the astern gain of a family of shaft-speed drives that the trials never reverse
+    # (azimuths turn rather than reverse) is held at the base, with the base's doubt
+    astern = [p.name for p in params if isinstance(p, AsternGain)
+              and _astern_seconds(tuple(i for f in p.families for i in f), cols) < MIN_KNOT_S]
+    held += astern
+    params = [p for p in params if p.name not in astern]
     base_vals = np.array([p.value(b) for p in params])
     # scales: the base value (or a floor for zero-valued quadratic terms)
     lin = dict(zip([p.name for p in params], base_vals, strict=True))
@@ -213,11 +221,23 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     return res
 
 
+def _astern_seconds(drives: tuple[int, ...], cols: dict[str, Any]) -> float:
+    """How long, s, any of these shaft-speed drives runs astern in the trials."""
+    dt = float(np.nanmedian(np.diff(cols["time_s"]))) if len(cols["time_s"]) > 1 else 0.0
+    astern = np.zeros(len(cols["time_s"]), dtype=bool)
+    for i in drives:
+        astern |= np.nan_to_num(np.asarray(cols["shaft_rpm"][i], dtype=float)) < 0.0
+    return float(astern.sum()) * dt
+
+
 def _held_knots_keep_their_doubt(v: Vessel, base: Vessel, held: list[str]) -> Vessel:
     """A thrust table's knots the trials did not reach keep the base's rise, and so the
     base's uncertainty: the side's field (``gain_rel`` ahead, ``reverse_factor_rel``
-    astern) is then at least the base's (its default rule when it has none)."""
+    astern) is then at least the base's (its default rule when it has none). So does a
+    held astern gain (``reverse_factor_rel``)."""
     sides = {n.split("[")[0].removeprefix("table_") for n in held if n.startswith("table_")}
+    if "astern_gain" in held:
+        sides.add("astern")
     if not sides:
         return v
     d = v.model_dump(mode="python")

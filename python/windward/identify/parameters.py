@@ -58,23 +58,28 @@ def _linear(d: dict[str, Any]) -> list[int]:
 @dataclass(frozen=True)
 class ThrustGain(Parameter):
     """Every drive's gain ahead scaled together (a linear map's ``gain_n`` or a quadratic
-    one's ``k_ahead_n_per_rpm2``); the value is the first drive's. The drives of its family
-    (``family``, :func:`drive_families`) share it, as they share one map. Its standard
-    error is the uncertainty of the drives in ``known`` (None: every drive); the others (a
-    bow thruster beside the mains) have a :class:`FamilyGain` of their own."""
+    one's ``k_ahead_n_per_rpm2``); the value is the first drive's. The drives of a family
+    (``families``, :func:`drive_families`) share one value, as they share one map: the
+    first family's is the value, another's the value times the base's ratio of their first
+    drives. Its standard error is the uncertainty of the drives in ``known`` (None: every
+    drive); a family with a :class:`FamilyGain` of its own (a bow thruster beside the mains)
+    is set by that afterwards."""
 
     known: tuple[int, ...] | None = None
-    family: tuple[int, ...] = ()
+    families: tuple[tuple[int, ...], ...] = ()
 
     def value(self, v: Vessel) -> float:
-        m = v.thrusters[0].map
-        return m.gain_n if m.kind == "linear" else m.k_ahead_n_per_rpm2
+        return _gain(v.thrusters[0].map)
 
     def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
         g0 = self.value(base)
+        lead = {i: fam[0] for fam in self.families for i in fam}
         for i, t in enumerate(d["thrusters"]):
             key = "gain_n" if t["map"]["kind"] == "linear" else "k_ahead_n_per_rpm2"
-            t["map"][key] = value if i in self.family else t["map"][key] / g0 * value
+            if i in lead:
+                t["map"][key] = _gain(base.thrusters[lead[i]].map) / g0 * value
+            else:
+                t["map"][key] = t["map"][key] / g0 * value
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
         drives = range(len(d["thrusters"])) if self.known is None else self.known
@@ -83,19 +88,21 @@ class ThrustGain(Parameter):
 
 @dataclass(frozen=True)
 class FamilyGain(Parameter):
-    """The gain ahead of one family of alike linear drives beside the boat's first (a bow
-    thruster beside the mains, :func:`drive_families`), shared by its drives; the value is
-    the family's first drive's ``gain_n``. Set after :class:`ThrustGain`, which scales
-    every drive, so it overrides that for its family."""
+    """The gain ahead of one family of alike drives beside the boat's first (a bow thruster
+    beside the mains, :func:`drive_families`), shared by its drives; the value is the
+    family's first drive's ``gain_n`` or ``k_ahead_n_per_rpm2``. Set after
+    :class:`ThrustGain`, which scales every drive, so it overrides that for its family."""
 
     thrusters: tuple[int, ...] = ()
 
     def value(self, v: Vessel) -> float:
-        return float(v.thrusters[self.thrusters[0]].map.gain_n)
+        m = v.thrusters[self.thrusters[0]].map
+        return float(m.gain_n if m.kind == "linear" else m.k_ahead_n_per_rpm2)
 
     def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
         for i in self.thrusters:
-            d["thrusters"][i]["map"]["gain_n"] = value
+            m = d["thrusters"][i]["map"]
+            m["gain_n" if m["kind"] == "linear" else "k_ahead_n_per_rpm2"] = value
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
         return [(i, "gain_rel", True) for i in self.thrusters]
@@ -103,20 +110,25 @@ class FamilyGain(Parameter):
 
 @dataclass(frozen=True)
 class AsternGain(Parameter):
-    """Every quadratic drive's gain astern scaled together."""
+    """Every shaft-speed drive's gain astern (``k_astern_n_per_rpm2``) scaled together; the
+    value is the first such drive's. The drives of a family (``families``) share one value:
+    the first family's is the value, another's the value times the base's ratio of their
+    first drives."""
+
+    families: tuple[tuple[int, ...], ...] = ()
 
     def value(self, v: Vessel) -> float:
-        return v.thrusters[0].map.k_astern_n_per_rpm2
+        return v.thrusters[self.families[0][0]].map.k_astern_n_per_rpm2
 
     def apply(self, d: dict[str, Any], value: float, base: Vessel) -> None:
         a0 = self.value(base)
-        for t in d["thrusters"]:
-            if t["map"]["kind"] == "quadratic":
-                t["map"]["k_astern_n_per_rpm2"] = t["map"]["k_astern_n_per_rpm2"] / a0 * value
+        for fam in self.families:
+            k = base.thrusters[fam[0]].map.k_astern_n_per_rpm2 / a0 * value
+            for i in fam:
+                d["thrusters"][i]["map"]["k_astern_n_per_rpm2"] = k
 
     def uncertainty(self, d: dict[str, Any]) -> list[tuple[int, str, bool]]:
-        return [(i, "reverse_factor_rel", True) for i, t in enumerate(d["thrusters"])
-                if t["map"]["kind"] == "quadratic"]
+        return [(i, "reverse_factor_rel", True) for fam in self.families for i in fam]
 
 
 _UNCERTAINTY = {"gain_n": ("gain_rel", True), "reverse_factor": ("reverse_factor_rel", True),
@@ -149,26 +161,31 @@ REVERSE_FACTOR_MAX = next(m.le for m in LinearMap.model_fields["reverse_factor"]
                           if hasattr(m, "le"))
 
 
+def _gain(m: Any) -> float:
+    return float(m.gain_n if m.kind == "linear" else m.k_ahead_n_per_rpm2)
+
+
 def drive_families(v: Vessel) -> list[tuple[int, ...]]:
-    """The linear drives grouped into families of alike drives, in the thrusters' order:
-    the same kind of mount (for a fixed one, a parallel line of thrust), at the same station
-    along the hull (within a tenth of its length) and with gains within a factor of 2 of the
-    family's first. Twin or triple outboards are one family; a bow thruster beside them is
-    one of its own, whose gain, reverse factor and idle thrusts are not the outboards', and
-    so is a stern thruster beside the bow thruster (the yaw moment they must share tells
-    their gains apart)."""
+    """The drives with a linear or a shaft-speed (quadratic) map grouped into families of
+    alike drives, in the thrusters' order: the same kind of map and of mount (for a fixed
+    one, a parallel line of thrust), in the same half of the hull (fore or aft of the body
+    origin, or within a tenth of the length of each other) and with gains within a factor
+    of 2 of the family's first. Twin or triple outboards are one family, and so are two bow
+    tunnel thrusters. A bow thruster beside the outboards is one of its own, whose gain,
+    reverse factor and idle thrusts are not theirs, and so is a stern thruster beside the
+    bow thruster (the yaw moment they must share tells their gains apart)."""
     families: list[list[int]] = []
     for i, t in enumerate(v.thrusters):
-        if t.map.kind != "linear":
+        if t.map.kind not in ("linear", "quadratic"):
             continue
         for fam in families:
             f = v.thrusters[fam[0]]
-            if f.mount.kind != t.mount.kind:
+            if f.mount.kind != t.mount.kind or f.map.kind != t.map.kind:
                 continue
             parallel = (t.mount.kind != "fixed" or abs(math.cos(math.radians(
                 t.mount.angle_deg - f.mount.angle_deg))) > 0.9)
-            if (parallel and abs(t.x_m - f.x_m) <= 0.1 * v.length_m
-                    and 0.5 <= t.map.gain_n / f.map.gain_n <= 2.0):
+            station = t.x_m * f.x_m > 0.0 or abs(t.x_m - f.x_m) <= 0.1 * v.length_m
+            if parallel and station and 0.5 <= _gain(t.map) / _gain(f.map) <= 2.0:
                 fam.append(i)
                 break
         else:
@@ -367,24 +384,33 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
                                      side=side, knot=j))
     else:
         families = drive_families(v)
-        known = None if len(families) <= 1 else tuple(
-            i for i, t in enumerate(v.thrusters)
-            if t.map.kind != "linear" or i in families[0])
-        first = families[0] if families and 0 in families[0] else ()
+        # a family beside the first gets a gain of its own where the first family is
+        # movable: pushing along the hull (the known surge inertia) and sideways, it carries
+        # the scale into sway and yaw, against which the other family's thrust is measured
+        # (docs/identification.md); otherwise every family keeps the base's ratio
+        movable = bool(families) and v.thrusters[families[0][0]].mount.kind != "fixed"
+        own = [fam for fam in families[1:] if movable]
         out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)",
-                              known=known, family=first))
-    if "table" in kinds:
-        pass  # the knots above are the whole map
-    elif "linear" in kinds:
+                              known=None if not own else tuple(
+                                  i for i in range(len(v.thrusters))
+                                  if not any(i in fam for fam in own)),
+                              families=tuple(families)))
+        shaft = tuple(fam for fam in families if v.thrusters[fam[0]].map.kind == "quadratic")
+        if shaft:
+            out.append(AsternGain("astern_gain", 1e-6, "astern (propellers reversed)",
+                                  families=shaft))
         for k, fam in enumerate(families):
-            # the first family's names are the boat's map's; a second family (a bow
+            # the first family's names are the boat's map's; another family (a bow
             # thruster beside the mains) is named by its drives
             prefix = "" if k == 0 else "+".join(v.thrusters[i].id for i in fam) + "."
             m = v.thrusters[fam[0]].map
-            if k:
-                out.append(FamilyGain(f"{prefix}gain_n", 1e-6,
+            if fam in own:
+                key = "gain_n" if m.kind == "linear" else "k_ahead_n_per_rpm2"
+                out.append(FamilyGain(f"{prefix}{key}", 1e-6,
                                       "sideways-starboard / turn-starboard (the drive at work)",
                                       thrusters=fam))
+            if m.kind != "linear":
+                continue
             out.append(SharedMapValue(f"{prefix}reverse_factor", 0.05,
                                       "astern or sideways-starboard (a drive in reverse)",
                                       upper=REVERSE_FACTOR_MAX, key="reverse_factor",
@@ -396,8 +422,6 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
                 if getattr(m, key) > 0.0:
                     out.append(SharedMapValue(f"{prefix}{key}", 0.0, trial, key=key,
                                               thrusters=fam))
-    else:
-        out += [AsternGain("astern_gain", 1e-6, "astern (propellers reversed)")]
     D = DampingTerm
     out += [Inertia("mass_sway_kg", 1e-6, "sideways-starboard / sideways-port (sway from rest)",
                     axis=1),
