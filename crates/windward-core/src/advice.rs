@@ -145,10 +145,9 @@ impl Advisor {
     }
 
     /// Summed |thrust| the allocation needs to hold the force (NED, where it pushes) at psi
-    /// with no yaw moment;
-    /// NaN where the thrusters cannot give it (the allocation falls short by more than 1 %:
-    /// a boat without a sway force held beam-on), since a thrust that does not hold the
-    /// boat is no figure to compare with.
+    /// with no yaw moment; NaN where the thrusters cannot give it (the allocation falls
+    /// short by more than 1 %: a boat without a sway force held beam-on), since a thrust
+    /// that does not hold the boat is no figure to compare with.
     pub fn thrust_to_hold_n(&self, force_ne: [f64; 2], heading_rad: f64) -> f64 {
         self.thrust_to_hold_with_moment_n(force_ne, heading_rad, 0.0)
     }
