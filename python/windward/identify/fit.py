@@ -18,6 +18,7 @@ from windward.identify.parameters import (
     AsternGain,
     IdentificationError,
     Parameter,
+    SharedMapValue,
     TableKnot,
     drive_families,
     parameter,
@@ -424,32 +425,41 @@ def _stepwise_start(b: Vessel, params: list[Parameter], logs, cols, seg, labels)
     if lin:
         # the idle thrusts are the first family's (the boat's map); the other drives keep
         # their own (a bow thruster's), which the steady speed at idle also carries
-        fam = drive_families(b)[0]
+        fam = next(f for f in drive_families(b) if b.thrusters[f[0]].map.kind == "linear")
+        shared = {p.key: p.name for p in params
+                  if isinstance(p, SharedMapValue) and p.thrusters == fam}
         base_idle = {key: sum(getattr(m, key) for m in lin)
                      for key in ("idle_ahead_n", "idle_astern_n")}
         others = {key: base_idle[key] - len(fam) * getattr(lin[0], key) for key in base_idle}
         for nm, key in (("idle-ahead", "idle_ahead_n"), ("idle-astern", "idle_astern_n")):
             k = steady(nm)
-            if k.any() and key in vals:
-                vals[key] = max(abs(drag(float(np.nanmean(u[k])))) - others[key], 0.0) / len(fam)
+            if k.any() and key in shared:
+                vals[shared[key]] = max(abs(drag(float(np.nanmean(u[k])))) - others[key],
+                                        0.0) / len(fam)
         k = steady("accelerate-ahead")
         if k.any():
             # tau at base gain; the gain part scales, the idle part is the identified one
             t_model = float(np.nanmean(x_n[k]))
-            idle_now = others["idle_ahead_n"] + len(fam) * vals.get("idle_ahead_n",
-                                                                    lin[0].idle_ahead_n)
+            idle_now = others["idle_ahead_n"] + len(fam) * vals.get(
+                shared.get("idle_ahead_n", ""), lin[0].idle_ahead_n)
             g = (drag(float(np.nanmean(u[k]))) - idle_now) / max(
                 t_model - base_idle["idle_ahead_n"], 1e-9) * parameter("thrust_gain", b).value(b)
             vals["thrust_gain"] = max(g, 1e-3)
         k = steady("sideways-starboard")
-        if k.any():
+        # eq. 4.3 needs a drive of the family reversed in the sideways run (twin drives; a
+        # RIB's outboard idles there while its bow thruster pushes)
+        reversed_ = any(np.nanmin(np.asarray(cols["gear"][i], dtype=float)[k]) < 0
+                        for i in fam) if k.any() else False
+        if reversed_ and "reverse_factor" in shared:
+            rf = parameter(shared["reverse_factor"], b)
+
             def angle_err(r: float) -> float:  # eq. 4.3: the sideways push points abeam
-                v = with_values(b, [parameter("reverse_factor", b)], [r])
+                v = with_values(b, [rf], [r])
                 tt = _core.actuator_tau(v.to_core_json(), cols)
                 return math.atan2(np.nanmean(tt["y_n"][k]), np.nanmean(tt["x_n"][k])) - \
                     math.pi / 2
             try:
-                vals["reverse_factor"] = brentq(angle_err, 0.2, 1.2, xtol=1e-4)
+                vals[rf.name] = brentq(angle_err, 0.2, 1.2, xtol=1e-4)
             except ValueError:
                 pass
     return np.array([vals[p.name] for p in params])
