@@ -151,8 +151,9 @@ def trials_program(vessel: str | Path | Vessel, seed: int = 1) -> TrialsProgram:
     linear = any(t.map.kind == "linear" for t in v.thrusters)
     M = Manoeuvre
     plan = [
-        M("accelerate-ahead", "from rest, both drives ahead, hold the helm until the speed is "
-          "steady", 45, (0.12, 0, 0), identifies=("thrust_gain", "mass", "surge damping ahead")),
+        M("accelerate-ahead", "from rest, the drives ahead as listed, hold the helm until the "
+          "speed is steady", 45, (0.12, 0, 0),
+          identifies=("thrust_gain", "mass", "surge damping ahead")),
         M("ahead-faster", "more throttle ahead, hold to a steady speed", 30, (0.3, 0, 0),
           identifies=("surge_quadratic_ahead",)),
         M("coast-1", "all drives in neutral, let her slow down", 30, None, "neutral",
@@ -162,7 +163,7 @@ def trials_program(vessel: str | Path | Vessel, seed: int = 1) -> TrialsProgram:
         plan.append(M("idle-ahead", "all drives in gear ahead at zero throttle", 40, None,
                       "idle-ahead", identifies=("idle_ahead_n",)))
         plan.append(M("coast-2", "neutral", 25, None, "neutral"))
-    plan += [M("astern", "both drives astern, hold to a steady speed", 40, (-0.15, 0, 0),
+    plan += [M("astern", "the drives astern as listed, hold to a steady speed", 40, (-0.15, 0, 0),
                identifies=("reverse_factor", "surge damping astern")),
              M("astern-faster", "more throttle astern, hold to a steady speed", 30,
                (-0.35, 0, 0), identifies=("surge_quadratic_astern",))]
@@ -171,14 +172,15 @@ def trials_program(vessel: str | Path | Vessel, seed: int = 1) -> TrialsProgram:
                       "idle-astern", identifies=("idle_astern_n",)))
     plan += [
         M("coast-3", "neutral", 25, None, "neutral"),
-        M("sideways-starboard", "sideways to starboard: one drive ahead, the other reversed, "
-          "drives toed so the bow holds", 60, (0, 0.4, 0),
+        M("sideways-starboard", "sideways to starboard, the bow holding, with the helm as listed "
+          "(twin drives: one ahead, the other reversed, toed)", 60, (0, 0.4, 0),
           identifies=("reverse_factor", "sway damping", "sway mass")),
         M("coast-4", "neutral", 20, None, "neutral"),
         M("sideways-port", "sideways to port, mirrored, with more thrust", 60, (0, -0.8, 0),
           identifies=("sway_quadratic",)),
         M("coast-5", "neutral", 20, None, "neutral"),
-        M("turn-starboard", "turn on the spot to starboard (one drive ahead, one astern)", 30,
+        M("turn-starboard", "turn on the spot to starboard with the helm as listed (twin drives: "
+          "one ahead, one astern)", 30,
           (0, 0, 0.25), identifies=("yaw damping", "yaw inertia")),
         M("turn-port", "turn on the spot to port, with more thrust", 30, (0, 0, -0.6),
           identifies=("yaw_quadratic",)),
