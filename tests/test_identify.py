@@ -286,3 +286,51 @@ def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_diffe
                                                          truth_deg))))
 
     assert error(res.vessel) < 0.5 * error(base)  # measured 1.0 deg against 3.7
+
+
+def azimuth_ferry() -> dict:
+    """A 40 m double-ended ferry: four azimuth thrusters with shaft-speed maps, a pair at
+    each end."""
+    az = [{"id": f"az{i + 1}", "x_m": x, "y_m": y, "time_constant_s": 2.0,
+           "mount": {"kind": "azimuth", "azimuth_rate_dps": 12.0},
+           "map": {"kind": "quadratic", "k_ahead_n_per_rpm2": 0.9, "k_astern_n_per_rpm2": 0.6,
+                   "max_rpm": 300.0}}
+          for i, (x, y) in enumerate([(17.0, -3.5), (17.0, 3.5), (-17.0, -3.5), (-17.0, 3.5)])]
+    return {"name": "ferry-40m", "length_m": 40.0,
+            "mass": {"mass_kg": 6.0e5, "inertia_z_kgm2": 6.0e7, "added_mass_surge_kg": 6e4,
+                     "added_mass_sway_kg": 5e5, "added_mass_yaw_kgm2": 3.6e7},
+            "damping": {"surge_linear_ahead": 1.2e4, "surge_linear_astern": 1.2e4,
+                        "sway_linear": 5e4, "yaw_linear": 2.5e7, "surge_quadratic_ahead": 5e3,
+                        "surge_quadratic_astern": 5e3, "sway_quadratic": 5e4,
+                        "yaw_quadratic": 1.5e8},
+            "windage": {"frontal_area_m2": 90.0, "lateral_area_m2": 280.0, "c_x": 0.65,
+                        "c_y": 0.85, "c_n": 0.1},
+            "thrusters": az}
+
+
+def test_an_azimuth_ferry_from_a_base_off_drive_by_drive():
+    """Each end's pair of azimuths is a family with one gain; the azimuths are movable, so
+    the second pair's gain is fitted on its own. The azimuths turn rather than reverse, so
+    the trials never run one astern: the astern gain is held at the base, with the base's
+    uncertainty. (Before, the trials were refused: for the astern gain no trial excites,
+    and with that held, for the yaw damping, which the base's drive-by-drive ratios, kept in
+    the fit, drove to zero.)"""
+    truth = ww.load_vessel(azimuth_ferry())
+    d = azimuth_ferry()
+    for t, ahead, astern in zip(d["thrusters"], (0.887, 0.770, 0.722, 1.043),
+                                (0.562, 0.710, 0.601, 0.474), strict=True):
+        t["map"] |= {"k_ahead_n_per_rpm2": ahead, "k_astern_n_per_rpm2": astern}
+    base = ww.load_vessel(d)
+    log = idn.simulate_trials(idn.trials_program(truth), seed=2, truth=truth)
+    res = idn.identify(log, base)
+    assert res.held == ["astern_gain"]
+    tab = res.parameters.set_index("name")
+    for name in ("thrust_gain", "az3+az4.k_ahead_n_per_rpm2"):
+        assert abs(tab.loc[name, "value"] - 0.9) < 0.02 * 0.9, tab.loc[name]
+    az = res.vessel.thrusters
+    assert az[0].map.k_ahead_n_per_rpm2 == az[1].map.k_ahead_n_per_rpm2
+    assert az[2].map.k_ahead_n_per_rpm2 == az[3].map.k_ahead_n_per_rpm2
+    # the astern side is the base's, drive by drive, with the base's doubt
+    assert [t.map.k_astern_n_per_rpm2 for t in az] == [0.562, 0.710, 0.601, 0.474]
+    assert az[0].resolved_uncertainty()["reverse_factor_rel"] >= \
+        base.thrusters[0].resolved_uncertainty()["reverse_factor_rel"]
