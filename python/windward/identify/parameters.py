@@ -388,8 +388,7 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
         # movable: pushing along the hull (the known surge inertia) and sideways, it carries
         # the scale into sway and yaw, against which the other family's thrust is measured
         # (docs/identification.md); otherwise every family keeps the base's ratio
-        movable = bool(families) and v.thrusters[families[0][0]].mount.kind != "fixed"
-        own = [fam for fam in families[1:] if movable]
+        own = families[1:] if v.thrusters[families[0][0]].mount.kind != "fixed" else []
         out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)",
                               known=None if not own else tuple(
                                   i for i in range(len(v.thrusters))
