@@ -244,13 +244,12 @@ def shafts_yacht() -> dict:
 
 
 def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_differ():
-    """The twin shafts are one family (one map), the bow and the stern thruster one each.
-    The base is off per drive: the twins' gains 7 % and 6 % off in opposite senses, the
-    thrusters' 1 % and 18 %. The twins share the fitted gain, so their base difference does
-    not stay (kept as a ratio, it left the fit in a local minimum where the sway damping
-    went to zero, and the trials were refused). The shafts push only along the hull, so
-    the thrusters' gains keep the base's ratio to theirs (their own reverse factors are
-    fitted); the estimate's error is then under half the base's."""
+    """The twin shafts are one family (one map), the bow and the stern thruster one each
+    (the yaw moment they must share tells their gains apart). The base is off per drive:
+    the twins' gains 7 % and 6 % off in opposite senses, the thrusters' 1 % and 18 %. The
+    twins share the fitted gain, so their base difference does not stay (kept as a ratio,
+    it left the fit in a local minimum where the sway damping went to zero, and the trials
+    were refused), and each thruster has its own gain and reverse factor."""
     truth = ww.load_vessel(shafts_yacht())
     d = shafts_yacht()
     for t, g, rf in zip(d["thrusters"], (13000.0, 14850.0, 3040.0, 2060.0),
@@ -260,14 +259,15 @@ def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_diffe
     log = idn.simulate_trials(idn.trials_program(truth), seed=3, truth=truth)
     res = idn.identify(log, base)
     tab = res.parameters.set_index("name")
-    assert "bow.gain_n" not in tab.index and "bow.reverse_factor" in tab.index
-    for name, true in (("thrust_gain", 14000.0), ("reverse_factor", 0.65)):
+    for name, true in (("thrust_gain", 14000.0), ("reverse_factor", 0.65),
+                       ("bow.gain_n", 3000.0), ("stern.gain_n", 2500.0),
+                       ("bow.reverse_factor", 1.0), ("stern.reverse_factor", 1.0)):
         r = tab.loc[name]
-        assert abs(r["value"] - true) < 0.03 * true, (name, r)
-    port, stbd, bow, stern = res.vessel.thrusters
+        assert abs(r["value"] - true) < max(4.0 * r["std_error"], 0.02 * true), (name, r)
+    port, stbd, _, _ = res.vessel.thrusters
     assert port.map.gain_n == stbd.map.gain_n
-    assert bow.map.gain_n / port.map.gain_n == pytest.approx(3040.0 / 13000.0)
-    assert stern.map.gain_n / port.map.gain_n == pytest.approx(2060.0 / 13000.0)
+    forces = idn.damping_forces(res.vessel) / idn.damping_forces(truth) - 1
+    assert np.abs(forces).max() < 0.1, forces
     # held 120 deg off the weather, the identified boat's estimate against the base's
     scn = ww.load_scenario({
         "name": "yacht", "vessel": shafts_yacht(), "duration_s": 240.0, "seed": 4,
@@ -285,7 +285,7 @@ def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_diffe
         return float(np.median(np.abs(circular_error_deg(r.weather_from_deg[late],
                                                          truth_deg))))
 
-    assert error(res.vessel) < 0.5 * error(base)  # measured 1.0 deg against 3.7
+    assert error(res.vessel) < 0.5 * error(base)
 
 
 def azimuth_ferry() -> dict:

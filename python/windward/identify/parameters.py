@@ -384,11 +384,10 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
                                      side=side, knot=j))
     else:
         families = drive_families(v)
-        # a family beside the first gets a gain of its own where the first family is
-        # movable: pushing along the hull (the known surge inertia) and sideways, it carries
-        # the scale into sway and yaw, against which the other family's thrust is measured
-        # (docs/identification.md); otherwise every family keeps the base's ratio
-        own = families[1:] if v.thrusters[families[0][0]].mount.kind != "fixed" else []
+        # every family beside the first gets a gain ahead of its own; the astern gain of
+        # shaft-speed maps is one for the boat, the families at the base's ratio (with one
+        # per family the supply's weathered trials drifted: docs/identification.md)
+        own = families[1:]
         out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)",
                               known=None if not own else tuple(
                                   i for i in range(len(v.thrusters))
