@@ -51,10 +51,6 @@ class Parameter:
         return value
 
 
-def _linear(d: dict[str, Any]) -> list[int]:
-    return [i for i, t in enumerate(d["thrusters"]) if t["map"]["kind"] == "linear"]
-
-
 @dataclass(frozen=True)
 class ThrustGain(Parameter):
     """Every drive's gain ahead scaled together (a linear map's ``gain_n`` or a quadratic
@@ -389,10 +385,7 @@ def vessel_parameters(v: Vessel) -> list[Parameter]:
         # per family the supply's weathered trials drifted: docs/identification.md)
         own = families[1:]
         out.append(ThrustGain("thrust_gain", 1e-6, "accelerate-ahead (a run ahead from rest)",
-                              known=None if not own else tuple(
-                                  i for i in range(len(v.thrusters))
-                                  if not any(i in fam for fam in own)),
-                              families=tuple(families)))
+                              known=families[0] if own else None, families=tuple(families)))
         shaft = tuple(fam for fam in families if v.thrusters[fam[0]].map.kind == "quadratic")
         if shaft:
             out.append(AsternGain("astern_gain", 1e-6, "astern (propellers reversed)",
