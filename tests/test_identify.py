@@ -222,25 +222,9 @@ def test_a_bow_thruster_beside_the_main_drive_keeps_a_map_of_its_own():
 
 def shafts_yacht() -> dict:
     """A 15 m motor yacht: twin fixed shafts, a bow and a stern thruster (electric)."""
-    def drive(tid, x, y, angle, gain, rf, idle):
-        return {"id": tid, "x_m": x, "y_m": y, "time_constant_s": 1.0 if idle else 0.3,
-                "mount": {"kind": "fixed", "angle_deg": angle},
-                "map": {"kind": "linear", "gain_n": gain, "reverse_factor": rf,
-                        "idle_ahead_n": idle, "idle_astern_n": 0.8 * idle}}
-    return {"name": "shafts-15m", "length_m": 15.0,
-            "mass": {"mass_kg": 20000.0, "inertia_z_kgm2": 280000.0,
-                     "added_mass_surge_kg": 2000.0, "added_mass_sway_kg": 16000.0,
-                     "added_mass_yaw_kgm2": 170000.0},
-            "damping": {"surge_linear_ahead": 1000.0, "surge_linear_astern": 1500.0,
-                        "sway_linear": 3600.0, "yaw_linear": 90000.0,
-                        "surge_quadratic_ahead": 700.0, "surge_quadratic_astern": 1400.0,
-                        "sway_quadratic": 7000.0, "yaw_quadratic": 600000.0},
-            "windage": {"frontal_area_m2": 12.0, "lateral_area_m2": 35.0, "c_x": 0.6,
-                        "c_y": 0.9, "c_n": 0.1},
-            "thrusters": [drive("port", -6.0, -1.1, 0.0, 14000.0, 0.65, 900.0),
-                          drive("stbd", -6.0, 1.1, 0.0, 14000.0, 0.65, 900.0),
-                          drive("bow", 6.5, 0.0, 90.0, 3000.0, 1.0, 0.0),
-                          drive("stern", -5.5, 0.0, 90.0, 2500.0, 1.0, 0.0)]}
+    from test_weather_heading import held_out
+
+    return held_out("yacht-15m")
 
 
 def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_differ():
@@ -291,21 +275,9 @@ def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_diffe
 def azimuth_ferry() -> dict:
     """A 40 m double-ended ferry: four azimuth thrusters with shaft-speed maps, a pair at
     each end."""
-    az = [{"id": f"az{i + 1}", "x_m": x, "y_m": y, "time_constant_s": 2.0,
-           "mount": {"kind": "azimuth", "azimuth_rate_dps": 12.0},
-           "map": {"kind": "quadratic", "k_ahead_n_per_rpm2": 0.9, "k_astern_n_per_rpm2": 0.6,
-                   "max_rpm": 300.0}}
-          for i, (x, y) in enumerate([(17.0, -3.5), (17.0, 3.5), (-17.0, -3.5), (-17.0, 3.5)])]
-    return {"name": "ferry-40m", "length_m": 40.0,
-            "mass": {"mass_kg": 6.0e5, "inertia_z_kgm2": 6.0e7, "added_mass_surge_kg": 6e4,
-                     "added_mass_sway_kg": 5e5, "added_mass_yaw_kgm2": 3.6e7},
-            "damping": {"surge_linear_ahead": 1.2e4, "surge_linear_astern": 1.2e4,
-                        "sway_linear": 5e4, "yaw_linear": 2.5e7, "surge_quadratic_ahead": 5e3,
-                        "surge_quadratic_astern": 5e3, "sway_quadratic": 5e4,
-                        "yaw_quadratic": 1.5e8},
-            "windage": {"frontal_area_m2": 90.0, "lateral_area_m2": 280.0, "c_x": 0.65,
-                        "c_y": 0.85, "c_n": 0.1},
-            "thrusters": az}
+    from test_weather_heading import held_out
+
+    return held_out("ferry-40m")
 
 
 def test_an_azimuth_ferry_from_a_base_off_drive_by_drive():

@@ -89,29 +89,20 @@ def test_the_advice_predicts_the_saving_the_turn_then_gives():
 
 
 def rib() -> dict:
-    """A 7 m RIB with one steerable outboard and an electric bow thruster: held obliquely
-    to the weather its sideways force needs a yaw moment (the outboard's steering limit ties
-    its sideways force to its lengthwise one), which the weather's own moment supplies."""
-    linear = {"kind": "linear", "reverse_factor": 0.55}
-    return {"name": "rib-7m", "length_m": 7.0,
-            "mass": {"mass_kg": 1800.0, "inertia_z_kgm2": 5500.0, "added_mass_surge_kg": 180.0,
-                     "added_mass_sway_kg": 1400.0, "added_mass_yaw_kgm2": 3300.0},
-            "damping": {"surge_linear_ahead": 100.0, "surge_linear_astern": 150.0,
-                        "sway_linear": 350.0, "yaw_linear": 2500.0,
-                        "surge_quadratic_ahead": 120.0, "surge_quadratic_astern": 240.0,
-                        "sway_quadratic": 1200.0, "yaw_quadratic": 15000.0},
-            "windage": {"frontal_area_m2": 2.5, "lateral_area_m2": 6.0, "c_x": 0.6,
-                        "c_y": 0.9, "c_n": 0.1},
-            "thrusters": [
-                {"id": "main", "x_m": -3.3, "y_m": 0.0, "time_constant_s": 0.4,
-                 "mount": {"kind": "steerable", "max_steering_deg": 35.0,
-                           "steering_rate_dps": 40.0},
-                 "map": linear | {"gain_n": 4500.0, "idle_ahead_n": 250.0,
-                                  "idle_astern_n": 200.0}},
-                {"id": "bow", "x_m": 2.8, "y_m": 0.0, "time_constant_s": 0.3,
-                 "mount": {"kind": "fixed", "angle_deg": 90.0},
-                 "map": {"kind": "linear", "gain_n": 600.0, "reverse_factor": 1.0,
-                         "idle_ahead_n": 0.0, "idle_astern_n": 0.0}}]}
+    """A 7 m RIB with one steerable outboard and an electric bow thruster
+    (tests/data/vessels/rib-7m.toml): held obliquely to the weather its sideways force needs a
+    yaw moment (the outboard's steering limit ties its sideways force to its lengthwise one),
+    which the weather's own moment supplies."""
+    return held_out("rib-7m")
+
+
+def held_out(name: str) -> dict:
+    """A vessel unlike the presets, from tests/data/vessels (the tests and
+    benchmarks/heldout_boats.py)."""
+    import tomllib
+    from pathlib import Path
+
+    return tomllib.loads((Path(__file__).parent / "data/vessels" / f"{name}.toml").read_text())
 
 
 @pytest.mark.parametrize("seed", [61, 62])
