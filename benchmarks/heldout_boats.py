@@ -8,9 +8,11 @@ simulator's own, over 60 s) and with the weather-optimal heading.
 Prints per boat (medians over the seeds): kalman's median error on its exact model after
 60 s; the advice's predicted summed-thrust saving (the last 150 s of the fixed run) beside
 what the weather-optimal run then saved (its last 150 s against the fixed run's); the 95 %
-hold radius after 60 s of the four runs; the lumped force the weather-optimal boat holds
-against the fixed one's. Nothing here is tuned on these numbers.
-Run: ``python benchmarks/heldout_boats.py [--seeds 5]``; recorded in docs/live.md.
+hold radius after 60 s of the fixed run, and those of the other three runs as ratios to it
+seed by seed (the hold radius scatters by a factor of 2 from seed to seed, its ratio on one
+seed much less); the lumped force the weather-optimal boat holds against the fixed one's.
+Nothing here is tuned on these numbers.
+Run: ``python benchmarks/heldout_boats.py [--seeds 10]``; recorded in docs/live.md.
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ def hold_p95_m(log: ww.Log) -> float:
 
 def main(seeds: int) -> None:
     print(f"{'boat':<11}{'error':>7}{'saving: said':>14}{'made':>7}{'hold p95 fixed':>16}"
-          f"{'ff':>6}{'exact ff':>10}{'w-opt':>7}{'force w-opt/fixed':>19}")
+          f"{'ff /fixed':>11}{'exact ff':>10}{'w-opt':>7}{'force w-opt/fixed':>19}")
     for name, weather in WEATHER.items():
         vessel = tomllib.loads((VESSELS / f"{name}.toml").read_text())
         rows = []
@@ -82,14 +84,15 @@ def main(seeds: int) -> None:
             made = 100.0 * (1.0 - summed_thrust_n(opt, 150.0) / summed_thrust_n(fixed, 150.0))
             force = (np.mean(tail(opt, "true_weather_force_n", 150.0))
                      / np.mean(tail(fixed, "true_weather_force_n", 150.0)))
-            rows.append([np.median(np.abs(err)), said, made, hold_p95_m(fixed),
-                         hold_p95_m(ff), hold_p95_m(exact), hold_p95_m(opt), force])
+            hold = hold_p95_m(fixed)
+            rows.append([np.median(np.abs(err)), said, made, hold, hold_p95_m(ff) / hold,
+                         hold_p95_m(exact) / hold, hold_p95_m(opt) / hold, force])
         m = np.nanmedian(np.array(rows), axis=0)
         print(f"{name:<11}{m[0]:>6.1f}°{m[1]:>13.0f}%{m[2]:>6.0f}%{m[3]:>14.2f} m"
-              f"{m[4]:>6.2f}{m[5]:>10.2f}{m[6]:>7.2f}{m[7]:>19.2f}")
+              f"{m[4]:>11.2f}{m[5]:>10.2f}{m[6]:>7.2f}{m[7]:>19.2f}")
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=10)
     main(ap.parse_args().seeds)
