@@ -205,6 +205,7 @@ def test_a_bow_thruster_beside_the_main_drive_keeps_a_map_of_its_own():
     tab = res.parameters.set_index("name")
     assert "bow.gain_n" in tab.index and "bow.reverse_factor" in tab.index
     assert "bow.idle_ahead_n" not in tab.index and "bow.idle_astern_n" not in tab.index
+    assert "one map per family of alike drives: main; bow" in res.summary()
     for name, true in (("thrust_gain", 4500.0), ("reverse_factor", 0.55),
                        ("idle_ahead_n", 250.0), ("idle_astern_n", 200.0),
                        ("bow.gain_n", 600.0), ("bow.reverse_factor", 1.0)):

@@ -58,8 +58,13 @@ class IdentificationResult:
     held: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
-        lines = [f"identified {self.vessel.name} ({self.method} fit)", "",
-                 f"{'parameter':<24}{'value':>14}{'std error':>12}{'base':>14}"]
+        lines = [f"identified {self.vessel.name} ({self.method} fit)"]
+        families = drive_families(self.vessel)
+        if len(families) > 1 or any(len(f) > 1 for f in families):
+            ids = [t.id for t in self.vessel.thrusters]
+            lines.append("one map per family of alike drives: " + "; ".join(
+                "+".join(ids[i] for i in f) for f in families))
+        lines += ["", f"{'parameter':<24}{'value':>14}{'std error':>12}{'base':>14}"]
         for _, r in self.parameters.iterrows():
             lines.append(f"{r['name']:<24}{r['value']:>14.5g}{r['std_error']:>12.3g}"
                          f"{r['base']:>14.5g}")
