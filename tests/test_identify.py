@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -221,6 +222,19 @@ def test_a_bow_thruster_beside_the_main_drive_keeps_a_map_of_its_own():
         assert t.resolved_uncertainty()["gain_rel"] == pytest.approx(se)
 
 
+def _identified_from_a_base_off_per_drive(vessel: dict, maps: dict[str, tuple], seed: int):
+    """The vessel's trials (calm, simulated on the vessel itself) identified from a base whose
+    drives have the given map values, one per drive: (truth, base, result)."""
+    truth = ww.load_vessel(vessel)
+    d = copy.deepcopy(vessel)
+    for key, values in maps.items():
+        for t, x in zip(d["thrusters"], values, strict=True):
+            t["map"][key] = x
+    base = ww.load_vessel(d)
+    log = idn.simulate_trials(idn.trials_program(truth), seed=seed, truth=truth)
+    return truth, base, idn.identify(log, base)
+
+
 def shafts_yacht() -> dict:
     """A 15 m motor yacht: twin fixed shafts, a bow and a stern thruster (electric)."""
     from test_weather_heading import held_out
@@ -235,14 +249,9 @@ def test_twin_shafts_with_bow_and_stern_thrusters_from_a_base_whose_drives_diffe
     twins share the fitted gain, so their base difference does not stay (kept as a ratio,
     it left the fit in a local minimum where the sway damping went to zero, and the trials
     were refused), and each thruster has its own gain and reverse factor."""
-    truth = ww.load_vessel(shafts_yacht())
-    d = shafts_yacht()
-    for t, g, rf in zip(d["thrusters"], (13000.0, 14850.0, 3040.0, 2060.0),
-                        (0.54, 0.51, 0.93, 1.0), strict=True):
-        t["map"] |= {"gain_n": g, "reverse_factor": rf}
-    base = ww.load_vessel(d)
-    log = idn.simulate_trials(idn.trials_program(truth), seed=3, truth=truth)
-    res = idn.identify(log, base)
+    truth, base, res = _identified_from_a_base_off_per_drive(
+        shafts_yacht(), {"gain_n": (13000.0, 14850.0, 3040.0, 2060.0),
+                         "reverse_factor": (0.54, 0.51, 0.93, 1.0)}, seed=3)
     tab = res.parameters.set_index("name")
     for name, true in (("thrust_gain", 14000.0), ("reverse_factor", 0.65),
                        ("bow.gain_n", 3000.0), ("stern.gain_n", 2500.0),
@@ -288,14 +297,9 @@ def test_an_azimuth_ferry_from_a_base_off_drive_by_drive():
     uncertainty. (Before, the trials were refused: for the astern gain no trial excites,
     and with that held, for the yaw damping, which the base's drive-by-drive ratios, kept in
     the fit, drove to zero.)"""
-    truth = ww.load_vessel(azimuth_ferry())
-    d = azimuth_ferry()
-    for t, ahead, astern in zip(d["thrusters"], (0.887, 0.770, 0.722, 1.043),
-                                (0.562, 0.710, 0.601, 0.474), strict=True):
-        t["map"] |= {"k_ahead_n_per_rpm2": ahead, "k_astern_n_per_rpm2": astern}
-    base = ww.load_vessel(d)
-    log = idn.simulate_trials(idn.trials_program(truth), seed=2, truth=truth)
-    res = idn.identify(log, base)
+    _, base, res = _identified_from_a_base_off_per_drive(
+        azimuth_ferry(), {"k_ahead_n_per_rpm2": (0.887, 0.770, 0.722, 1.043),
+                          "k_astern_n_per_rpm2": (0.562, 0.710, 0.601, 0.474)}, seed=2)
     assert res.held == ["astern_gain"]
     tab = res.parameters.set_index("name")
     for name in ("thrust_gain", "az3+az4.k_ahead_n_per_rpm2"):

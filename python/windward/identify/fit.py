@@ -136,6 +136,8 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     params = vessel_parameters(b)
     cap = drive_capacity(b)
     held: list[str] = []
+    # the trials' sample step, s (how long a knot is weighed or a drive runs astern)
+    dt = float(np.nanmedian(np.diff(cols["time_s"]))) if len(cols["time_s"]) > 1 else 0.0
     if cap[1] < 1e-3 * max(cap[0], 1.0):
         # no sway force at all (the Otter's fixed twin propellers): sway cannot be excited
         held = ["mass_sway_kg", "sway_linear", "sway_quadratic"]
@@ -146,14 +148,14 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
         knots = [p for p in params if isinstance(p, TableKnot) and p.side == side]
         if knots:
             w = table_knot_weights(b, cols, side)
-            dt = float(np.nanmedian(np.diff(cols["time_s"]))) if len(w) > 1 else 0.0
             idle = [p.name for p in knots if np.sum(w[:, p.knot] > 0.05) * dt < MIN_KNOT_S]
             held += idle
             params = [p for p in params if p.name not in idle]
     # the astern gain of a family of shaft-speed drives that the trials never reverse
     # (azimuths turn rather than reverse) is held at the base, with the base's doubt
     astern = [p.name for p in params if isinstance(p, AsternGain)
-              and _astern_seconds(tuple(i for f in p.families for i in f), cols) < MIN_KNOT_S]
+              and _astern_samples(tuple(i for f in p.families for i in f), cols) * dt
+              < MIN_KNOT_S]
     held += astern
     params = [p for p in params if p.name not in astern]
     base_vals = np.array([p.value(b) for p in params])
@@ -227,13 +229,12 @@ def identify(trials: Log | list[Log] | str | Path | list[str | Path],
     return res
 
 
-def _astern_seconds(drives: tuple[int, ...], cols: dict[str, Any]) -> float:
-    """How long, s, any of these shaft-speed drives runs astern in the trials."""
-    dt = float(np.nanmedian(np.diff(cols["time_s"]))) if len(cols["time_s"]) > 1 else 0.0
+def _astern_samples(drives: tuple[int, ...], cols: dict[str, Any]) -> int:
+    """In how many samples of the trials any of these shaft-speed drives runs astern."""
     astern = np.zeros(len(cols["time_s"]), dtype=bool)
     for i in drives:
         astern |= np.nan_to_num(np.asarray(cols["shaft_rpm"][i], dtype=float)) < 0.0
-    return float(astern.sum()) * dt
+    return int(astern.sum())
 
 
 def _held_knots_keep_their_doubt(v: Vessel, base: Vessel, held: list[str]) -> Vessel:
