@@ -131,23 +131,40 @@ def test_a_method_that_gives_no_force_is_refused_naming_the_field():
     assert "\n" not in str(e.value)
 
 
-def test_feed_forward_is_gated_by_the_status():
-    """The gain rises only while the estimate is ok (to the sigma's share) or in model-doubt
-    (to half of it), and never while it converges or is unobservable."""
+def test_feed_forward_is_gated_by_the_status_and_shrunk_by_the_sigma():
+    """The gain never rises while the estimate converges, never past the shrinkage
+    exp(-sigma^2/2) of its sigma (the gain that leaves the least expected residual force),
+    nor past half of that in model-doubt; it does engage."""
     log = ww.simulate(scenario(5, "kalman"))
     f = log.frame
     status = f["est_status"].to_numpy().astype(int)
     gain = f["ff_gain"].to_numpy()
+    sigma = np.radians(f["est_sigma_deg"].to_numpy())
     rise = np.diff(gain, prepend=0.0) > 1e-12
     from windward import _core
     names = np.array(_core.STATUS_NAMES)[status]
-    assert not np.any(rise & np.isin(names, ["converging", "unobservable"]))
-    assert np.all(gain[names == "converging"] == 0.0) or names[0] != "converging"
+    assert not np.any(rise & (names == "converging"))
     assert np.all(gain[: np.argmax(names != "converging")] == 0.0)
+    assert np.all(gain[rise] <= np.exp(-0.5 * sigma[rise] ** 2) + 1e-9)
     # in doubt the gain does not rise past half (its rate step above that at most)
     doubt_rise = rise & (names == "model-doubt")
-    assert np.all(gain[doubt_rise] <= 0.5 + 1e-9)
+    assert np.all(gain[doubt_rise] <= 0.5 * np.exp(-0.5 * sigma[doubt_rise] ** 2) + 1e-9)
     assert gain.max() > 0.2  # it did engage
+
+
+def test_no_feed_forward_of_a_force_too_small_to_have_a_direction():
+    """In a calm (0.5 m/s of wind, no current, no waves) the estimate is unobservable by its
+    force, not only by its sigma: nothing is fed forward, even with the sigma's ramp opened
+    wide (its shrinkage alone would feed some 9 % of that force forward)."""
+    d = scenario(6, "kalman", change=False).model_dump(mode="python")
+    d.update(wind={"speed_mps": 0.5, "from_deg": 60.0}, current={"speed_mps": 0.0},
+             waves={"mean_force_n": 0.0})
+    d["controller"].update(feed_forward_full_below_deg=179.0, feed_forward_none_above_deg=180.0)
+    f = ww.simulate(ww.load_scenario(d)).frame
+    from windward import _core
+    names = np.array(_core.STATUS_NAMES)[f["est_status"].to_numpy().astype(int)]
+    assert np.mean(names == "unobservable") > 0.5
+    assert f["ff_gain"].max() == 0.0
 
 
 def test_the_live_bridge_has_no_path_that_commands_the_boat():

@@ -216,6 +216,15 @@ PAYOFF_MODES = ("fixed", "feed-forward", "exact feed-forward", "weather-optimal"
 #: as its uncertainty), what a boat that learnt itself from its own logs would have
 CALIBRATED_MODES = ("feed-forward, calibrated model", "weather-optimal, calibrated model",
                     "weather-optimal + feed-forward, calibrated model")
+#: the same with RTK positioning (:data:`PAYOFF_RTK_GNSS`) in place of the default GNSS:
+#: with a position error of 0.3 m correlated over 30 s, the station keeper of a small boat
+#: holds the position it measures, so its hold radius is that error's own p95 (0.73 m)
+#: whatever it knows of the weather; with 2 cm it is the weather that moves the boat
+RTK = ", RTK"
+RTK_MODES = tuple(m + RTK for m in ("fixed", "feed-forward", "exact feed-forward",
+                                     "feed-forward, calibrated model"))
+#: RTK positioning: 2 cm per axis, correlated over 30 s (the simulator's GNSS error model)
+PAYOFF_RTK_GNSS = {"noise_std_m": 0.02, "time_constant_s": 30.0}
 #: the weather veers by 60° half way through a payoff run, long enough for the slowest
 #: turner (the supply vessel, 0.42°/s) to bring its bow round and hold before and after
 PAYOFF_DURATION_S = 960.0
@@ -253,6 +262,9 @@ def payoff_scenario(vessel: str, weather: str, mode: str, seed: int, base_seed: 
     d.update(name=f"{vessel}-{weather}-payoff-{mode}-{seed}", vessel=v,
              duration_s=PAYOFF_DURATION_S,
              weather_change={"time_s": PAYOFF_CHANGE_S, "turn_deg": 60.0})
+    if mode.endswith(RTK):
+        d["sensors"] = {"gnss_position": dict(PAYOFF_RTK_GNSS)}
+        mode = mode.removesuffix(RTK)
     base_mode = mode.removesuffix(", calibrated model")
     d["controller"] = {
         "feed-forward": {"feed_forward": "kalman"},
@@ -317,7 +329,7 @@ def payoff_table(base_seed: int, quick: bool, workers: int | None = None,
     each mode, 1 (quick) or :data:`PAYOFF_SEEDS` seeds; medians over the seeds, and of each
     seed's ratio to fixed on the same seed (the same gusts and sensor noise). With ``calib``
     (:func:`calibrated_models`) also the :data:`CALIBRATED_MODES` of each vessel and weather
-    that calibrated."""
+    that calibrated; and the :data:`RTK_MODES`, whose ratios are to ``fixed, RTK``."""
     from windward.sim import simulate_many
 
     vessels = ["thesis-30ft", "supply"] if quick else ["thesis-30ft", "cruiser-50ft", "supply"]
@@ -328,18 +340,22 @@ def payoff_table(base_seed: int, quick: bool, workers: int | None = None,
 
     runs = [(v, k, m, s) for v in vessels for k in ("aligned", "crossed")
             for m in PAYOFF_MODES + tuple(c for c in CALIBRATED_MODES if model(v, k))
+            + tuple(c for c in RTK_MODES if model(v, k) or "calibrated" not in c)
             for s in range(1 if quick else PAYOFF_SEEDS)]
     logs = simulate_many([load_scenario(payoff_scenario(*r, base_seed, model(r[0], r[1])))
                           for r in runs], workers=workers)
     rows = pd.DataFrame([{"vessel": v, "weather": k, "mode": m, "seed": s, **payoff_metrics(lg)}
                          for (v, k, m, s), lg in zip(runs, logs, strict=True)])
-    fixed = rows[rows["mode"] == "fixed"].set_index(["vessel", "weather", "seed"])
-    at = pd.MultiIndex.from_frame(rows[["vessel", "weather", "seed"]])
+    # each mode's ratio to the fixed heading with the same positioning
+    rows["positioning"] = np.where(rows["mode"].str.endswith(RTK), "rtk", "gnss")
+    keys = ["vessel", "weather", "positioning", "seed"]
+    fixed = rows[rows["mode"].isin(["fixed", "fixed" + RTK])].set_index(keys)
+    at = pd.MultiIndex.from_frame(rows[keys])
     for col in ("hold_p95_m", "hold_p95_steady_m", "worst_after_change_m", "thrust_mean_n",
                 "thrust_hold_n"):
         rows[f"{col} / fixed"] = rows[col].to_numpy() / fixed[col].reindex(at).to_numpy()
-    return rows.groupby(["vessel", "weather", "mode"], sort=False).median(
-        numeric_only=True).drop(columns="seed")
+    return rows.drop(columns="positioning").groupby(
+        ["vessel", "weather", "mode"], sort=False).median(numeric_only=True).drop(columns="seed")
 
 
 def cell_metrics(r: EstimateResult, change_time_s: float | None,
@@ -679,7 +695,11 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "(`bench.CALIBRATED_UNCERTAINTY`) on the boat's own map, or, in the `..., "
                   "calibrated model` modes, runs on the perturbed model as one sweep in that "
                   "weather calibrated it (the calibration row's vessel: its fitted values "
-                  "and standard errors). From the truth: "
+                  "and standard errors). The `..., RTK` modes position the boat by RTK "
+                  "(2 cm, `bench.PAYOFF_RTK_GNSS`) instead of the default GNSS (0.3 m "
+                  "correlated over 30 s, whose own p95 of 0.73 m is the floor of every small "
+                  "boat's hold radius: the station keeper holds the position it measures); "
+                  "their ratios are to `fixed, RTK`. From the truth: "
                   "the 95 % hold radius (from 60 s on, and in the steady holds: "
                   "`hold_p95_steady_m`), the worst excursion in the 120 s after the veer, the "
                   "recovery time (until the distance stays within the hold's p95 before it), "

@@ -104,7 +104,8 @@ pub struct ControllerSpec {
     /// an estimator in the loop (a method that estimates a force) whose force is fed
     /// forward; none = off
     pub feed_forward: Option<String>,
-    /// full feed-forward while the estimate is ok with sigma at or below this ...
+    /// the feed-forward's sigma ramp: the whole of the sigma's shrinkage exp(-sigma^2/2) at
+    /// or below this ...
     #[schemars(range(min = 0.0))]
     pub feed_forward_full_below_rad: f64,
     /// ... none from this sigma on
@@ -164,8 +165,8 @@ impl Default for ControllerSpec {
             gear_dwell_s: 0.5,
             gear_mean_s: None,
             feed_forward: None,
-            feed_forward_full_below_rad: 10f64.to_radians(),
-            feed_forward_none_above_rad: 30f64.to_radians(),
+            feed_forward_full_below_rad: 60f64.to_radians(),
+            feed_forward_none_above_rad: 90f64.to_radians(),
             feed_forward_gain_rate_per_s: 0.1,
             feed_forward_error_rad: 0.0,
             feed_forward_exact: false,

@@ -120,6 +120,15 @@ pub struct Scenario {
     pub in_loop: Option<InLoop>,
 }
 
+/// The feed-forward gain that leaves the least expected residual force for an estimate whose
+/// direction error is Gaussian with standard deviation `sigma_rad` (and whose size is right):
+/// `E|F - g F^|^2 = F^2 (1 - 2 g E[cos e] + g^2)` is least at `g = E[cos e] = exp(-sigma^2/2)`.
+/// A wide sigma feeds forward less of a force, not none of it: 0.87 at 30 deg, 0.70 at
+/// 48 deg, 0.29 at 90 deg (where a full gain would leave more than no feed-forward at all).
+pub fn feed_forward_shrinkage(sigma_rad: f64) -> f64 {
+    (-0.5 * sigma_rad * sigma_rad).exp()
+}
+
 /// Share of the feed-forward gain given to an estimate in `model-doubt` ([`InLoop`]).
 pub const MODEL_DOUBT_WEIGHT: f64 = 0.5;
 
@@ -127,9 +136,11 @@ pub const MODEL_DOUBT_WEIGHT: f64 = 0.5;
 /// row, on exactly what the row holds (the measurements and helm signals a boat logs, never
 /// the truth), so its `est_*` columns equal an offline run over the log; the station keeper
 /// subtracts `gain x` its force (in the body frame) from its demand at each control step,
-/// the integral keeping what remains. The gain follows the estimate's status and sigma: 1
-/// while it is `ok` with sigma at or below `full_below_rad`, falling linearly to 0 at
-/// `none_above_rad`, and 0 otherwise; it moves by at most `gain_rate_per_s` per second, so a
+/// the integral keeping what remains. The gain follows the estimate's status and sigma: the
+/// sigma's [`feed_forward_shrinkage`] while it is `ok`, or `unobservable` by its sigma alone
+/// (its force at least the vessel's smallest meaningful one), ramped from 1 at
+/// `full_below_rad` to 0 at `none_above_rad`, and 0 otherwise (converging, or a force too
+/// small to have a direction); it moves by at most `gain_rate_per_s` per second, so a
 /// flickering status does not jerk the demand. An estimate in `model-doubt` is fed forward at
 /// [`MODEL_DOUBT_WEIGHT`] of that gain: the data contradict the model, yet most doubt comes
 /// while the filter follows a change of the weather, when feeding it forward helps most;
@@ -1302,10 +1313,14 @@ impl<'a> Simulator<'a> {
             let weight = match est.status {
                 Status::Ok => 1.0,
                 Status::ModelDoubt => MODEL_DOUBT_WEIGHT,
+                // wide by its sigma alone, the force itself well above the smallest
+                // meaningful one: the sigma's shrinkage decides
+                Status::Unobservable if est.force_n >= self.min_force_n => 1.0,
                 _ => 0.0,
             };
             let target = if weight > 0.0 && est.sigma_rad.is_finite() && est.force_n.is_finite() {
                 weight
+                    * feed_forward_shrinkage(est.sigma_rad)
                     * ((cfg.none_above_rad - est.sigma_rad)
                         / (cfg.none_above_rad - cfg.full_below_rad))
                         .clamp(0.0, 1.0)

@@ -370,3 +370,33 @@ fn impossible_parameters_are_rejected_with_the_field_named() {
         .to_string()
         .contains("duration_s"));
 }
+
+#[test]
+fn the_feed_forward_shrinkage_leaves_the_least_expected_residual_force() {
+    // E|1 - g e^{i e}|^2 over a Gaussian direction error e of standard deviation sigma, by
+    // quadrature over +-6 sigma: least at the shrinkage, and more at 0.9 and 1.1 times it
+    let residual = |g: f64, sigma: f64| {
+        let n = 4001;
+        let (mut num, mut den) = (0.0, 0.0);
+        for k in 0..n {
+            let e = sigma * (-6.0 + 12.0 * k as f64 / (n - 1) as f64);
+            let w = (-0.5 * (e / sigma).powi(2)).exp();
+            num += w * (1.0 - 2.0 * g * e.cos() + g * g);
+            den += w;
+        }
+        num / den
+    };
+    for sigma_deg in [5.0f64, 20.0, 48.0, 90.0] {
+        let sigma = sigma_deg.to_radians();
+        let g = sim::feed_forward_shrinkage(sigma);
+        let best = residual(g, sigma);
+        assert!(best < residual(0.9 * g, sigma) && best < residual(1.1 * g, sigma));
+        assert!(best < residual(1.0, sigma) || sigma_deg < 10.0);
+        // the least residual is 1 - g^2 (a share of the force squared), below no feed-forward
+        assert!(
+            (best - (1.0 - g * g)).abs() < 1e-7,
+            "{sigma_deg}: {best} against {}",
+            1.0 - g * g
+        );
+    }
+}
