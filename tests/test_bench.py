@@ -126,3 +126,28 @@ def test_the_payoff_counts_the_time_the_in_loop_estimate_is_within_10_degrees():
     rows = np.ones(len(f), dtype=bool)
     assert _within_share(f, rows, 10.0) == 3 / 5
     assert math.isnan(_within_share(f.drop(columns="est_weather_from_deg"), rows, 10.0))
+
+
+def test_the_payoff_has_rtk_modes_whose_ratios_are_to_the_fixed_heading_with_rtk(small_bench):
+    """The `..., RTK` modes position the boat by RTK (2 cm) and are compared with the fixed
+    heading under the same positioning: `fixed, RTK` is its own 1.0, and with RTK the fixed
+    heading of the thesis boat holds tighter than with the default GNSS (whose own error's
+    p95, 0.73 m, bounds a small boat's hold)."""
+    import pandas as pd
+
+    from windward.bench import PAYOFF_RTK_GNSS, RTK_MODES, payoff_scenario
+
+    d = payoff_scenario("thesis-30ft", "aligned", "feed-forward, RTK", 0, 5)
+    assert d["sensors"]["gnss_position"] == PAYOFF_RTK_GNSS
+    assert d["controller"] == {"feed_forward": "kalman"}
+    assert "sensors" not in payoff_scenario("thesis-30ft", "aligned", "feed-forward", 0, 5)
+    out, _ = small_bench
+    p = pd.read_csv(out / "payoff.csv").set_index(["vessel", "weather", "mode"])
+    modes = set(p.index.get_level_values("mode"))
+    assert {m for m in RTK_MODES if "calibrated" not in m} <= modes
+    rtk = p.loc[("thesis-30ft", "aligned", "fixed, RTK")]
+    gnss = p.loc[("thesis-30ft", "aligned", "fixed")]
+    assert rtk["hold_p95_m / fixed"] == 1.0 and gnss["hold_p95_m / fixed"] == 1.0
+    assert rtk["hold_p95_m"] < 0.5 * gnss["hold_p95_m"]
+    ff = p.loc[("thesis-30ft", "aligned", "feed-forward, RTK")]
+    assert ff["hold_p95_m / fixed"] == pytest.approx(ff["hold_p95_m"] / rtk["hold_p95_m"])
