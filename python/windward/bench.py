@@ -222,7 +222,8 @@ CALIBRATED_MODES = ("feed-forward, calibrated model", "weather-optimal, calibrat
 #: whatever it knows of the weather; with 2 cm it is the weather that moves the boat
 RTK = ", RTK"
 RTK_MODES = tuple(m + RTK for m in ("fixed", "feed-forward", "exact feed-forward",
-                                     "feed-forward, calibrated model"))
+                                     "feed-forward, calibrated model", "weather-optimal",
+                                     "weather-optimal + feed-forward"))
 #: RTK positioning: 2 cm per axis, correlated over 30 s (the simulator's GNSS error model)
 PAYOFF_RTK_GNSS = {"noise_std_m": 0.02, "time_constant_s": 30.0}
 #: the weather veers by 60° half way through a payoff run, long enough for the slowest
