@@ -83,7 +83,7 @@ def test_angles_are_degrees_in_files_and_a_frequency_stays_in_radians():
 def test_a_default_in_degrees_is_the_shortest_number_that_is_the_core_s_float():
     c = ControllerConfig()
     assert (c.feed_forward_none_above_deg, c.heading_max_sigma_deg) == (90.0, 60.0)
-    assert math.degrees(math.radians(30.0)) != 30.0  # what the plain conversion would show
+    assert math.degrees(math.radians(60.0)) != 60.0  # what the plain conversion would show
     assert core_form(c)["heading_max_sigma_rad"] == SCHEMAS["controller"]["properties"][
         "heading_max_sigma_rad"]["default"]
     assert HeadingConfig().noise_std_deg == 0.3 and YawRateConfig().noise_std_dps == 0.2
