@@ -1333,15 +1333,11 @@ impl<'a> Simulator<'a> {
                 st.ff_gain = 0.0;
             }
             if let Some(h) = &cfg.heading {
-                // ok, or wide only by its sigma (not a force too small to mean anything), or
-                // in doubt at the doubt's weight: the sigma of drives that push against each
-                // other beam-on is wide, and it narrows as the bow comes round
-                let share = if est.status == Status::Unobservable && est.force_n >= self.min_force_n
-                {
-                    1.0
-                } else {
-                    weight
-                };
+                // the feed-forward's status weight: ok, or wide only by its sigma (not a
+                // force too small to mean anything), or in doubt at the doubt's weight: the
+                // sigma of drives that push against each other beam-on is wide, and it
+                // narrows as the bow comes round
+                let share = weight;
                 if share > 0.0
                     && est.sigma_rad <= h.max_sigma_rad
                     && est.weather_from_rad.is_finite()
