@@ -47,11 +47,12 @@ def test_the_ned_bias_filter_does_not_hold_through_the_same_turns(scored):
     # turn. Its adaptation (the bias may walk its prior's width while the innovations say
     # the weather changed) catches up within half a minute or so (it took over a minute
     # before), but only after being well off, where the environment model follows the turn
+    # (the fast change detector, stop 29, took its median p95 here from over 20 deg to 15)
     def metric(method: str, key: str) -> np.ndarray:
         return np.array([m[key] for m in scored[method]])
     settle = metric("kalman-ned", "turn_settle_10_s")
     p95 = metric("kalman-ned", "turn_p95_error_deg")
-    assert np.median(p95) > 20.0, p95
+    assert np.median(p95) > 10.0, p95
     assert np.median(p95) > 2.0 * np.median(metric("kalman", "turn_p95_error_deg")), p95
     assert np.median(settle) > np.median(metric("kalman", "turn_settle_10_s")) + 10.0, settle
 

@@ -34,19 +34,52 @@ pub fn first_motion(s: &Sample) -> Option<[f64; 6]> {
     Some([z[0], z[1], z[2], z[3], z[4], r])
 }
 
+/// The fast change detector of [`walk_gain`]: the normalised u and v innovations' mean over
+/// `time_s`, against their minute's mean ([`Innovations::misfit_mean`]), beyond `z` of the
+/// spread that departure has had in these innovations ([`Innovations::fast_var`], learnt
+/// over [`DETECT_SPREAD_TIME_S`] while the adaptation is off). `z` 0 = off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detector {
+    pub time_s: f64,
+    pub z: f64,
+}
+
+/// The time over which the fast detector learns how far its mean strays in these
+/// innovations, s: long beside the detector's own time and a gust's, short beside a watch.
+pub const DETECT_SPREAD_TIME_S: f64 = 120.0;
+/// The fast detector's spread is not taken below this share of the one white innovations of
+/// unit variance would give (the filter's innovations here are 0.3-0.5 of it): a log whose
+/// velocity hardly varies (quantised, or a noiseless simulator) would otherwise fire the
+/// detector at every rounding.
+pub const DETECT_SPREAD_FLOOR: f64 = 0.1;
+
 /// The factor on the weather states' walk: `adapt_factor` while the exponential means of the
-/// normalised u and v innovations lie beyond 5 of their standard deviations (a persistent
-/// misfit that white noise would not give: the weather has changed), else 1.
+/// normalised u and v innovations over `adapt_time_s` lie beyond 5 of the standard
+/// deviations white innovations would give them (a persistent misfit that white noise would
+/// not give: the weather has changed), or while the fast [`Detector`] fires, else 1.
+///
+/// The fast detector sees a sudden change of the weather in 1-3 s where the slow mean takes
+/// 5-10 s: the velocity innovations jump within a second of the step, but their 10 s mean
+/// must pass a bound set for white innovations of unit variance, and a filter whose sensor
+/// noise is smaller than it assumes (or larger) has innovations that are not. The detector
+/// measures its own mean's spread in the data instead, and its departure from the minute's
+/// mean, so a steady misfit of the model (which the minute's mean holds) does not fire it.
 #[inline]
 pub fn walk_gain(
-    innovation_mean: &[f64; 2],
+    innovations: &Innovations,
     max_step_s: f64,
     adapt_time_s: f64,
     adapt_factor: f64,
+    detector: Detector,
 ) -> f64 {
     let a = (max_step_s / adapt_time_s).min(1.0);
     let threshold = 5.0 * (a / (2.0 - a)).sqrt();
-    if innovation_mean.iter().any(|m| m.abs() > threshold) {
+    let fast = detector.z > 0.0
+        && (0..2).any(|j| {
+            let d = innovations.fast_mean[j] - innovations.misfit_mean[j];
+            d * d > detector.z * detector.z * innovations.fast_var[j]
+        });
+    if fast || innovations.mean.iter().any(|m| m.abs() > threshold) {
         adapt_factor
     } else {
         1.0
@@ -114,6 +147,14 @@ pub fn restart_motion<const N: usize>(
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Innovations {
     pub mean: [f64; 2],
+    /// the same over the fast [`Detector`]'s time
+    pub fast_mean: [f64; 2],
+    /// the variance of `fast_mean`'s departure from `misfit_mean` in these innovations: an
+    /// exponential mean over [`DETECT_SPREAD_TIME_S`] of its square, taken while the
+    /// adaptation is off, and starting from what white innovations would give
+    pub fast_var: [f64; 2],
+    /// the adaptation was on in the last step ([`adaptation_episodes`])
+    pub adapting: bool,
     pub misfit_mean: [f64; 2],
     pub misfit_z: f64,
     /// time since the adaptation was last on, s (infinite before it ever was)
@@ -129,6 +170,9 @@ impl Default for Innovations {
     fn default() -> Self {
         Innovations {
             mean: [0.0; 2],
+            fast_mean: [0.0; 2],
+            fast_var: [f64::INFINITY; 2],
+            adapting: false,
             misfit_mean: [0.0; 2],
             misfit_z: 0.0,
             quiet_s: f64::INFINITY,
@@ -157,6 +201,7 @@ pub const RECUR_S: f64 = 2.0 * super::MISFIT_TIME_S;
 pub fn adaptation_episodes(innovations: &mut Innovations, gain: f64, dt_s: f64) {
     let dt = dt_s.max(0.0);
     innovations.since_episode_s += dt;
+    innovations.adapting = gain > 1.0;
     if gain > 1.0 {
         if innovations.quiet_s > EPISODE_GAP_S {
             innovations.recurring = innovations.since_episode_s < RECUR_S;
@@ -195,6 +240,36 @@ pub fn conclude(
     super::with_doubt(est, *doubt)
 }
 
+/// One normalised u or v innovation `nu` (`k` 0 or 1) into the [`Innovations`]: its means
+/// over `times_s` = [adaptation, misfit, fast detector], the misfit's z-score, and, while the
+/// adaptation is off, the spread of the fast mean's departure from the minute's mean (not
+/// below [`DETECT_SPREAD_FLOOR`] of what white innovations would give it).
+#[inline]
+pub fn record(innovations: &mut Innovations, k: usize, nu: f64, dt_s: f64, times_s: [f64; 3]) {
+    let [adapt_time_s, misfit_time_s, detect_time_s] = times_s;
+    let a = (dt_s / adapt_time_s).min(1.0);
+    innovations.mean[k] += a * (nu - innovations.mean[k]);
+    let b = (dt_s / misfit_time_s).min(1.0);
+    innovations.misfit_mean[k] += b * (nu - innovations.misfit_mean[k]);
+    let [mu, mv] = innovations.misfit_mean;
+    innovations.misfit_z = mu.abs().max(mv.abs()) / (b / (2.0 - b)).sqrt();
+    let c = (dt_s / detect_time_s).min(1.0);
+    innovations.fast_mean[k] += c * (nu - innovations.fast_mean[k]);
+    if innovations.adapting {
+        return;
+    }
+    // white innovations of unit variance: the exponential mean's variance
+    let white = c / (2.0 - c);
+    let d = innovations.fast_mean[k] - innovations.misfit_mean[k];
+    let v = &mut innovations.fast_var[k];
+    if v.is_finite() {
+        *v += (dt_s / DETECT_SPREAD_TIME_S).min(1.0) * (d * d - *v);
+        *v = v.max(DETECT_SPREAD_FLOOR * DETECT_SPREAD_FLOOR * white);
+    } else {
+        *v = white;
+    }
+}
+
 /// The measurements one by one (NaN = not applied), updating the [`Innovations`]; returns
 /// how many were applied.
 #[inline]
@@ -208,6 +283,7 @@ pub fn measure<const N: usize>(
     dt_s: f64,
     adapt_time_s: f64,
     misfit_time_s: f64,
+    detect_time_s: f64,
 ) -> usize {
     let mut measured = 0;
     for (j, zj) in z.iter().enumerate() {
@@ -219,14 +295,8 @@ pub fn measure<const N: usize>(
             };
             let s_var = update_scalar(x, p, j, innov, r_std[j] * r_std[j]);
             if j == 3 || j == 4 {
-                let a = (dt_s / adapt_time_s).min(1.0);
-                let m = &mut innovations.mean[j - 3];
-                *m += a * (innov / s_var.sqrt() - *m);
-                let b = (dt_s / misfit_time_s).min(1.0);
-                let m = &mut innovations.misfit_mean[j - 3];
-                *m += b * (innov / s_var.sqrt() - *m);
-                let [mu, mv] = innovations.misfit_mean;
-                innovations.misfit_z = mu.abs().max(mv.abs()) / (b / (2.0 - b)).sqrt();
+                let times = [adapt_time_s, misfit_time_s, detect_time_s];
+                record(innovations, j - 3, innov / s_var.sqrt(), dt_s, times);
             }
             measured += 1;
         }
@@ -299,5 +369,96 @@ mod tests {
         let est = conclude(Estimate::default(), false, &inn, &mut doubt, 4.5);
         assert!(doubt);
         assert_eq!(est.misfit, 0.0); // the misfit reported is still the statistic's own
+    }
+
+    /// Feeds `nu(t)` (normalised u innovations; v white) at 10 Hz for `until_s` through the
+    /// innovations' bookkeeping and the walk's gain as the filters do; returns the times at
+    /// which the adaptation was on, and the times the fast detector alone had it on.
+    fn adaptation_times(
+        seed: u64,
+        until_s: f64,
+        detector: Detector,
+        nu: impl Fn(f64, f64) -> f64,
+    ) -> (Vec<f64>, Vec<f64>) {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let (dt, mut inn) = (0.1, Innovations::default());
+        let (mut on, mut fast_only) = (Vec::new(), Vec::new());
+        let slow = Detector { z: 0.0, ..detector };
+        for k in 0..(until_s / dt) as usize {
+            let t = k as f64 * dt;
+            let gain = walk_gain(&inn, dt, 10.0, 30.0, detector);
+            if gain > 1.0 {
+                on.push(t);
+                if walk_gain(&inn, dt, 10.0, 30.0, slow) == 1.0 {
+                    fast_only.push(t);
+                }
+            }
+            adaptation_episodes(&mut inn, gain, dt);
+            for j in 0..2 {
+                let n: f64 = rng.sample(rand_distr::StandardNormal);
+                let x = if j == 0 { nu(t, n) } else { 0.3 * n };
+                record(&mut inn, j, x, dt, [10.0, 60.0, detector.time_s]);
+            }
+        }
+        (on, fast_only)
+    }
+
+    const FAST: Detector = Detector {
+        time_s: 2.0,
+        z: 5.0,
+    };
+
+    #[test]
+    fn the_fast_detector_sees_a_step_in_seconds_where_the_slow_mean_takes_ten() {
+        // innovations at 0.3 of the unit variance the filter assumes (as the filters' are in
+        // the simulator), and a step of the misfit at 600 s to 0.6 of a unit
+        let nu = |t: f64, n: f64| 0.3 * n + if t >= 600.0 { 0.6 } else { 0.0 };
+        let mut fast_at = Vec::new();
+        let mut slow_at = Vec::new();
+        for seed in 0..20 {
+            let (on, _) = adaptation_times(seed, 700.0, FAST, nu);
+            let (slow, _) = adaptation_times(seed, 700.0, Detector { z: 0.0, ..FAST }, nu);
+            assert!(
+                on.iter().all(|&t| t >= 600.0),
+                "seed {seed}: fired before the step"
+            );
+            fast_at.push(on[0] - 600.0);
+            slow_at.push(slow[0] - 600.0);
+        }
+        let worst_fast = fast_at.iter().cloned().fold(0.0, f64::max);
+        let best_slow = slow_at.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(worst_fast < 2.0, "fast detector took {worst_fast} s");
+        assert!(best_slow > 6.0, "the 10 s mean alone took {best_slow} s");
+    }
+
+    #[test]
+    fn the_fast_detector_does_not_fire_on_noise_nor_on_a_steady_misfit() {
+        // 20 hours of white innovations at their assumed variance, at 0.3 of it, and at 0.3
+        // of it round a steady misfit of 0.2 (a wrong model, which the minute's mean holds)
+        for seed in 0..20 {
+            for (scale, offset) in [(1.0, 0.0), (0.3, 0.0), (0.3, 0.2)] {
+                let (_, fast) = adaptation_times(seed, 3600.0, FAST, |_, n| scale * n + offset);
+                assert!(
+                    fast.is_empty(),
+                    "seed {seed}, scale {scale}, offset {offset}: fired at {:?}",
+                    &fast[..fast.len().min(3)]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_fast_detectors_spread_has_a_floor() {
+        // innovations that hardly vary (a quantised log): the spread stops at its floor, so
+        // a rounding step of 0.01 does not fire the detector
+        let (_, fast) = adaptation_times(0, 900.0, FAST, |t, _| {
+            if (t / 7.0).floor() as i64 % 2 == 0 {
+                0.0
+            } else {
+                0.01
+            }
+        });
+        assert!(fast.is_empty(), "fired at {:?}", &fast[..fast.len().min(3)]);
     }
 }

@@ -55,6 +55,8 @@ pub struct Kalman {
     pub adapt_factor: f64,
     /// [`KalmanSettings::adapt_to_prior`]
     pub adapt_to_prior: bool,
+    /// the fast change detector ([`ekf::walk_gain`])
+    pub detector: ekf::Detector,
     /// misfit z-score beyond which the status is `model-doubt` (0 = never)
     pub model_doubt_z: f64,
 }
@@ -97,6 +99,11 @@ pub struct KalmanSettings {
     /// ([`super::ekf::walk_density`]): the filter follows a change of the weather in seconds,
     /// and a misfit that outlasts it says the model, not the weather, is wrong
     pub adapt_to_prior: bool,
+    /// the fast change detector ([`super::ekf::Detector`]): the velocity innovations' mean
+    /// over this time, s, ...
+    pub change_detect_time_s: f64,
+    /// ... beyond this many of the spread it has had (0 = only the 10 s mean's bound)
+    pub change_detect_z: f64,
     /// the filter's weather states: `environment` (current, wind and a residual, whose force
     /// turns with the hull: [`super::kalman_environment`]) or `ned-bias` (one NED force)
     pub weather_model: WeatherModel,
@@ -135,9 +142,27 @@ impl Default for KalmanSettings {
             ],
             adapt_factor: 30.0,
             adapt_to_prior: true,
+            change_detect_time_s: CHANGE_DETECT_TIME_S,
+            change_detect_z: CHANGE_DETECT_Z,
             weather_model: WeatherModel::default(),
             environment: Default::default(),
             model_doubt_z: super::MODEL_DOUBT_Z,
+        }
+    }
+}
+
+/// The fast change detector's time, s: a few seconds of velocity innovations show a step
+/// of the weather (`scripts/tune_change_detector.py`).
+pub const CHANGE_DETECT_TIME_S: f64 = 4.0;
+/// ... and its bound, in the spreads its mean has had (`scripts/tune_change_detector.py`).
+pub const CHANGE_DETECT_Z: f64 = 4.0;
+
+impl KalmanSettings {
+    /// The fast change detector these settings give.
+    pub fn detector(&self) -> ekf::Detector {
+        ekf::Detector {
+            time_s: self.change_detect_time_s.max(1e-3),
+            z: self.change_detect_z.max(0.0),
         }
     }
 }
@@ -191,6 +216,7 @@ impl Kalman {
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
             adapt_to_prior: st.adapt_to_prior,
+            detector: st.detector(),
             model_doubt_z: st.model_doubt_z,
             model,
         })
@@ -359,10 +385,11 @@ impl Method for Kalman {
             // predict with the actuator force held over the interval; a persistent mean in
             // the velocity innovations says the weather has changed: let the bias move faster
             let bias_gain = ekf::walk_gain(
-                &next.innovations.mean,
+                &next.innovations,
                 self.max_step_s,
                 self.adapt_time_s,
                 self.adapt_factor,
+                self.detector,
             );
             ekf::adaptation_episodes(&mut next.innovations, bias_gain, dt);
             let z = ekf::measurements(s);
@@ -373,6 +400,7 @@ impl Method for Kalman {
                     next.p[(b, b)] += self.q[b - 3] * dt;
                 }
                 next.innovations.mean = [0.0; 2];
+                next.innovations.fast_mean = [0.0; 2];
             } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
@@ -401,6 +429,7 @@ impl Method for Kalman {
                 dt,
                 self.adapt_time_s,
                 super::MISFIT_TIME_S,
+                self.detector.time_s,
             );
             skipped |= measured < 5;
             // keep P symmetric against round-off, once per sample

@@ -158,6 +158,8 @@ pub struct EnvironmentFilter<const N: usize> {
     pub adapt_factor: f64,
     /// [`KalmanSettings::adapt_to_prior`]
     pub adapt_to_prior: bool,
+    /// the fast change detector ([`ekf::walk_gain`])
+    pub detector: ekf::Detector,
     /// misfit z-score beyond which the status is `model-doubt` (0 = never)
     pub model_doubt_z: f64,
     /// [`EnvironmentSettings::sigma_scale`]
@@ -285,6 +287,7 @@ impl<const N: usize> EnvironmentFilter<N> {
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
             adapt_to_prior: st.adapt_to_prior,
+            detector: st.detector(),
             model_doubt_z: st.model_doubt_z,
             sigma_scale: env.sigma_scale,
             wind_sensor: env
@@ -729,10 +732,11 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
         } else {
             let dt = time_step(state.prev_time_s, s.time_s);
             let walk_gain = ekf::walk_gain(
-                &next.innovations.mean,
+                &next.innovations,
                 self.max_step_s,
                 self.adapt_time_s,
                 self.adapt_factor,
+                self.detector,
             );
             ekf::adaptation_episodes(&mut next.innovations, walk_gain, dt);
             let z = ekf::measurements(s);
@@ -743,6 +747,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                     next.p[(w, w)] += self.q[w] * dt;
                 }
                 next.innovations.mean = [0.0; 2];
+                next.innovations.fast_mean = [0.0; 2];
             } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
@@ -771,6 +776,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 dt,
                 self.adapt_time_s,
                 super::MISFIT_TIME_S,
+                self.detector.time_s,
             );
             skipped |= measured < 5;
             if let Some((std_mps, share)) = self.wind_sensor {
