@@ -254,3 +254,28 @@ def test_the_exact_reference_smoothing_is_checked_naming_the_field():
         with pytest.raises(ConfigError, match="feed_forward_exact_smoothing_s") as e:
             ww.load_scenario(d)
         assert expected in str(e.value)
+
+
+def test_after_a_sudden_veer_the_estimate_follows_in_seconds_and_keeps_its_gain():
+    # the payoff's veer (60 deg, a step) with RTK, on the two boats whose drives push against
+    # each other beam-on (their sigma is mostly the thrust map's), seeds the bench does not
+    # use: the fast change detector sees the step within seconds (before stop 29: 5.4-8.5 s
+    # to be within 10 deg), and the thrust map's share of sigma is the thrust since the
+    # change, not the minute's before it, so the gain is not taken away (before: its mean
+    # over the minute after fell to 0.48-0.69 of the minute before's; now 1.09-1.14)
+    from windward import bench
+
+    lags, ratios = [], []
+    for vessel in ("thesis-30ft", "cruiser-50ft"):
+        for seed in range(3):
+            d = bench.payoff_scenario(vessel, "aligned", "feed-forward, RTK", seed, 7)
+            f = ww.simulate(ww.load_scenario(d)).frame
+            t, veer = f["time_s"].to_numpy(), bench.PAYOFF_CHANGE_S
+            err = np.abs(bench.circular_error_deg(f["est_weather_from_deg"].to_numpy(),
+                                                  f["true_weather_from_10s_deg"].to_numpy()))
+            lags.append(t[(t > veer + 1.0) & (err <= 10.0)][0] - veer)
+            g = f["ff_gain"].to_numpy()
+            ratios.append(g[(t >= veer) & (t < veer + 60.0)].mean()
+                          / g[(t >= veer - 60.0) & (t < veer)].mean())
+    assert np.median(lags) <= 5.0, lags
+    assert min(ratios) >= 0.9, ratios

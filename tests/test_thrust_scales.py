@@ -75,8 +75,8 @@ def test_with_the_scales_learnt_a_wrong_map_points_far_better(runs):
     before = np.array([late_error(res["planted", False], t) for t, res in runs])
     after = np.array([late_error(res["planted", True], t) for t, res in runs])
     assert np.mean(after < before) >= 5 / 6, (before, after)
-    # medians over the six seeds: 30.4 deg without the scales, 19.3 deg with them (0.64 x;
-    # the filter without them is the better since its fast change detector, 33.4 before)
+    # medians over the six seeds: 30.3 deg without the scales, 19.3 deg with them (0.64 x;
+    # the filter without them is the better since its fast change detector: 33.4 before)
     assert np.median(after) < 0.7 * np.median(before), (before, after)
 
 

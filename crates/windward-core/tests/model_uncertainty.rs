@@ -95,6 +95,43 @@ fn the_sensitivities_are_averaged_over_the_window() {
 }
 
 #[test]
+fn a_restarted_mean_holds_the_thrust_since_the_restart_alone() {
+    // a minute ahead, then a restart (a Kalman filter's weather let walk to its prior) and
+    // 5 s in neutral: the sensitivities are neutral's alone (the idle thrust's), where the
+    // running mean would still hold most of the minute ahead
+    let v = vessel();
+    let act = ActuatorModel::new(&v, false);
+    let mut st = ActuatorState::default();
+    let mut t = 0.0;
+    for _ in 0..600 {
+        st = act.tau(&st, &both_ahead(0.0, t), 0.1).unwrap().0;
+        t += 0.1;
+    }
+    let mut kept = st;
+    st.restart_model_mean();
+    let mut neutral = both_ahead(0.0, t);
+    neutral.gear = [0.0; windward_core::MAX_THRUSTERS];
+    let (mut alone, _) = act.tau(&ActuatorState::default(), &neutral, 0.0).unwrap();
+    for _ in 0..50 {
+        neutral.time_s = t;
+        st = act.tau(&st, &neutral, 0.1).unwrap().0;
+        kept = act.tau(&kept, &neutral, 0.1).unwrap().0;
+        alone = act.tau(&alone, &neutral, 0.1).unwrap().0;
+        t += 0.1;
+    }
+    let (restarted, running, neutral_only) = (
+        act.model_cov(&st)[0][0],
+        act.model_cov(&kept)[0][0],
+        act.model_cov(&alone)[0][0],
+    );
+    assert!(
+        (restarted - neutral_only).abs() <= 1e-9 * neutral_only.max(1.0),
+        "{restarted} vs {neutral_only}"
+    );
+    assert!(running > 10.0 * restarted, "{running} vs {restarted}");
+}
+
+#[test]
 fn the_direction_spread_is_first_order_for_a_small_ellipse_and_pi_around_the_origin() {
     let f: [f64; 2] = [300.0, -200.0];
     let p = [[40.0, 10.0], [10.0, 90.0]];

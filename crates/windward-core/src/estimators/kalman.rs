@@ -413,6 +413,9 @@ impl Method for Kalman {
             if dt > 0.0 {
                 next.prev_time_s = s.time_s;
             }
+            if bias_gain > 1.0 && self.adapt_to_prior {
+                next.actuators.restart_model_mean();
+            }
             match self.actuators.tau(&next.actuators, s, dt) {
                 Some((act, tau)) => {
                     next.actuators = act;

@@ -760,6 +760,9 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
             if dt > 0.0 {
                 next.prev_time_s = s.time_s;
             }
+            if walk_gain > 1.0 && self.adapt_to_prior {
+                next.actuators.restart_model_mean();
+            }
             match self.actuators.drive(&next.actuators, s, dt) {
                 Some((act, drive)) => {
                     next.actuators = act;

@@ -488,6 +488,16 @@ pub struct ActuatorState {
     pub model_elapsed_s: f64,
 }
 
+impl ActuatorState {
+    /// Restarts the mean of the model's sensitivities: the next sample's alone, then the
+    /// mean from there. A Kalman filter calls it while its weather is let walk its prior's
+    /// width (the adaptation): its estimate then rests on the thrust since, not on the
+    /// thrust of the minute before, and so does the thrust map's share of its sigma.
+    pub fn restart_model_mean(&mut self) {
+        self.model_elapsed_s = 0.0;
+    }
+}
+
 impl Default for ActuatorState {
     fn default() -> Self {
         ActuatorState {
