@@ -123,3 +123,15 @@ def test_a_change_of_the_weather_is_followed_and_is_not_a_model_error():
         reconverge.append(bench.cell_metrics(r, change_s)["reconverge_22_5_s"])
     assert sum(late_doubt) <= 1, late_doubt
     assert np.median(reconverge) <= 14.0, reconverge
+
+
+@pytest.mark.parametrize(("field", "value", "expected"), [
+    ("change_detect_time_s", 0.0, "> 0 s"), ("change_detect_time_s", -4.0, "> 0 s"),
+    ("change_detect_z", -1.0, ">= 0")])
+def test_an_impossible_change_detector_is_refused_naming_the_field(field, value, expected):
+    import json
+
+    for name in ("kalman", "kalman-ned"):
+        cfg = json.dumps({"name": name, "kalman": {field: value}})
+        with pytest.raises(ValueError, match=f"kalman.{field}.*{expected}"):
+            _core.Estimator(cfg, BOAT.to_core_json())

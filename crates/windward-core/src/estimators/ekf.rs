@@ -48,7 +48,7 @@ pub struct Detector {
 /// innovations, s: long beside the detector's own time and a gust's, short beside a watch.
 pub const DETECT_SPREAD_TIME_S: f64 = 120.0;
 /// The fast detector's spread is not taken below this share of the one white innovations of
-/// unit variance would give (the filter's innovations here are 0.3-0.5 of it): a log whose
+/// unit variance would give (the filters' innovations are some 0.4 of it): a log whose
 /// velocity hardly varies (quantised, or a noiseless simulator) would otherwise fire the
 /// detector at every rounding.
 pub const DETECT_SPREAD_FLOOR: f64 = 0.1;
@@ -405,8 +405,8 @@ mod tests {
     }
 
     const FAST: Detector = Detector {
-        time_s: 2.0,
-        z: 5.0,
+        time_s: super::super::kalman::CHANGE_DETECT_TIME_S,
+        z: super::super::kalman::CHANGE_DETECT_Z,
     };
 
     #[test]
@@ -432,19 +432,37 @@ mod tests {
         assert!(best_slow > 6.0, "the 10 s mean alone took {best_slow} s");
     }
 
-    #[test]
-    fn the_fast_detector_does_not_fire_on_noise_nor_on_a_steady_misfit() {
-        // 20 hours of white innovations at their assumed variance, at 0.3 of it, and at 0.3
-        // of it round a steady misfit of 0.2 (a wrong model, which the minute's mean holds)
-        for seed in 0..20 {
-            for (scale, offset) in [(1.0, 0.0), (0.3, 0.0), (0.3, 0.2)] {
-                let (_, fast) = adaptation_times(seed, 3600.0, FAST, |_, n| scale * n + offset);
-                assert!(
-                    fast.is_empty(),
-                    "seed {seed}, scale {scale}, offset {offset}: fired at {:?}",
-                    &fast[..fast.len().min(3)]
-                );
+    /// Episodes among firing times: firings more than 10 s apart.
+    fn episodes(times: &[f64]) -> usize {
+        let mut last = f64::NEG_INFINITY;
+        let mut n = 0;
+        for &t in times {
+            if t - last > 10.0 {
+                n += 1;
             }
+            last = t;
+        }
+        n
+    }
+
+    #[test]
+    fn the_fast_detector_seldom_fires_on_noise_and_not_on_a_steady_misfit() {
+        // 20 hours each of white innovations at their assumed variance, at 0.3 of it, and at
+        // 0.3 of it round a steady misfit of 0.2 (a wrong model, which the minute's mean
+        // holds): a bound of 4 spreads on a 4 s mean, the spread itself learnt over 120 s,
+        // fires 13-15 times in 20 hours (each an episode of the adaptation of a second or
+        // so); at most one an hour. A detector that measured its mean from zero, not from
+        // the minute's mean, would fire all the time round the misfit
+        for (scale, offset) in [(1.0, 0.0), (0.3, 0.0), (0.3, 0.2)] {
+            let n: usize = (0..20)
+                .map(|seed| {
+                    episodes(&adaptation_times(seed, 3600.0, FAST, |_, n| scale * n + offset).1)
+                })
+                .sum();
+            assert!(
+                n <= 20,
+                "scale {scale}, offset {offset}: {n} episodes in 20 h"
+            );
         }
     }
 

@@ -158,12 +158,25 @@ pub const CHANGE_DETECT_TIME_S: f64 = 4.0;
 pub const CHANGE_DETECT_Z: f64 = 4.0;
 
 impl KalmanSettings {
-    /// The fast change detector these settings give.
-    pub fn detector(&self) -> ekf::Detector {
-        ekf::Detector {
-            time_s: self.change_detect_time_s.max(1e-3),
-            z: self.change_detect_z.max(0.0),
+    /// The fast change detector these settings give; an impossible setting is refused naming
+    /// its field.
+    pub fn detector(&self) -> Result<ekf::Detector, crate::CoreError> {
+        let (t, z) = (self.change_detect_time_s, self.change_detect_z);
+        if !(t.is_finite() && t > 0.0) {
+            return Err(crate::CoreError::invalid(
+                "kalman.change_detect_time_s",
+                t,
+                "a finite time > 0 s",
+            ));
         }
+        if !(z.is_finite() && z >= 0.0) {
+            return Err(crate::CoreError::invalid(
+                "kalman.change_detect_z",
+                z,
+                "a finite bound >= 0 (0 = off)",
+            ));
+        }
+        Ok(ekf::Detector { time_s: t, z })
     }
 }
 
@@ -216,7 +229,7 @@ impl Kalman {
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
             adapt_to_prior: st.adapt_to_prior,
-            detector: st.detector(),
+            detector: st.detector()?,
             model_doubt_z: st.model_doubt_z,
             model,
         })

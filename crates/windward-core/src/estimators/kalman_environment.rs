@@ -287,7 +287,7 @@ impl<const N: usize> EnvironmentFilter<N> {
             adapt_time_s: 10.0,
             adapt_factor: st.adapt_factor.max(1.0),
             adapt_to_prior: st.adapt_to_prior,
-            detector: st.detector(),
+            detector: st.detector()?,
             model_doubt_z: st.model_doubt_z,
             sigma_scale: env.sigma_scale,
             wind_sensor: env
