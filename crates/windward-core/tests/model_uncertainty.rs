@@ -71,24 +71,31 @@ fn a_model_known_exactly_adds_nothing() {
     assert_eq!(act.model_cov(&st), [[0.0; 2]; 2]);
 }
 
+/// `steps` samples of 0.1 s with both drives ahead from a fresh state: the state and the
+/// time after them.
+fn ahead_for(act: &ActuatorModel, steps: usize) -> (ActuatorState, f64) {
+    let mut st = ActuatorState::default();
+    for k in 0..steps {
+        st = act
+            .tau(&st, &both_ahead(0.0, 0.1 * k as f64), 0.1)
+            .unwrap()
+            .0;
+    }
+    (st, 0.1 * steps as f64)
+}
+
 #[test]
 fn the_sensitivities_are_averaged_over_the_window() {
     // half the time ahead, then as long in neutral: the mean sensitivity halves
     let v = vessel();
     let act = ActuatorModel::new(&v, false);
-    let mut st = ActuatorState::default();
-    let mut t = 0.0;
-    for _ in 0..300 {
-        st = act.tau(&st, &both_ahead(0.0, t), 0.1).unwrap().0;
-        t += 0.1;
-    }
+    let (mut st, t) = ahead_for(&act, 300);
     let full = act.model_cov(&st)[0][0];
     let mut neutral = both_ahead(0.0, t);
     neutral.gear = [0.0; windward_core::MAX_THRUSTERS];
-    for _ in 0..300 {
-        neutral.time_s = t;
+    for k in 0..300 {
+        neutral.time_s = t + 0.1 * k as f64;
         st = act.tau(&st, &neutral, 0.1).unwrap().0;
-        t += 0.1;
     }
     let half = act.model_cov(&st)[0][0];
     assert!((half / full - 0.25).abs() < 0.01, "{}", half / full); // (1/2)^2
@@ -101,12 +108,7 @@ fn a_restarted_mean_holds_the_thrust_since_the_restart_alone() {
     // running mean would still hold most of the minute ahead
     let v = vessel();
     let act = ActuatorModel::new(&v, false);
-    let mut st = ActuatorState::default();
-    let mut t = 0.0;
-    for _ in 0..600 {
-        st = act.tau(&st, &both_ahead(0.0, t), 0.1).unwrap().0;
-        t += 0.1;
-    }
+    let (mut st, mut t) = ahead_for(&act, 600);
     let mut kept = st;
     st.restart_model_mean();
     let mut neutral = both_ahead(0.0, t);

@@ -153,8 +153,6 @@ pub struct Innovations {
     /// exponential mean over [`DETECT_SPREAD_TIME_S`] of its square, taken while the
     /// adaptation is off, and starting from what white innovations would give
     pub fast_var: [f64; 2],
-    /// the adaptation was on in the last step ([`adaptation_episodes`])
-    pub adapting: bool,
     pub misfit_mean: [f64; 2],
     pub misfit_z: f64,
     /// time since the adaptation was last on, s (infinite before it ever was)
@@ -166,13 +164,29 @@ pub struct Innovations {
     pub recurring: bool,
 }
 
+impl Innovations {
+    /// The adaptation was on in the last step ([`adaptation_episodes`] keeps its quiet time
+    /// at zero while it is).
+    #[inline]
+    pub fn adapting(&self) -> bool {
+        self.quiet_s == 0.0
+    }
+
+    /// After a gap in the log: the means that see a change of the weather start again (the
+    /// minute's mean and the fast detector's spread keep what they knew).
+    #[inline]
+    pub fn restart_after_gap(&mut self) {
+        self.mean = [0.0; 2];
+        self.fast_mean = [0.0; 2];
+    }
+}
+
 impl Default for Innovations {
     fn default() -> Self {
         Innovations {
             mean: [0.0; 2],
             fast_mean: [0.0; 2],
             fast_var: [f64::INFINITY; 2],
-            adapting: false,
             misfit_mean: [0.0; 2],
             misfit_z: 0.0,
             quiet_s: f64::INFINITY,
@@ -201,7 +215,6 @@ pub const RECUR_S: f64 = 2.0 * super::MISFIT_TIME_S;
 pub fn adaptation_episodes(innovations: &mut Innovations, gain: f64, dt_s: f64) {
     let dt = dt_s.max(0.0);
     innovations.since_episode_s += dt;
-    innovations.adapting = gain > 1.0;
     if gain > 1.0 {
         if innovations.quiet_s > EPISODE_GAP_S {
             innovations.recurring = innovations.since_episode_s < RECUR_S;
@@ -255,7 +268,7 @@ pub fn record(innovations: &mut Innovations, k: usize, nu: f64, dt_s: f64, times
     innovations.misfit_z = mu.abs().max(mv.abs()) / (b / (2.0 - b)).sqrt();
     let c = (dt_s / detect_time_s).min(1.0);
     innovations.fast_mean[k] += c * (nu - innovations.fast_mean[k]);
-    if innovations.adapting {
+    if innovations.adapting() {
         return;
     }
     // white innovations of unit variance: the exponential mean's variance

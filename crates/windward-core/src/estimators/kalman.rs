@@ -412,8 +412,7 @@ impl Method for Kalman {
                 for b in 6..9 {
                     next.p[(b, b)] += self.q[b - 3] * dt;
                 }
-                next.innovations.mean = [0.0; 2];
-                next.innovations.fast_mean = [0.0; 2];
+                next.innovations.restart_after_gap();
             } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;

@@ -746,8 +746,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 for w in CN..N {
                     next.p[(w, w)] += self.q[w] * dt;
                 }
-                next.innovations.mean = [0.0; 2];
-                next.innovations.fast_mean = [0.0; 2];
+                next.innovations.restart_after_gap();
             } else if dt > 0.0 {
                 let n = super::substeps(dt, self.max_step_s);
                 let h = dt / n as f64;
