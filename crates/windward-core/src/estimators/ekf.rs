@@ -1,8 +1,11 @@
 //! What the two Kalman filters ([`super::kalman`], [`super::kalman_environment`]) share:
-//! the measurements of a sample, the start from the first one, the restart of the motion
-//! after a gap, the sequential scalar updates and the innovation-based adaptation. Generic
-//! over the state's size; the motion states are the first six, [N, E, psi, u, v, r].
-use super::{Estimate, Sample};
+//! the measurements of a sample, the start from the first one, the time update with the
+//! restart of the motion after a gap, the sequential scalar updates, the innovation-based
+//! adaptation and the publishing of the estimate ([`Common`], [`Clock`]). Generic over the
+//! state's size; the motion states are the first six, [N, E, psi, u, v, r]. Each filter
+//! keeps its own model: its prediction, its prior, which states walk over a gap, and its
+//! lumped force and covariance.
+use super::{finish, time_step, Estimate, ForceEstimate, Sample};
 use crate::angle::ssa;
 use nalgebra::{SMatrix, SVector};
 
@@ -99,6 +102,186 @@ pub fn walk_density(q: f64, prior_std: f64, gain: f64, adapt_time_s: f64, to_pri
     } else {
         gain * q
     }
+}
+
+/// The settings both filters' sample step has beside their models.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Common {
+    /// measurement noise std of [N, E, psi, u, v, r]
+    pub r_std: [f64; 6],
+    /// the longest step of the prediction, s (longer intervals are cut into sub-steps)
+    pub max_step_s: f64,
+    /// the time after the start during which the estimate is `converging`, s
+    pub settle_s: f64,
+    /// the smallest force whose direction the filter reports, N
+    pub min_force_n: f64,
+    /// time constant of the innovation mean that detects a change of the weather, s
+    pub adapt_time_s: f64,
+    /// the weather's walk is this many times larger while that mean is beyond 5 of its
+    /// sigmas ([`walk_gain`])
+    pub adapt_factor: f64,
+    /// [`super::kalman::KalmanSettings::adapt_to_prior`]
+    pub adapt_to_prior: bool,
+    /// the fast change detector ([`walk_gain`])
+    pub detector: Detector,
+    /// misfit z-score beyond which the status is `model-doubt` (0 = never)
+    pub model_doubt_z: f64,
+}
+
+/// A filter state's clock, its innovations' means and its doubt latch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clock {
+    pub prev_time_s: f64,
+    pub start_time_s: f64,
+    pub started: bool,
+    pub innovations: Innovations,
+    /// the model is in doubt ([`super::doubt_latch`])
+    pub doubt: bool,
+}
+
+impl Default for Clock {
+    fn default() -> Self {
+        Clock {
+            prev_time_s: f64::NAN,
+            start_time_s: f64::NAN,
+            started: false,
+            innovations: Innovations::default(),
+            doubt: false,
+        }
+    }
+}
+
+impl Clock {
+    /// The filter starts at this sample.
+    #[inline]
+    pub fn start(&mut self, time_s: f64) {
+        self.started = true;
+        self.start_time_s = time_s;
+        self.prev_time_s = time_s;
+    }
+}
+
+impl Common {
+    /// The time update from the last sample to this one (after the first): the walk's gain
+    /// from the innovations ([`walk_gain`], counted into [`adaptation_episodes`]), then
+    /// either, after a gap ([`super::GAP_S`]), the motion restarted from the measurements
+    /// ([`restart_motion`], `p0_std` the motion's prior) while `gap_walk(p, dt)` lets the
+    /// weather walk over it, or `predict(x, p, h, gain)` over sub-steps h of at most
+    /// `max_step_s`. Returns the step, the walk's gain and the sample's measurements.
+    #[inline]
+    #[allow(clippy::too_many_arguments)] // the filter's parts, borrowed apart
+    pub fn time_update<const N: usize>(
+        &self,
+        x: &mut SVector<f64, N>,
+        p: &mut SMatrix<f64, N, N>,
+        clock: &mut Clock,
+        s: &Sample,
+        p0_std: &[f64],
+        gap_walk: impl Fn(&mut SMatrix<f64, N, N>, f64),
+        mut predict: impl FnMut(
+            &SVector<f64, N>,
+            &SMatrix<f64, N, N>,
+            f64,
+            f64,
+        ) -> (SVector<f64, N>, SMatrix<f64, N, N>),
+    ) -> (f64, f64, [f64; 6]) {
+        let dt = time_step(clock.prev_time_s, s.time_s);
+        // a persistent mean in the velocity innovations says the weather has changed: let
+        // its states move faster
+        let gain = walk_gain(
+            &clock.innovations,
+            self.max_step_s,
+            self.adapt_time_s,
+            self.adapt_factor,
+            self.detector,
+        );
+        adaptation_episodes(&mut clock.innovations, gain, dt);
+        let z = measurements(s);
+        if dt > super::GAP_S {
+            // a gap: the motion is unknown, the weather persists and walks over the gap
+            restart_motion(x, p, &z, p0_std);
+            gap_walk(p, dt);
+            clock.innovations.restart_after_gap();
+        } else if dt > 0.0 {
+            let n = super::substeps(dt, self.max_step_s);
+            let h = dt / n as f64;
+            for _ in 0..n {
+                let (xn, pn) = predict(x, p, h, gain);
+                *x = xn;
+                *p = pn;
+            }
+        }
+        if dt > 0.0 {
+            clock.prev_time_s = s.time_s;
+        }
+        (dt, gain, z)
+    }
+
+    /// The measurement update: the measurements one by one ([`measure`]); returns whether
+    /// too few of them were applied for the sample to count (it is then `skipped`).
+    #[inline]
+    pub fn measurement_update<const N: usize>(
+        &self,
+        x: &mut SVector<f64, N>,
+        p: &mut SMatrix<f64, N, N>,
+        clock: &mut Clock,
+        z: &[f64; 6],
+        dt: f64,
+    ) -> bool {
+        let measured = measure(
+            x,
+            p,
+            z,
+            &self.r_std,
+            &mut clock.innovations,
+            dt,
+            self.adapt_time_s,
+            super::MISFIT_TIME_S,
+            self.detector.time_s,
+        );
+        measured < 5
+    }
+
+    /// The sample's estimate from the filter's lumped force (NED, N) and its covariance: the
+    /// direction and status ([`finish`], at the measured heading or `psi_state` where there
+    /// is none), then the skip, the misfit and the doubt ([`conclude`]).
+    #[inline]
+    pub fn publish(
+        &self,
+        force_ne_n: [f64; 2],
+        cov: [[f64; 2]; 2],
+        s: &Sample,
+        psi_state: f64,
+        skipped: bool,
+        clock: &mut Clock,
+    ) -> Estimate {
+        let heading_rad = if s.heading_rad.is_finite() {
+            s.heading_rad
+        } else {
+            psi_state
+        };
+        let est = finish(&ForceEstimate {
+            force_ne_n,
+            cov,
+            heading_rad,
+            converging: s.time_s - clock.start_time_s < self.settle_s,
+            min_force_n: self.min_force_n,
+            force_known: true,
+        });
+        conclude(
+            est,
+            skipped,
+            &clock.innovations,
+            &mut clock.doubt,
+            self.model_doubt_z,
+        )
+    }
+}
+
+/// P symmetric against round-off (once per sample).
+#[inline]
+pub fn symmetrize<const N: usize>(p: &mut SMatrix<f64, N, N>) {
+    *p = (*p + p.transpose()) * 0.5;
 }
 
 /// One scalar measurement update of state j; returns the innovation variance S.

@@ -27,9 +27,7 @@
 //! velocity innovations lies beyond 5 of its standard deviations: a persistent misfit, which
 //! is what a change of the weather gives (innovation-based adaptation).
 use super::Scale;
-use super::{
-    ekf, finish, time_step, ActuatorModel, ActuatorState, Estimate, ForceEstimate, Method, Sample,
-};
+use super::{ekf, ActuatorModel, ActuatorState, Estimate, Method, Sample};
 use crate::model::{Model, Vessel};
 use nalgebra::{SMatrix, SVector};
 
@@ -43,22 +41,9 @@ pub struct Kalman {
     pub actuators: ActuatorModel,
     /// continuous process noise densities on [u, v, r, b_N, b_E, b_psi]
     pub q: [f64; 6],
-    /// measurement noise std of [N, E, psi, u, v, r]
-    pub r_std: [f64; 6],
     pub p0_std: [f64; 9],
-    pub max_step_s: f64,
-    pub settle_s: f64,
-    pub min_force_n: f64,
-    /// time constant of the innovation mean that detects a change of the weather, s
-    pub adapt_time_s: f64,
-    /// the bias walk is this many times larger while that mean is beyond 5 of its sigmas
-    pub adapt_factor: f64,
-    /// [`KalmanSettings::adapt_to_prior`]
-    pub adapt_to_prior: bool,
-    /// the fast change detector ([`ekf::walk_gain`])
-    pub detector: ekf::Detector,
-    /// misfit z-score beyond which the status is `model-doubt` (0 = never)
-    pub model_doubt_z: f64,
+    /// the sensors' noise, the steps, the adaptation and the doubt, as the other filter's
+    pub common: ekf::Common,
 }
 
 /// Filter state: mean, covariance, thruster lag, last actuator force, clock.
@@ -68,13 +53,7 @@ pub struct KalmanState {
     pub p: M9,
     pub actuators: ActuatorState,
     pub tau: [f64; 3],
-    pub prev_time_s: f64,
-    pub start_time_s: f64,
-    pub started: bool,
-    /// the innovations' running means
-    pub innovations: ekf::Innovations,
-    /// the model is in doubt ([`super::doubt_latch`])
-    pub doubt: bool,
+    pub clock: ekf::Clock,
 }
 
 /// The filter's noise settings (the documented default rule in [`KalmanSettings::default`]).
@@ -178,6 +157,23 @@ impl KalmanSettings {
         }
         Ok(ekf::Detector { time_s: t, z })
     }
+
+    /// What both filters take from these settings for the vessel: the sensors' noise, a
+    /// prediction step of at most 0.1 s, 5 s of `converging`, the vessel's smallest force,
+    /// the adaptation over 10 s, the detector and the doubt.
+    pub fn common(&self, vessel: &Vessel) -> Result<ekf::Common, crate::CoreError> {
+        Ok(ekf::Common {
+            r_std: self.sensor_std,
+            max_step_s: 0.1,
+            settle_s: 5.0,
+            min_force_n: Scale::of(vessel).min_force_n,
+            adapt_time_s: 10.0,
+            adapt_factor: self.adapt_factor.max(1.0),
+            adapt_to_prior: self.adapt_to_prior,
+            detector: self.detector()?,
+            model_doubt_z: self.model_doubt_z,
+        })
+    }
 }
 
 impl Kalman {
@@ -211,7 +207,6 @@ impl Kalman {
                 (ab * 0.5 * (m[0][0] + m[1][1])).powi(2) / tb,
                 (ab * m[2][2] / arm).powi(2) / tb,
             ],
-            r_std: st.sensor_std,
             p0_std: [
                 1.0,
                 1.0,
@@ -223,14 +218,7 @@ impl Kalman {
                 f0,
                 f0 * arm,
             ],
-            max_step_s: 0.1,
-            settle_s: 5.0,
-            min_force_n: Scale::of(vessel).min_force_n,
-            adapt_time_s: 10.0,
-            adapt_factor: st.adapt_factor.max(1.0),
-            adapt_to_prior: st.adapt_to_prior,
-            detector: st.detector()?,
-            model_doubt_z: st.model_doubt_z,
+            common: st.common(vessel)?,
             model,
         })
     }
@@ -343,8 +331,8 @@ impl Kalman {
                     self.q[i],
                     self.p0_std[3 + i],
                     bias_gain,
-                    self.adapt_time_s,
-                    self.adapt_to_prior,
+                    self.common.adapt_time_s,
+                    self.common.adapt_to_prior,
                 )
             } else {
                 self.q[i]
@@ -364,18 +352,14 @@ impl Method for Kalman {
             p: M9::zeros(),
             actuators: ActuatorState::default(),
             tau: [0.0; 3],
-            prev_time_s: f64::NAN,
-            start_time_s: f64::NAN,
-            started: false,
-            innovations: ekf::Innovations::default(),
-            doubt: false,
+            clock: ekf::Clock::default(),
         }
     }
 
     fn step(&self, state: &KalmanState, s: &Sample) -> (KalmanState, Estimate) {
         let mut next = *state;
         let mut skipped = false;
-        if !next.started {
+        if !next.clock.started {
             let Some(motion) = ekf::first_motion(s) else {
                 let est = Estimate {
                     skipped: true,
@@ -386,46 +370,29 @@ impl Method for Kalman {
             next.x = V9::zeros();
             next.x.fixed_rows_mut::<6>(0).copy_from_slice(&motion);
             next.p = M9::from_diagonal(&V9::from_iterator(self.p0_std.iter().map(|v| v * v)));
-            next.started = true;
-            next.start_time_s = s.time_s;
-            next.prev_time_s = s.time_s;
+            next.clock.start(s.time_s);
             if let Some((act, tau)) = self.actuators.tau(&next.actuators, s, 0.0) {
                 next.actuators = act;
                 next.tau = tau;
             }
         } else {
-            let dt = time_step(state.prev_time_s, s.time_s);
-            // predict with the actuator force held over the interval; a persistent mean in
-            // the velocity innovations says the weather has changed: let the bias move faster
-            let bias_gain = ekf::walk_gain(
-                &next.innovations,
-                self.max_step_s,
-                self.adapt_time_s,
-                self.adapt_factor,
-                self.detector,
+            // predict with the actuator force held over the interval; the bias walks faster
+            // while the innovations say the weather has changed
+            let tau = next.tau;
+            let (dt, bias_gain, z) = self.common.time_update(
+                &mut next.x,
+                &mut next.p,
+                &mut next.clock,
+                s,
+                &self.p0_std,
+                |p, dt| {
+                    for b in 6..9 {
+                        p[(b, b)] += self.q[b - 3] * dt;
+                    }
+                },
+                |x, p, h, gain| self.predict(x, p, &tau, h, gain),
             );
-            ekf::adaptation_episodes(&mut next.innovations, bias_gain, dt);
-            let z = ekf::measurements(s);
-            if dt > super::GAP_S {
-                // a gap: the motion is unknown, the weather persists and walks over the gap
-                ekf::restart_motion(&mut next.x, &mut next.p, &z, &self.p0_std);
-                for b in 6..9 {
-                    next.p[(b, b)] += self.q[b - 3] * dt;
-                }
-                next.innovations.restart_after_gap();
-            } else if dt > 0.0 {
-                let n = super::substeps(dt, self.max_step_s);
-                let h = dt / n as f64;
-                for _ in 0..n {
-                    let (x, p) = self.predict(&next.x, &next.p, &next.tau, h, bias_gain);
-                    next.x = x;
-                    next.p = p;
-                }
-            }
-            if dt > 0.0 {
-                next.prev_time_s = s.time_s;
-            }
-            if bias_gain > 1.0 && self.adapt_to_prior {
+            if bias_gain > 1.0 && self.common.adapt_to_prior {
                 next.actuators.restart_model_mean();
             }
             match self.actuators.tau(&next.actuators, s, dt) {
@@ -435,20 +402,10 @@ impl Method for Kalman {
                 }
                 None => skipped = true,
             }
-            let measured = ekf::measure(
-                &mut next.x,
-                &mut next.p,
-                &z,
-                &self.r_std,
-                &mut next.innovations,
-                dt,
-                self.adapt_time_s,
-                super::MISFIT_TIME_S,
-                self.detector.time_s,
-            );
-            skipped |= measured < 5;
-            // keep P symmetric against round-off, once per sample
-            next.p = (next.p + next.p.transpose()) * 0.5;
+            skipped |=
+                self.common
+                    .measurement_update(&mut next.x, &mut next.p, &mut next.clock, &z, dt);
+            ekf::symmetrize(&mut next.p);
         }
         // the filter's own covariance of the bias, plus the thrust map's uncertainty
         let cov = super::plus(
@@ -458,26 +415,13 @@ impl Method for Kalman {
             ],
             self.actuators.model_cov(&next.actuators),
         );
-        let heading = if s.heading_rad.is_finite() {
-            s.heading_rad
-        } else {
-            next.x[2]
-        };
-        let converging = s.time_s - next.start_time_s < self.settle_s;
-        let est = finish(&ForceEstimate {
-            force_ne_n: [next.x[6], next.x[7]],
+        let est = self.common.publish(
+            [next.x[6], next.x[7]],
             cov,
-            heading_rad: heading,
-            converging,
-            min_force_n: self.min_force_n,
-            force_known: true,
-        });
-        let est = ekf::conclude(
-            est,
+            s,
+            next.x[2],
             skipped,
-            &next.innovations,
-            &mut next.doubt,
-            self.model_doubt_z,
+            &mut next.clock,
         );
         (next, est)
     }

@@ -46,10 +46,8 @@
 //! those of [`super::kalman`]; the default priors and walks ([`EnvironmentSettings`]) were
 //! chosen by `scripts/tune_kalman_environment.py` on its own seeds.
 use super::kalman::KalmanSettings;
-use super::{
-    ekf, finish, plus, time_step, ActuatorModel, ActuatorState, Drive, Estimate, ForceEstimate,
-};
-use super::{scaled, Scale, GAP_S};
+use super::scaled;
+use super::{ekf, plus, ActuatorModel, ActuatorState, Drive, Estimate};
 use super::{Method, Sample};
 use crate::model::{to_body, to_earth, Model, Vessel};
 use crate::MAX_THRUSTERS;
@@ -144,24 +142,13 @@ pub struct EnvironmentFilter<const N: usize> {
     /// continuous process noise densities per state (the first three unused): u, v, r, V_cN,
     /// V_cE, a_N, a_E, b_N, b_E, b_psi, then the thrust scales
     pub q: [f64; NX_SCALED],
-    /// measurement noise std of [N, E, psi, u, v, r]
-    pub r_std: [f64; 6],
     pub p0_std: [f64; NX_SCALED],
     /// number of thrust-scale states in use (0, or the thruster count)
     pub n_scales: usize,
     /// smallest step of the weather columns' central differences [current m/s, wind Pa]
     pub min_spread: [f64; 2],
-    pub max_step_s: f64,
-    pub settle_s: f64,
-    pub min_force_n: f64,
-    pub adapt_time_s: f64,
-    pub adapt_factor: f64,
-    /// [`KalmanSettings::adapt_to_prior`]
-    pub adapt_to_prior: bool,
-    /// the fast change detector ([`ekf::walk_gain`])
-    pub detector: ekf::Detector,
-    /// misfit z-score beyond which the status is `model-doubt` (0 = never)
-    pub model_doubt_z: f64,
+    /// the sensors' noise, the steps, the adaptation and the doubt, as the other filter's
+    pub common: ekf::Common,
     /// [`EnvironmentSettings::sigma_scale`]
     pub sigma_scale: f64,
     /// per source (current, wind) the prior's factor along body x and y
@@ -187,13 +174,7 @@ pub struct EnvironmentFilterState<const N: usize> {
     pub p: Mx<N>,
     pub actuators: ActuatorState,
     pub drive: Drive,
-    pub prev_time_s: f64,
-    pub start_time_s: f64,
-    pub started: bool,
-    /// the innovations' running means
-    pub innovations: ekf::Innovations,
-    /// the model is in doubt ([`super::doubt_latch`])
-    pub doubt: bool,
+    pub clock: ekf::Clock,
 }
 
 impl<const N: usize> EnvironmentFilter<N> {
@@ -277,18 +258,10 @@ impl<const N: usize> EnvironmentFilter<N> {
         Ok(EnvironmentFilter {
             actuators: ActuatorModel::new(vessel, false),
             q,
-            r_std: st.sensor_std,
             p0_std,
             n_scales,
             min_spread: [0.01, 0.05],
-            max_step_s: 0.1,
-            settle_s: 5.0,
-            min_force_n: Scale::of(vessel).min_force_n,
-            adapt_time_s: 10.0,
-            adapt_factor: st.adapt_factor.max(1.0),
-            adapt_to_prior: st.adapt_to_prior,
-            detector: st.detector()?,
-            model_doubt_z: st.model_doubt_z,
+            common: st.common(vessel)?,
             sigma_scale: env.sigma_scale,
             wind_sensor: env
                 .wind_sensor
@@ -604,8 +577,8 @@ impl<const N: usize> EnvironmentFilter<N> {
                     self.q[i],
                     self.p0_std[i],
                     walk_gain,
-                    self.adapt_time_s,
-                    self.adapt_to_prior,
+                    self.common.adapt_time_s,
+                    self.common.adapt_to_prior,
                 )
             } else {
                 self.q[i]
@@ -659,7 +632,7 @@ impl<const N: usize> EnvironmentFilter<N> {
     /// (1 + s_i) times the model's); NaN for a filter without them and beyond the thrusters.
     pub fn thrust_scales(&self, st: &EnvironmentFilterState<N>) -> [[f64; 2]; MAX_THRUSTERS] {
         let mut out = [[f64::NAN; 2]; MAX_THRUSTERS];
-        if st.started {
+        if st.clock.started {
             for (k, o) in out.iter_mut().enumerate().take(self.n_scales) {
                 *o = [
                     st.x[SCALE + k],
@@ -680,11 +653,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
             p: Mx::<N>::zeros(),
             actuators: ActuatorState::default(),
             drive: Drive::default(),
-            prev_time_s: f64::NAN,
-            start_time_s: f64::NAN,
-            started: false,
-            innovations: ekf::Innovations::default(),
-            doubt: false,
+            clock: ekf::Clock::default(),
         }
     }
 
@@ -695,7 +664,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
     ) -> (EnvironmentFilterState<N>, Estimate) {
         let mut next = *state;
         let mut skipped = false;
-        if !next.started {
+        if !next.clock.started {
             let Some(motion) = ekf::first_motion(s) else {
                 let est = Estimate {
                     skipped: true,
@@ -722,44 +691,29 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 next.p[(j0, j0 + 1)] = cs * sn * (vx - vy);
                 next.p[(j0 + 1, j0)] = cs * sn * (vx - vy);
             }
-            next.started = true;
-            next.start_time_s = s.time_s;
-            next.prev_time_s = s.time_s;
+            next.clock.start(s.time_s);
             if let Some((act, drive)) = self.actuators.drive(&next.actuators, s, 0.0) {
                 next.actuators = act;
                 next.drive = drive;
             }
         } else {
-            let dt = time_step(state.prev_time_s, s.time_s);
-            let walk_gain = ekf::walk_gain(
-                &next.innovations,
-                self.max_step_s,
-                self.adapt_time_s,
-                self.adapt_factor,
-                self.detector,
+            // predict with the thrusters' force held over the interval; the weather walks
+            // faster while the innovations say it has changed
+            let drive = next.drive;
+            let (dt, walk_gain, z) = self.common.time_update(
+                &mut next.x,
+                &mut next.p,
+                &mut next.clock,
+                s,
+                &self.p0_std,
+                |p, dt| {
+                    for w in CN..N {
+                        p[(w, w)] += self.q[w] * dt;
+                    }
+                },
+                |x, p, h, gain| self.predict(x, p, &drive, h, gain),
             );
-            ekf::adaptation_episodes(&mut next.innovations, walk_gain, dt);
-            let z = ekf::measurements(s);
-            if dt > GAP_S {
-                // a gap: restart the motion states, let the weather walk over it
-                ekf::restart_motion(&mut next.x, &mut next.p, &z, &self.p0_std);
-                for w in CN..N {
-                    next.p[(w, w)] += self.q[w] * dt;
-                }
-                next.innovations.restart_after_gap();
-            } else if dt > 0.0 {
-                let n = super::substeps(dt, self.max_step_s);
-                let h = dt / n as f64;
-                for _ in 0..n {
-                    let (x, p) = self.predict(&next.x, &next.p, &next.drive, h, walk_gain);
-                    next.x = x;
-                    next.p = p;
-                }
-            }
-            if dt > 0.0 {
-                next.prev_time_s = s.time_s;
-            }
-            if walk_gain > 1.0 && self.adapt_to_prior {
+            if walk_gain > 1.0 && self.common.adapt_to_prior {
                 next.actuators.restart_model_mean();
             }
             match self.actuators.drive(&next.actuators, s, dt) {
@@ -769,22 +723,13 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 }
                 None => skipped = true,
             }
-            let measured = ekf::measure(
-                &mut next.x,
-                &mut next.p,
-                &z,
-                &self.r_std,
-                &mut next.innovations,
-                dt,
-                self.adapt_time_s,
-                super::MISFIT_TIME_S,
-                self.detector.time_s,
-            );
-            skipped |= measured < 5;
+            skipped |=
+                self.common
+                    .measurement_update(&mut next.x, &mut next.p, &mut next.clock, &z, dt);
             if let Some((std_mps, share)) = self.wind_sensor {
                 self.measure_wind(&mut next, s, std_mps, share);
             }
-            next.p = (next.p + next.p.transpose()) * 0.5;
+            ekf::symmetrize(&mut next.p);
         }
         let force = self.lumped_ne(&next.x);
         let g = self.lumped_gradient(&next.x, &next.p);
@@ -798,27 +743,9 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
             self.actuators
                 .model_cov_without_gains(&next.actuators, self.n_scales),
         );
-        let heading = if s.heading_rad.is_finite() {
-            s.heading_rad
-        } else {
-            next.x[PSI]
-        };
-        let converging = s.time_s - next.start_time_s < self.settle_s;
-        let est = finish(&ForceEstimate {
-            force_ne_n: force,
-            cov,
-            heading_rad: heading,
-            converging,
-            min_force_n: self.min_force_n,
-            force_known: true,
-        });
-        let est = ekf::conclude(
-            est,
-            skipped,
-            &next.innovations,
-            &mut next.doubt,
-            self.model_doubt_z,
-        );
+        let est = self
+            .common
+            .publish(force, cov, s, next.x[PSI], skipped, &mut next.clock);
         (next, est)
     }
 }

@@ -1166,16 +1166,20 @@ impl Pipeline {
         heading_rad: f64,
     ) -> Option<[f64; 2]> {
         match (&self.method, &state.0) {
-            (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st)) if st.started => {
+            (AnyMethod::EnvironmentKalman(m), AnyState::EnvironmentKalman(st))
+                if st.clock.started =>
+            {
                 return Some(m.lumped_ne_at(&st.x, heading_rad));
             }
-            (AnyMethod::ThrustScaleKalman(m), AnyState::ThrustScaleKalman(st)) if st.started => {
+            (AnyMethod::ThrustScaleKalman(m), AnyState::ThrustScaleKalman(st))
+                if st.clock.started =>
+            {
                 return Some(m.lumped_ne_at(&st.x, heading_rad));
             }
             _ => {}
         }
         match (&self.check, &state.2) {
-            (Some(m), Some(st)) if st.started => Some(m.lumped_ne_at(&st.x, heading_rad)),
+            (Some(m), Some(st)) if st.clock.started => Some(m.lumped_ne_at(&st.x, heading_rad)),
             _ => None,
         }
     }
