@@ -93,8 +93,8 @@ def main() -> None:
     grid = {"force_isotropic_prior": [False, True],
             "residual_prior_share": [0.01, 0.02, 0.04],
             "residual_walk_share": [0.3, 1.0],
-            "current_walk_mps": [0.005, 0.01],
-            "wind_walk_pa": [0.25, 1.0]}
+            "current_walk_mps": [0.005, 0.01, 0.03, 0.05],
+            "wind_walk_pa": [0.25, 1.0, 3.0]}
     rows = []
     for values in itertools.product(*grid.values()):
         st = dict(zip(grid, values, strict=True))
