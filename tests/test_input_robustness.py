@@ -133,6 +133,8 @@ def kalman(frame, method="kalman"):
         "port_throttle_pct", g["port_throttle_pct"].where(g.index != 50, 1e9)), 1),
     ("a gear of 7", lambda g: g.__setitem__(
         "stbd_gear", g["stbd_gear"].where(g.index != 60, 7)), 1),
+    ("an empty heading", lambda g: g.__setitem__(
+        "heading_deg", g["heading_deg"].where(g.index != 70)), 1),
 ])
 def test_a_bad_value_costs_its_own_sample_with_a_warning(boat_log, what, change, rows_lost):
     ref, _ = kalman(boat_log, "baseline")  # the baseline marks every sample it skips
@@ -143,6 +145,18 @@ def test_a_bad_value_costs_its_own_sample_with_a_warning(boat_log, what, change,
     assert int(r.skipped.sum()) - int(ref.skipped.sum()) == rows_lost
     assert abs((r.final()["weather_from_deg"] - ref.final()["weather_from_deg"] + 180) % 360
                - 180) < 1.0
+
+
+def test_empty_cells_are_named_with_their_count_and_first_row(boat_log):
+    g = boat_log.copy()
+    g["heading_deg"] = g["heading_deg"].where((g.index < 200) | (g.index >= 230))
+    g["stbd_throttle_pct"] = g["stbd_throttle_pct"].where(g.index != 500)
+    g["r_dps"] = np.nan  # optional: its absence is no defect
+    r, warned = kalman(g, "baseline")
+    assert warned == ["log: empty cells in heading_deg (30 rows), stbd_throttle_pct (1 row), "
+                      "first at row 200; expected a number in each row (a method skips a "
+                      "sample that lacks a signal it reads)"]
+    assert r.skipped[200:230].all() and r.skipped[500] and not r.skipped[240:499].any()
 
 
 def test_a_backward_time_jump_skips_the_rows_behind_and_keeps_the_rest(boat_log):

@@ -122,7 +122,9 @@ class LogCheck:
     A row whose time is missing, not finite, behind the time already reached or out of line
     with its neighbours, text where a number belongs, and a helm value outside its range
     (throttle beyond 0-100 %, a gear other than -1, 0, 1) are made missing: the methods skip
-    that sample and keep the rest. :meth:`finish` warns once per kind.
+    that sample and keep the rest. An empty cell in a signal the methods read per sample
+    (position, heading, velocity, each drive's helm) is counted too. :meth:`finish` warns
+    once per kind.
     """
 
     rows: int = 0
@@ -133,6 +135,7 @@ class LogCheck:
     first_backwards: int = -1
     not_numeric: dict[str, tuple[int, Any, int]] = field(default_factory=dict)
     out_of_range: dict[str, tuple[int, float, int]] = field(default_factory=dict)
+    empty: dict[str, tuple[int, int]] = field(default_factory=dict)
 
     def number(self, frame: pd.DataFrame, name: str) -> np.ndarray:
         """A column as floats; text that is not a number is counted and becomes NaN."""
@@ -147,6 +150,14 @@ class LogCheck:
                                                             self.rows + int(bad[0])))
                 self.not_numeric[name] = (n + len(bad), first, row)
             return np.ascontiguousarray(num.to_numpy(dtype=float))
+
+    def count_empty(self, frame: pd.DataFrame, names: list[str], unusable: np.ndarray) -> None:
+        """Counts the empty cells (NaN, none) of these columns at rows with a usable time."""
+        for name in names:
+            bad = np.flatnonzero(frame[name].isna().to_numpy() & ~unusable)
+            if len(bad):
+                n, row = self.empty.get(name, (0, self.rows + int(bad[0])))
+                self.empty[name] = (n + len(bad), row)
 
     def in_range(self, name: str, values: np.ndarray, ok: np.ndarray) -> np.ndarray:
         bad = np.flatnonzero(~ok & np.isfinite(values))
@@ -214,6 +225,12 @@ class LogCheck:
         for name, (n, first, row) in self.not_numeric.items():
             _warn(f"log: {name} has {n} values that are not numbers (first {first!r} at row "
                   f"{row}); read as missing")
+        if self.empty:
+            first = min(row for _, row in self.empty.values())
+            _warn("log: empty cells in " + ", ".join(
+                f"{name} ({n} row{'s' if n > 1 else ''})" for name, (n, _) in self.empty.items())
+                + f", first at row {first}; expected a number in each row (a method skips a "
+                "sample that lacks a signal it reads)")
         for name, (n, first, row) in self.out_of_range.items():
             _warn(f"log: {name} has {n} values out of range (first {first:g} at row {row}; "
                   f"expected {_RANGES[name.rsplit('_', 1)[-1]]}); read as missing")
@@ -301,6 +318,8 @@ def core_columns(log: Log | pd.DataFrame, vessel: Vessel,
             cols["angle_rad"].append(np.radians(chk.number(frame, f"{t.id}_azimuth_deg")))
         else:
             cols["angle_rad"].append(zeros)
+    chk.count_empty(frame, [*_REQUIRED[1:], *sum(thruster_signals(vessel).values(), [])],
+                    unusable)
     if unusable.any():  # a sample at no usable time: every signal missing, every method skips
         for key, v in cols.items():
             if key == "time_s":
