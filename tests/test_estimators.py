@@ -11,7 +11,7 @@ import pytest
 
 import windward as ww
 from windward import _core
-from windward.errors import ConfigError, LogError
+from windward.errors import ConfigError, LogError, LogWarning
 from windward.estimate import _method_config, core_columns, resolve_methods
 
 from conftest import circular_diff_deg, quiet_sensors
@@ -149,7 +149,8 @@ def _damaged(log: ww.Log, seed: int = 0) -> ww.Log:
 @pytest.mark.parametrize("method", resolve_methods("all", VESSEL))
 def test_batch_equals_streaming(logs, method):
     log = _damaged(logs["thesis-quarter-turn"])
-    cols = core_columns(log, VESSEL)
+    with pytest.warns(LogWarning, match="empty cells"):
+        cols = core_columns(log, VESSEL)
     cfg = json.dumps(_method_config(method, VESSEL, 0.97 if method == "kalman" else None, None))
     batch = _core.estimate(cfg, VESSEL.to_core_json(), cols)
     est = _core.Estimator(cfg, VESSEL.to_core_json())
@@ -169,7 +170,9 @@ def test_batch_equals_streaming(logs, method):
 def test_nan_rows_and_gaps_are_skipped_and_marked_not_spread(logs, method):
     log = logs["thesis-facing"]
     damaged = _damaged(log)
-    r = ww.estimate(damaged, VESSEL, methods=[method])[method]
+    with pytest.warns(LogWarning, match=r"empty cells in north_m \(\d+ rows\), heading_deg "
+                      r"\(\d+ rows\), u_mps \(\d+ rows\), port_throttle_pct \(\d+ rows\)"):
+        r = ww.estimate(damaged, VESSEL, methods=[method])[method]
     r.truth_from_deg = damaged["true_weather_from_deg"].to_numpy()
     started = np.flatnonzero(np.isfinite(r.weather_from_deg))[0]
     assert np.isfinite(r.weather_from_deg[started:]).all(), "NaN spread into the estimates"
@@ -342,7 +345,8 @@ def test_streaming_in_log_units_equals_the_batch_estimate(logs, method):
     """ww.streaming(vessel, method=...).update(row) over a damaged log's rows, in the log's
     columns and units, gives what ww.estimate gives over the log."""
     log = _damaged(logs["thesis-quarter-turn"]).without_truth()
-    batch = ww.estimate(log, VESSEL, methods=[method])[method]
+    with pytest.warns(LogWarning, match="empty cells"):
+        batch = ww.estimate(log, VESSEL, methods=[method])[method]
     est = ww.streaming(VESSEL, method=method)
     cols = [c for c in log.columns if c in est.columns]
     for k, row in enumerate(log.frame[cols].head(2500).to_dict("records")):

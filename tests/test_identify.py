@@ -10,7 +10,7 @@ import pytest
 
 import windward as ww
 from windward import identify as idn
-from windward.errors import LogError
+from windward.errors import LogError, LogWarning
 from windward.estimate import circular_error_deg
 from windward.perturb import IDENTIFIABLE, perturbed_vessel
 
@@ -131,7 +131,8 @@ def test_nan_rows_are_tolerated_and_bad_logs_are_named(calm_log, truth):
     f.loc[rng.random(len(f)) < 0.05, ["u_mps", "v_mps"]] = np.nan
     gap = (f["time_s"] > 20.0) & (f["time_s"] < 30.0)  # a 10 s gap inside a steady run
     f = f[~gap].reset_index(drop=True)
-    res = idn.identify(ww.Log(f, dict(calm_log.metadata)), BASE)
+    with pytest.warns(LogWarning, match=r"empty cells in u_mps \(\d+ rows\), v_mps"):
+        res = idn.identify(ww.Log(f, dict(calm_log.metadata)), BASE)
     rel, _ = _errors(res, truth)
     assert max(abs(v) for v in rel.values()) < 0.05
     with pytest.raises(LogError, match="u_mps"):
