@@ -5,7 +5,8 @@ The bench's payoff runs (``bench.payoff_scenario``: beam-on to the nominal weath
 veers 60° at 480 s, 960 s in all) of one vessel and weather, with the default GNSS and with
 RTK, over ``--seeds`` seeds from base seed 1000 (not the bench's): the fixed heading, the
 weather-optimal heading as it is (its least-thrust search on), and the weather-optimal
-heading at each ``--offsets`` angle off the bow with the search off. Prints per mode the
+heading at each ``--offsets`` angle off the bow with the search off (and, with ``--rates``,
+each of them at those heading rates). Prints per mode the
 medians over the seeds of its ratios to the fixed heading on the same seed: the 95 % hold
 radius from 60 s on (turns included) and in the steady holds, the summed thrust in the
 steady holds, and the worst excursion after the veer. A diagnostic: nothing is tuned on it.
@@ -30,12 +31,18 @@ def main() -> None:
     ap.add_argument("--weather", default="aligned")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--offsets", type=float, nargs="+", default=[20.0, 35.0, 50.0])
+    ap.add_argument("--rates", type=float, nargs="*", default=[],
+                    help="also each mode's heading rate set to these, deg/s")
     a = ap.parse_args()
     modes = {"fixed": {}, "weather-optimal": {"heading_mode": "weather-optimal"}}
     for off in a.offsets:
         modes[f"weather-optimal {off:g} deg off the bow"] = {
             "heading_mode": "weather-optimal", "heading_offset_deg": off,
             "heading_least_thrust_span_deg": 0.0}
+    for rate in a.rates:
+        for name, controller in list(modes.items()):
+            if name != "fixed" and "deg/s" not in name:
+                modes[f"{name} at {rate:g} deg/s"] = controller | {"heading_rate_dps": rate}
     keys, scenarios = [], []
     for name, controller in modes.items():
         for seed in range(a.seeds):
@@ -56,7 +63,7 @@ def main() -> None:
             def ratio(key: str, pairs=pairs) -> float:
                 return float(np.median([m[key] / f[key] for m, f in pairs]))
 
-            print(f"{'RTK ' if rtk else 'GNSS'} {name:38s} hold p95 {ratio('hold_p95_m'):.2f}"
+            print(f"{'RTK ' if rtk else 'GNSS'} {name:50s} hold p95 {ratio('hold_p95_m'):.2f}"
                   f"  steady {ratio('hold_p95_steady_m'):.2f}  thrust in the holds "
                   f"{ratio('thrust_hold_n'):.2f}  worst after the veer "
                   f"{ratio('worst_after_change_m'):.2f}")
