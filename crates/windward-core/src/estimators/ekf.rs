@@ -217,6 +217,22 @@ impl Common {
         (dt, gain, z)
     }
 
+    /// A weather state's walk density in a step whose walk gain is `gain`
+    /// ([`walk_density`] with this filter's adaptation time and rule).
+    #[inline]
+    pub fn walk_density(&self, q: f64, prior_std: f64, gain: f64) -> f64 {
+        walk_density(q, prior_std, gain, self.adapt_time_s, self.adapt_to_prior)
+    }
+
+    /// Whether a step with this walk gain restarts the thrust map's mean of sensitivities
+    /// ([`super::ActuatorState::restart_model_mean`]): while the weather is let walk its
+    /// prior's width, the estimate rests on the thrust since, and so does the map's share of
+    /// sigma.
+    #[inline]
+    pub fn restarts_model_mean(&self, gain: f64) -> bool {
+        gain > 1.0 && self.adapt_to_prior
+    }
+
     /// The measurement update: the measurements one by one ([`measure`]); returns whether
     /// too few of them were applied for the sample to count (it is then `skipped`).
     #[inline]

@@ -327,13 +327,8 @@ impl Kalman {
         // + Q dt: the unmodelled acceleration on u, v, r; the bias's walk on b_N, b_E, b_psi
         for i in 0..6 {
             let q = if i >= 3 {
-                ekf::walk_density(
-                    self.q[i],
-                    self.p0_std[3 + i],
-                    bias_gain,
-                    self.common.adapt_time_s,
-                    self.common.adapt_to_prior,
-                )
+                self.common
+                    .walk_density(self.q[i], self.p0_std[3 + i], bias_gain)
             } else {
                 self.q[i]
             };
@@ -392,7 +387,7 @@ impl Method for Kalman {
                 },
                 |x, p, h, gain| self.predict(x, p, &tau, h, gain),
             );
-            if bias_gain > 1.0 && self.common.adapt_to_prior {
+            if self.common.restarts_model_mean(bias_gain) {
                 next.actuators.restart_model_mean();
             }
             match self.actuators.tau(&next.actuators, s, dt) {

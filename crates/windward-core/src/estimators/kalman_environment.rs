@@ -573,13 +573,8 @@ impl<const N: usize> EnvironmentFilter<N> {
         // thrust scales'
         for i in 3..N {
             let q = if (CN..SCALE).contains(&i) {
-                ekf::walk_density(
-                    self.q[i],
-                    self.p0_std[i],
-                    walk_gain,
-                    self.common.adapt_time_s,
-                    self.common.adapt_to_prior,
-                )
+                self.common
+                    .walk_density(self.q[i], self.p0_std[i], walk_gain)
             } else {
                 self.q[i]
             };
@@ -713,7 +708,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 },
                 |x, p, h, gain| self.predict(x, p, &drive, h, gain),
             );
-            if walk_gain > 1.0 && self.common.adapt_to_prior {
+            if self.common.restarts_model_mean(walk_gain) {
                 next.actuators.restart_model_mean();
             }
             match self.actuators.drive(&next.actuators, s, dt) {
