@@ -75,6 +75,24 @@ def test_matrix_has_the_issue_dimensions():
     sp = scenario_of(turns[0], 1)["setpoints"]
     assert sp[-1]["time_s"] == 150.0 and sp[-1]["heading_deg"] == pytest.approx(
         sp[0]["heading_deg"] + turns[0].turn_deg)
+    assert not any(c.control for c in cells)  # controls only when asked for
+
+
+def test_a_turns_control_is_its_weather_held_at_the_final_heading():
+    cells = matrix(quick=False, controls=True)
+    controls = [c for c in cells if c.control]
+    turns = [c for c in cells if c.turn_deg == 90.0]
+    assert len(controls) == len(turns) and not any(c.turn_deg or c.change for c in controls)
+    for t in turns[:8]:
+        c = Cell(t.vessel, t.weather, (t.relative_deg - 90.0) % 360.0, t.seed, control=True)
+        assert c in controls
+        st, sc = scenario_of(t, 3), scenario_of(c, 3)
+        # the same weather and seed; one setpoint, the turn's final heading
+        for key in ("seed", "current", "wind", "waves", "duration_s"):
+            assert st[key] == sc[key], key
+        assert len(sc["setpoints"]) == 1
+        assert sc["setpoints"][0]["heading_deg"] % 360.0 == pytest.approx(
+            st["setpoints"][-1]["heading_deg"] % 360.0)
     assert len({c.seed for c in cells}) >= 2
     # deterministic for a seed, different for another
     c = Cell("supply", "crossed", 60.0, 0)

@@ -16,7 +16,9 @@ for a seed. The matrix:
   vessel that can hold station obliquely (not the otter, which has no sway force), scored
   against the sharp truth ``true_weather_from_10s_deg`` (a 10 s average keeps the turn) by
   the settle time after the turn command (until the error stays within 10°) and the p95
-  error in the 120 s after it;
+  error in the 120 s after it; and beside each 90° turn its control, the same weather and
+  seed held at the turn's final heading from the start (no turn), scored by the same
+  metrics from the same time: what they give without any turn (the sharp truth's gusts);
 * the estimators' model: exact; identified from simulated trials (starting from a perturbed
   base); perturbed (±30 % masses and damping, ±20 % thrust gain per drive, ahead and astern
   independently); and the thesis' generality test, the 30 ft model on the 50 ft boat (§5.4).
@@ -62,6 +64,9 @@ class Cell:
     seed: int
     change: bool = False
     turn_deg: float = 0.0  # the boat turns by this much at TURN_TIME_S
+    #: a turn's control: no turn, the heading already the turn's final one (relative_deg is
+    #: then the final relative heading), scored by the turn metrics from TURN_TIME_S
+    control: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -75,8 +80,9 @@ TURN_RELATIVE_DEG = (45.0, 135.0, 225.0, 315.0)
 TURN_WEATHER = ("aligned", "crossed")
 
 
-def matrix(quick: bool, seeds: int | None = None) -> list[Cell]:
-    """The cells of the full matrix, or of the quick representative subset."""
+def matrix(quick: bool, seeds: int | None = None, controls: bool = False) -> list[Cell]:
+    """The cells of the full matrix, or of the quick representative subset; with
+    ``controls`` also each 90° turn's control (:class:`Cell`, ``control``)."""
     if quick:
         vessels, kinds, rel, n = ["thesis-30ft", "supply"], ["aligned", "crossed"], \
             [0.0, 90.0, 180.0, 270.0], seeds or 1
@@ -96,6 +102,8 @@ def matrix(quick: bool, seeds: int | None = None) -> list[Cell]:
                 for r in ((45.0, 315.0) if quick else TURN_RELATIVE_DEG):
                     for k in (("aligned",) if quick else TURN_WEATHER):
                         cells.append(Cell(v, k, r, s, turn_deg=turn))
+                        if controls and turn == 90.0:
+                            cells.append(Cell(v, k, compass_deg(r - turn), s, control=True))
     return cells
 
 
@@ -111,7 +119,8 @@ def scenario_of(cell: Cell, base_seed: int) -> dict[str, Any]:
     d: dict[str, Any] = {
         "name": f"{cell.vessel}-{k}-{cell.relative_deg:.0f}-{cell.seed}"
                 + ("-change" if cell.change else "")
-                + (f"-turn{cell.turn_deg:.0f}" if cell.turn_deg else ""),
+                + (f"-turn{cell.turn_deg:.0f}" if cell.turn_deg else "")
+                + ("-control" if cell.control else ""),
         "vessel": cell.vessel, "duration_s": cell.duration_s,
         "seed": int(rng.integers(0, 2**31)),
         "initial": {"heading_deg": heading}, "controller": {},
@@ -412,7 +421,7 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cells = matrix(quick, seeds)
+    cells = matrix(quick, seeds, controls=True)
     say = progress or (lambda what, i, n: None)
     vessels = sorted({c.vessel for c in cells})
     say("identifying vessels from simulated trials", 0, 1)
@@ -442,7 +451,7 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
         arx_id = ident.get(v, (None, "", None))[2]
         ms = [("exact", exact[v], None if v in arx_presets() else arx_id),
               ("perturbed", perturbed[v], arx_id)]
-        if cell.turn_deg:  # turns: the exact and the perturbed model
+        if cell.turn_deg or cell.control:  # turns: the exact and the perturbed model
             return ms
         if ident.get(v, (None,))[0] is not None:
             ms.append(("identified", ident[v][0], arx_id))
@@ -467,10 +476,12 @@ def run_bench(out_dir: str | Path, *, quick: bool = False, workers: int | None =
             for name, r in res.items():
                 r.truth_from_deg = truth
                 m = cell_metrics(r, 0.5 * cell.duration_s if cell.change else None,
-                                 TURN_TIME_S if cell.turn_deg else None, sharp)
+                                 TURN_TIME_S if cell.turn_deg or cell.control else None,
+                                 sharp)
                 rows.append({"vessel": cell.vessel, "weather": cell.weather,
                              "relative_deg": cell.relative_deg, "seed": cell.seed,
                              "change": cell.change, "turn_deg": cell.turn_deg,
+                             "control": cell.control,
                              "model": kind, "method": name, "force_n": force, **m})
         return rows
 
@@ -505,9 +516,44 @@ def _agg(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def steady_cells(table: pd.DataFrame) -> pd.DataFrame:
-    """The cells with neither a change of the weather nor a turn of the boat."""
+    """The cells with neither a change of the weather nor a turn of the boat (nor a turn's
+    control)."""
     turn = table["turn_deg"] if "turn_deg" in table else 0.0
-    return table[~table["change"] & (turn == 0.0)]
+    control = table["control"].astype(bool) if "control" in table else False
+    return table[~table["change"] & (turn == 0.0) & ~control]
+
+
+def turn_controls(table: pd.DataFrame, turn_deg: float = 90.0) -> pd.DataFrame:
+    """Per model, method, vessel and weather, the turns of one size beside their controls
+    (the same weather and seed held at the final heading, no turn): the share of each that
+    settles within 30 s and keeps p95 <= 15 deg, and how many of the turns miss a target
+    that their control meets (the misses the turn itself causes)."""
+    if "control" not in table:
+        return pd.DataFrame()
+    turns = table[table["turn_deg"] == turn_deg].copy()
+    ctrl = table[table["control"].astype(bool)].copy()
+    if not len(turns) or not len(ctrl):
+        return pd.DataFrame()
+    turns["final_deg"] = (turns["relative_deg"] - turn_deg) % 360.0
+    key = ["model", "method", "vessel", "weather", "seed"]
+    both = turns.merge(ctrl, left_on=key + ["final_deg"], right_on=key + ["relative_deg"],
+                       suffixes=("", "_control"))
+    for k, col, bound in (("settle", "turn_settle_10_s", 30.0),
+                          ("p95", "turn_p95_error_deg", 15.0)):
+        both[f"{k}_turn"] = both[col] <= bound
+        both[f"{k}_control"] = both[f"{col}_control"] <= bound
+        both[f"{k}_caused"] = both[f"{k}_control"] & ~both[f"{k}_turn"]
+    g = both.groupby(["model", "method", "vessel", "weather"], sort=True)
+    return pd.DataFrame({
+        "cells": g.size(),
+        "settled ≤ 30 s, turns": g["settle_turn"].mean(),
+        "settled ≤ 30 s, controls": g["settle_control"].mean(),
+        "settle misses the turn causes": g["settle_caused"].sum(),
+        "p95 ≤ 15°, turns": g["p95_turn"].mean(),
+        "p95 ≤ 15°, controls": g["p95_control"].mean(),
+        "p95 misses the turn causes": g["p95_caused"].sum(),
+    }).astype({"cells": int, "settle misses the turn causes": int,
+               "p95 misses the turn causes": int})
 
 
 def turn_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -537,6 +583,17 @@ def turn_by_vessel(table: pd.DataFrame, turn_deg: float = 90.0) -> pd.DataFrame:
                          "settle, worst [s]": g["turn_settle_10_s"].max(),
                          "p95 after, worst [deg]": g["turn_p95_error_deg"].max()}
                         ).astype({"cells": int})
+
+
+def _control_md(table: pd.DataFrame) -> str:
+    c = turn_controls(table)
+    if not len(c):
+        return "(no controls in this run)"
+    c = c.reset_index()
+    c = c[(c["model"] == "exact") & c["method"].isin(["kalman", "kalman-ned"])]
+    return _md(c.assign(row=lambda d: d["method"] + " / " + d["vessel"] + " / " + d["weather"])
+               .set_index("row").drop(columns=["model", "method", "vessel", "weather"]),
+               "method / vessel / weather")
 
 
 def summary_table(table: pd.DataFrame) -> pd.DataFrame:
@@ -661,6 +718,13 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
             row=lambda d: d["method"] + " / " + d["vessel"] + " / " + d["weather"]).set_index(
             "row").drop(columns=["method", "vessel", "weather"]),
             "method / vessel / weather"), "",
+        "Each 90° turn beside its control: the same weather and seed, the boat held at the "
+        "turn's final heading from the start, scored by the same metrics from the same time "
+        "(150 s). A control misses only where the estimate strays from the sharp truth "
+        "without any turn (a gust that swings the 10 s mean); a turn that misses where its "
+        "control does not is a miss the turn causes (exact model, `kalman` and "
+        "`kalman-ned`):", "",
+        _control_md(table), "",
         "## By vessel (exact model)", "",
         _md(steady[steady["model"] == "exact"].groupby(["vessel", "method"])
             ["median_error_deg"].median().unstack(0).rename_axis(None)), "",

@@ -146,12 +146,14 @@ def bench_figures(table, out: Path) -> dict[str, Path]:
     """The benchmark's pictures; returns {title: path}."""
     import pandas as pd
 
+    from windward.bench import steady_cells
     from windward.estimate import estimate
     from windward.sim import simulate
 
     out = Path(out)
     figs: dict[str, Path] = {}
-    steady = table[(~table["change"]) & (table["model"] == "exact")]
+    steady = steady_cells(table)
+    steady = steady[steady["model"] == "exact"]
     methods = [m for m in steady["method"].unique() if m != "baseline-gain-free"]
 
     # error against relative heading (polar)
