@@ -63,7 +63,7 @@ def main() -> None:
         runs = [(off, crossed, seed) for off in OFFSETS_DEG for crossed in (False, True)
                 for seed in range(a.seeds)]
         logs = ww.simulate_many([scenario(vd, weather, *r) for r in runs])
-        for (off, crossed, seed), log in zip(runs, logs, strict=True):
+        for (_off, crossed, _seed), log in zip(runs, logs, strict=True):
             t = log["time_s"].to_numpy()
             sharp = log["true_weather_from_10s_deg"].to_numpy()
             mean60 = log["true_weather_from_deg"].to_numpy()
