@@ -26,7 +26,7 @@ use crate::allocation::Allocator;
 use crate::angle::{compass_deg, from_direction_rad};
 use crate::controller::{self, ControllerConfig, ControllerParams, ControllerState, Measured};
 use crate::error::CoreError;
-use crate::model::{rk4_step, to_earth, Model, State, StepInput, Vessel};
+use crate::model::{rk4_step, to_earth, Model, State, StepInput, Vessel, WeatherInput};
 use crate::sensors::{Channel, Noise, Sensors};
 use crate::thruster::{Mount, Thruster, ThrusterCommand};
 use crate::weather::{Weather, WeatherState};
@@ -207,6 +207,22 @@ pub struct WeatherHeading {
     /// model's force at each heading); 0 = bow into the weather alone (Fossen & Strand's
     /// equilibrium)
     pub least_thrust_span_rad: f64,
+}
+
+/// The exact feed-forward reference's force (body X, Y, N): the simulator's own weather on
+/// the hull *at rest* at its heading, gusts and wave oscillation included. The force of the
+/// current on a moving hull, `d(nu) - d(nu - nu_c)`, also holds the damping of the boat's
+/// own motion through the water (for quadratic damping nearly all of it near rest): fed
+/// forward at the true velocity it cancelled that damping as well and loosened the hold. At
+/// rest it is the weather's force alone, what the estimators estimate.
+pub fn exact_reference_force(
+    model: &Model,
+    cos_psi: f64,
+    sin_psi: f64,
+    w: &WeatherInput,
+) -> [f64; 3] {
+    let env = model.env_forces(cos_psi, sin_psi, &[0.0; 3], w);
+    core::array::from_fn(|j| env.wind[j] + env.wave[j] + env.current[j])
 }
 
 /// How often the weather-optimal heading's least-thrust search runs, s.
@@ -1171,11 +1187,7 @@ impl<'a> Simulator<'a> {
                     // the reference: the true environmental force, cancelled in full (its
                     // mean in NED over the smoothing time, when one is given)
                     let (s, co) = st.x.eta[2].sin_cos();
-                    let env = model.env_forces(co, s, &st.x.nu, &st.w.input);
-                    let mut f = [0.0; 3];
-                    for (j, fj) in f.iter_mut().enumerate() {
-                        *fj = env.wind[j] + env.wave[j] + env.current[j];
-                    }
+                    let mut f = exact_reference_force(model, co, s, &st.w.input);
                     if cfg.exact_smoothing_s > 0.0 {
                         let (n, e) = to_earth(co, s, f[0], f[1]);
                         let now = [n, e, f[2]];

@@ -400,3 +400,37 @@ fn the_feed_forward_shrinkage_leaves_the_least_expected_residual_force() {
         );
     }
 }
+
+#[test]
+fn the_exact_reference_is_the_weathers_force_on_the_hull_at_rest() {
+    // a current alone, flowing north, the bow north: on a hull at rest it pushes along +x by
+    // the surge damping at the current's speed (linear + quadratic, ahead: the water comes
+    // from ahead relative to the hull, which then moves astern through it), and nothing else
+    let model = Model::new(boat()).unwrap();
+    let v_c = 0.4;
+    let w = WeatherInput {
+        current_north_mps: v_c,
+        air_density_kgpm3: 1.224,
+        ..WeatherInput::default()
+    };
+    let f = sim::exact_reference_force(&model, 1.0, 0.0, &w);
+    let d = model.damping(-v_c, 0.0, 0.0);
+    assert!(
+        (f[0] + d[0]).abs() < 1e-9 && f[0] > 0.0,
+        "{f:?} against {d:?}"
+    );
+    assert!(f[1].abs() < 1e-9 && f[2].abs() < 1e-9, "{f:?}");
+    // turned with the scene: the bow east, the same northgoing current pushes the hull to
+    // port (north is its -y), by the sway damping (and its yaw coupling) at that speed
+    let g = sim::exact_reference_force(&model, 0.0, 1.0, &w);
+    let dy = model.damping(0.0, v_c, 0.0);
+    assert!(g[0].abs() < 1e-9 && g[1] < 0.0, "{g:?}");
+    assert!(
+        (g[1] + dy[1]).abs() < 1e-9 && (g[2] + dy[2]).abs() < 1e-9,
+        "{g:?} against {dy:?}"
+    );
+    // the boat's own motion does not enter: the current part of the force on a hull moving
+    // through the water, d(nu) - d(nu - nu_c), differs from it by the damping of that motion
+    let moving = model.env_forces(1.0, 0.0, &[0.2, 0.1, 0.0], &w);
+    assert!((moving.current[0] - f[0]).abs() > 1.0, "{moving:?} {f:?}");
+}
