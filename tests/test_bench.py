@@ -5,9 +5,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
-from windward.bench import Cell, cell_metrics, matrix, run_bench, scenario_of
+from windward.bench import (
+    Cell,
+    cell_metrics,
+    matrix,
+    run_bench,
+    scenario_of,
+    steady_cells,
+    turn_controls,
+)
 from windward.estimate import EstimateResult, circular_error_deg
 
 
@@ -169,3 +178,28 @@ def test_the_payoff_has_rtk_modes_whose_ratios_are_to_the_fixed_heading_with_rtk
     assert rtk["hold_p95_m"] < 0.5 * gnss["hold_p95_m"]
     ff = p.loc[("thesis-30ft", "aligned", "feed-forward, RTK")]
     assert ff["hold_p95_m / fixed"] == pytest.approx(ff["hold_p95_m"] / rtk["hold_p95_m"])
+
+def test_turn_controls_count_only_the_misses_the_turn_causes():
+    """A turn paired with the control at its final heading (relative - 90 deg): a miss whose
+    control meets the target is the turn's; a miss that its control shares is not."""
+    def row(rel, seed, turn, control, settle, p95):
+        return {"model": "exact", "method": "kalman", "vessel": "supply", "weather": "crossed",
+                "relative_deg": rel, "seed": seed, "turn_deg": turn, "control": control,
+                "change": False, "turn_settle_10_s": settle, "turn_p95_error_deg": p95}
+    table = pd.DataFrame([
+        row(45.0, 0, 90.0, False, 50.0, 25.0),   # misses both; its control (315) meets both
+        row(315.0, 0, 0.0, True, 0.0, 4.0),
+        row(225.0, 0, 90.0, False, 90.0, 12.0),  # misses the settle, as its control (135) does
+        row(135.0, 0, 0.0, True, 88.0, 11.0),
+        row(135.0, 1, 90.0, False, 0.0, 3.0),    # meets both; control (45, seed 1) misses
+        row(45.0, 1, 0.0, True, 60.0, 20.0),
+        row(135.0, 0, 90.0, False, 10.0, 5.0),   # its control (45, seed 0) is absent: unpaired
+    ])
+    c = turn_controls(table).loc[("exact", "kalman", "supply", "crossed")]
+    assert c["cells"] == 3
+    assert c["settled ≤ 30 s, turns"] == pytest.approx(1 / 3)
+    assert c["settled ≤ 30 s, controls"] == pytest.approx(1 / 3)
+    assert c["settle misses the turn causes"] == 1
+    assert c["p95 misses the turn causes"] == 1
+    # the controls are no steady cells
+    assert steady_cells(table).empty

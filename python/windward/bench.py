@@ -534,7 +534,7 @@ def turn_controls(table: pd.DataFrame, turn_deg: float = 90.0) -> pd.DataFrame:
     ctrl = table[table["control"].astype(bool)].copy()
     if not len(turns) or not len(ctrl):
         return pd.DataFrame()
-    turns["final_deg"] = (turns["relative_deg"] - turn_deg) % 360.0
+    turns["final_deg"] = compass_deg(turns["relative_deg"].to_numpy() - turn_deg)
     key = ["model", "method", "vessel", "weather", "seed"]
     both = turns.merge(ctrl, left_on=key + ["final_deg"], right_on=key + ["relative_deg"],
                        suffixes=("", "_control"))

@@ -1184,8 +1184,9 @@ impl<'a> Simulator<'a> {
                 );
                 st.cstate = next;
                 if let Some((cfg, _)) = self.in_loop.as_ref().filter(|(c, _)| c.exact_disturbance) {
-                    // the reference: the true environmental force, cancelled in full (its
-                    // mean in NED over the smoothing time, when one is given)
+                    // the reference: the true environmental force on the hull at rest,
+                    // cancelled in full (its mean in NED over the smoothing time, when one is
+                    // given)
                     let (s, co) = st.x.eta[2].sin_cos();
                     let mut f = exact_reference_force(model, co, s, &st.w.input);
                     if cfg.exact_smoothing_s > 0.0 {
