@@ -13,12 +13,18 @@ of settings and prints per setting, for the worst vessel, the median over its ce
 and the ±1σ coverage before the turn over all cells (against the 60 s truth; exact model:
 the simulator's vessel, known exactly),
 
-and the setting chosen: the smallest p95 after the turn (ties: the shortest settle time, then
-the coverage nearest 68 %) among those whose coverage lies within 0.50-0.86 (the tests'
-band) and whose steady median is within 0.3 deg of the best;
+and, over all cells, the share settled within 30 s and the share with p95 <= 15 deg (the
+bench's targets, cell by cell); and the setting chosen: the smallest p95 after the turn
+(ties: the shortest settle time, then the coverage nearest 68 %) among those whose coverage
+lies within 0.50-0.86 (the tests' band) and whose steady median is within 0.3 deg of the
+best;
 then ``sigma_scale``, the factor on the filter's own sigma that brings the coverage on these
 cells to 68 % (the 68th percentile of error over sigma). The defaults in
 ``EnvironmentSettings`` are that choice.
+
+``--crossed`` adds each cell's twin with the wind 90 deg from the current and no waves (the
+bench's crossed weather, where its turn misses are) and a residual prior of 0.005 to the
+grid: a check of the choice on the weather it was not chosen in (docs/estimators.md).
 """
 
 from __future__ import annotations
@@ -38,7 +44,7 @@ from windward.sim import simulate_many
 TURN_S = 150.0
 
 
-def scenario(vessel: str, rel: float, turn: float, seed: int) -> dict:
+def scenario(vessel: str, rel: float, turn: float, seed: int, crossed: bool = False) -> dict:
     cur, wind, wave = NOMINAL[vessel]
     wf = float(np.random.default_rng(seed).uniform(0, 360))
     h = (wf - rel) % 360
@@ -49,9 +55,10 @@ def scenario(vessel: str, rel: float, turn: float, seed: int) -> dict:
                           {"time_s": TURN_S, "heading_deg": h + turn}],
             "current": {"speed_mps": cur, "to_deg": (wf + 180) % 360,
                         "speed_std_mps": 0.05 * cur, "direction_std_deg": 3.0},
-            "wind": {"speed_mps": wind, "from_deg": (wf + 20) % 360,
+            "wind": {"speed_mps": wind, "from_deg": (wf + (90 if crossed else 20)) % 360,
                      "gust_std_mps": 0.15 * wind, "direction_std_deg": 5.0},
-            "waves": {"mean_force_n": wave, "from_deg": wf, "oscillation_std_n": 0.4 * wave,
+            "waves": {"mean_force_n": 0.0 if crossed else wave, "from_deg": wf,
+                      "oscillation_std_n": 0.4 * wave,
                       "slow_std_n_per_sqrt_s": 0.01 * wave, "slow_bound_n": 0.5 * wave}}
 
 
@@ -83,15 +90,17 @@ def metrics(log, vessel, settings: dict) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--crossed", action="store_true")
     a = ap.parse_args()
     vessels = ["thesis-30ft", "supply"] if a.quick else ["thesis-30ft", "cruiser-50ft",
                                                            "supply"]
-    cells = [(v, rel, 90.0, 1000 + s) for v in vessels
+    cells = [(v, rel, 90.0, 1000 + s, cr) for v in vessels
              for rel in (0.0, 30.0, 60.0, 120.0, 180.0)
-             for s in range(1 if a.quick else 2)]
+             for s in range(1 if a.quick else 2)
+             for cr in ((False, True) if a.crossed else (False,))]
     logs = simulate_many([load_scenario(scenario(*c)) for c in cells])
     grid = {"force_isotropic_prior": [False, True],
-            "residual_prior_share": [0.01, 0.02, 0.04],
+            "residual_prior_share": [0.005] * a.crossed + [0.01, 0.02, 0.04],
             "residual_walk_share": [0.3, 1.0],
             "current_walk_mps": [0.005, 0.01, 0.03, 0.05],
             "wind_walk_pa": [0.25, 1.0, 3.0]}
@@ -104,6 +113,8 @@ def main() -> None:
         agg = {k: float(max(np.median([m[k] for m in per[v]]) for v in vessels))
                for k in ("settle_s", "p95_after", "steady")}
         agg["coverage"] = float(np.mean([m["coverage"] for m in ms]))
+        agg["settled_30_share"] = float(np.mean([m["settle_s"] <= 30.0 for m in ms]))
+        agg["p95_15_share"] = float(np.mean([m["p95_after"] <= 15.0 for m in ms]))
         # the factor on the filter's own sigma that makes the coverage 68 % on these cells
         agg["sigma_scale"] = float(np.quantile(np.concatenate([m["ratio"] for m in ms]), 0.68))
         rows.append((st, agg))
