@@ -166,8 +166,8 @@ impl Common {
     /// from the innovations ([`walk_gain`], counted into [`adaptation_episodes`]), then
     /// either, after a gap ([`super::GAP_S`]), the motion restarted from the measurements
     /// ([`restart_motion`], `p0_std` the motion's prior) while `gap_walk(p, dt)` lets the
-    /// weather walk over it, or `predict(x, p, h, gain)` over sub-steps h of at most
-    /// `max_step_s`. Returns the step, the walk's gain and the sample's measurements.
+    /// weather walk over it, or `predict(x, p, h, gain)` (in place) over sub-steps h of at
+    /// most `max_step_s`. Returns the step, the walk's gain and the sample's measurements.
     #[inline]
     #[allow(clippy::too_many_arguments)] // the filter's parts, borrowed apart
     pub fn time_update<const N: usize>(
@@ -178,12 +178,7 @@ impl Common {
         s: &Sample,
         p0_std: &[f64],
         gap_walk: impl Fn(&mut SMatrix<f64, N, N>, f64),
-        mut predict: impl FnMut(
-            &SVector<f64, N>,
-            &SMatrix<f64, N, N>,
-            f64,
-            f64,
-        ) -> (SVector<f64, N>, SMatrix<f64, N, N>),
+        mut predict: impl FnMut(&mut SVector<f64, N>, &mut SMatrix<f64, N, N>, f64, f64),
     ) -> (f64, f64, [f64; 6]) {
         let dt = time_step(clock.prev_time_s, s.time_s);
         // a persistent mean in the velocity innovations says the weather has changed: let
@@ -206,9 +201,7 @@ impl Common {
             let n = super::substeps(dt, self.max_step_s);
             let h = dt / n as f64;
             for _ in 0..n {
-                let (xn, pn) = predict(x, p, h, gain);
-                *x = xn;
-                *p = pn;
+                predict(x, p, h, gain);
             }
         }
         if dt > 0.0 {
@@ -297,7 +290,14 @@ impl Common {
 /// P symmetric against round-off (once per sample).
 #[inline]
 pub fn symmetrize<const N: usize>(p: &mut SMatrix<f64, N, N>) {
-    *p = (*p + p.transpose()) * 0.5;
+    // in place, pair by pair: (p_ij + p_ji) * 0.5, as `(P + P^T) * 0.5` computes it
+    for j in 0..N {
+        for i in (j + 1)..N {
+            let m = (p[(i, j)] + p[(j, i)]) * 0.5;
+            p[(i, j)] = m;
+            p[(j, i)] = m;
+        }
+    }
 }
 
 /// One scalar measurement update of state j; returns the innovation variance S.
@@ -313,7 +313,13 @@ pub fn update_scalar<const N: usize>(
     let k: SVector<f64, N> = p.column(j) / s;
     *x += k * innovation;
     let pj = p.row(j).into_owned();
-    *p -= k * pj;
+    // P -= k pj in place, column by column (the same products as `*p -= k * pj`, without
+    // the N x N temporary)
+    for (b, &pjb) in pj.iter().enumerate() {
+        for (a, &ka) in k.iter().enumerate() {
+            p[(a, b)] -= ka * pjb;
+        }
+    }
     s
 }
 

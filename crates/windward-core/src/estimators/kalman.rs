@@ -303,25 +303,27 @@ impl Kalman {
     /// density is `bias_gain` times its own while the innovations say the weather changed, and
     /// with `adapt_to_prior` at least its prior's width per adaptation time
     /// ([`ekf::walk_density`]).
-    fn predict(&self, x: &V9, p: &M9, tau: &[f64; 3], dt: f64, bias_gain: f64) -> (V9, M9) {
+    /// One prediction step of the mean and the covariance, in place.
+    fn predict(&self, x: &mut V9, p: &mut M9, tau: &[f64; 3], dt: f64, bias_gain: f64) {
         // x+ = x + dt f(x_mid): the midpoint rule for the mean
         let k1 = self.f(x, tau);
-        let xm = x + k1 * (0.5 * dt);
-        let x_next = x + self.f(&xm, tau) * dt;
+        let xm = *x + k1 * (0.5 * dt);
+        let k2 = self.f(&xm, tau);
         // F P F^T with F = I + dt J, J zero in its last three rows (the bias is a walk):
-        // P + dt (J P + (J P)^T) + dt^2 J P J^T, using only J's first six rows
+        // P + dt (J P + (J P)^T) + dt^2 J P J^T, using only J's first six rows (J and its
+        // products taken at the step's start, before x and P are overwritten)
         let j6 = self.jacobian(x).fixed_rows::<6>(0).into_owned();
-        let jp: SMatrix<f64, 6, 9> = j6 * p;
+        let jp: SMatrix<f64, 6, 9> = j6 * *p;
         let jpj: SMatrix<f64, 6, 6> = jp * j6.transpose();
-        let mut p_next = *p;
+        *x += k2 * dt;
         for r in 0..6 {
             for c in 0..9 {
                 let v = dt * jp[(r, c)];
-                p_next[(r, c)] += v;
-                p_next[(c, r)] += v;
+                p[(r, c)] += v;
+                p[(c, r)] += v;
             }
             for c in 0..6 {
-                p_next[(r, c)] += dt * dt * jpj[(r, c)];
+                p[(r, c)] += dt * dt * jpj[(r, c)];
             }
         }
         // + Q dt: the unmodelled acceleration on u, v, r; the bias's walk on b_N, b_E, b_psi
@@ -332,9 +334,8 @@ impl Kalman {
             } else {
                 self.q[i]
             };
-            p_next[(3 + i, 3 + i)] += q * dt;
+            p[(3 + i, 3 + i)] += q * dt;
         }
-        (x_next, p_next)
     }
 }
 
@@ -353,14 +354,20 @@ impl Method for Kalman {
 
     fn step(&self, state: &KalmanState, s: &Sample) -> (KalmanState, Estimate) {
         let mut next = *state;
+        let est = self.update(&mut next, s);
+        (next, est)
+    }
+
+    /// The step in place (as the environment filter's: no copies of the state in and out).
+    #[inline]
+    fn update(&self, next: &mut KalmanState, s: &Sample) -> Estimate {
         let mut skipped = false;
         if !next.clock.started {
             let Some(motion) = ekf::first_motion(s) else {
-                let est = Estimate {
+                return Estimate {
                     skipped: true,
                     ..Estimate::default()
                 };
-                return (*state, est);
             };
             next.x = V9::zeros();
             next.x.fixed_rows_mut::<6>(0).copy_from_slice(&motion);
@@ -410,15 +417,14 @@ impl Method for Kalman {
             ],
             self.actuators.model_cov(&next.actuators),
         );
-        let est = self.common.publish(
+        self.common.publish(
             [next.x[6], next.x[7]],
             cov,
             s,
             next.x[2],
             skipped,
             &mut next.clock,
-        );
-        (next, est)
+        )
     }
 }
 

@@ -535,14 +535,8 @@ impl<const N: usize> EnvironmentFilter<N> {
         g
     }
 
-    fn predict(
-        &self,
-        x: &Vx<N>,
-        p: &Mx<N>,
-        act: &Drive,
-        dt: f64,
-        walk_gain: f64,
-    ) -> (Vx<N>, Mx<N>) {
+    /// One prediction step of the mean and the covariance, in place.
+    fn predict(&self, x: &mut Vx<N>, p: &mut Mx<N>, act: &Drive, dt: f64, walk_gain: f64) {
         // midpoint rule for the mean (the weather states are constant over the step)
         let k1 = self.f(x, act);
         let mut xm = *x;
@@ -550,23 +544,22 @@ impl<const N: usize> EnvironmentFilter<N> {
             xm[i] += 0.5 * dt * k1[i];
         }
         let k2 = self.f(&xm, act);
-        let mut x_next = *x;
-        for i in 0..6 {
-            x_next[i] += dt * k2[i];
-        }
-        // F P F^T with F = I + dt J, J zero below its sixth row
+        // F P F^T with F = I + dt J, J zero below its sixth row (J and its products taken at
+        // the step's start, before x and P are overwritten)
         let j6 = self.jacobian(x, p, act);
-        let jp: SMatrix<f64, 6, N> = j6 * p;
+        let jp: SMatrix<f64, 6, N> = j6 * *p;
         let jpj: SMatrix<f64, 6, 6> = jp * j6.transpose();
-        let mut p_next = *p;
+        for i in 0..6 {
+            x[i] += dt * k2[i];
+        }
         for r in 0..6 {
             for c in 0..N {
                 let v = dt * jp[(r, c)];
-                p_next[(r, c)] += v;
-                p_next[(c, r)] += v;
+                p[(r, c)] += v;
+                p[(c, r)] += v;
             }
             for c in 0..6 {
-                p_next[(r, c)] += dt * dt * jpj[(r, c)];
+                p[(r, c)] += dt * dt * jpj[(r, c)];
             }
         }
         // the adaptation widens the weather's walk only ([`ekf::walk_density`]), not the
@@ -578,9 +571,8 @@ impl<const N: usize> EnvironmentFilter<N> {
             } else {
                 self.q[i]
             };
-            p_next[(i, i)] += q * dt;
+            p[(i, i)] += q * dt;
         }
-        (x_next, p_next)
     }
 
     /// The anemometer's wind as a measurement of the wind-pressure states:
@@ -658,14 +650,21 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
         s: &Sample,
     ) -> (EnvironmentFilterState<N>, Estimate) {
         let mut next = *state;
+        let est = self.update(&mut next, s);
+        (next, est)
+    }
+
+    /// The step in place (the state is some kilobytes: copying it in and out of a pure step
+    /// twice a sample cost more than a tenth of the filter's time).
+    #[inline]
+    fn update(&self, next: &mut EnvironmentFilterState<N>, s: &Sample) -> Estimate {
         let mut skipped = false;
         if !next.clock.started {
             let Some(motion) = ekf::first_motion(s) else {
-                let est = Estimate {
+                return Estimate {
                     skipped: true,
                     ..Estimate::default()
                 };
-                return (*state, est);
             };
             next.x = Vx::<N>::zeros();
             next.x.fixed_rows_mut::<6>(0).copy_from_slice(&motion);
@@ -722,7 +721,7 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 self.common
                     .measurement_update(&mut next.x, &mut next.p, &mut next.clock, &z, dt);
             if let Some((std_mps, share)) = self.wind_sensor {
-                self.measure_wind(&mut next, s, std_mps, share);
+                self.measure_wind(next, s, std_mps, share);
             }
             ekf::symmetrize(&mut next.p);
         }
@@ -738,10 +737,8 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
             self.actuators
                 .model_cov_without_gains(&next.actuators, self.n_scales),
         );
-        let est = self
-            .common
-            .publish(force, cov, s, next.x[PSI], skipped, &mut next.clock);
-        (next, est)
+        self.common
+            .publish(force, cov, s, next.x[PSI], skipped, &mut next.clock)
     }
 }
 
