@@ -153,6 +153,9 @@ def test_the_payoff_counts_the_time_the_in_loop_estimate_is_within_10_degrees():
     rows = np.ones(len(f), dtype=bool)
     assert _within_share(f, rows, 10.0) == 3 / 5
     assert math.isnan(_within_share(f.drop(columns="est_weather_from_deg"), rows, 10.0))
+    # the 60 s truth's own share, the reference for the estimate's
+    f["true_weather_from_deg"] = [0.0, 8.0, 10.0, 30.0, 95.0]
+    assert _within_share(f, rows, 10.0, "true_weather_from_deg") == 4 / 5
 
 
 def test_the_payoff_has_rtk_modes_whose_ratios_are_to_the_fixed_heading_with_rtk(small_bench):

@@ -298,7 +298,9 @@ def payoff_metrics(log: Log) -> dict[str, float]:
     goes as thrust^1.5 at zero speed), the time the allocation spent saturated, and, with
     an estimator in the loop, the share of the time from 60 s on that its estimate lies
     within 10 deg of the sharp truth (``true_weather_from_10s_deg``; through the boat's own
-    turns and the veer; NaN without one)."""
+    turns and the veer; NaN without one); and the same share for the 60 s truth
+    (``true_weather_from_deg``): what a perfect estimate of the minute's mean force would
+    score against the sharp truth, the reference for the estimate's share."""
     f = log.frame
     t = f["time_s"].to_numpy()
     dist = np.hypot(f["true_north_m"], f["true_east_m"]).to_numpy()
@@ -319,15 +321,19 @@ def payoff_metrics(log: Log) -> dict[str, float]:
             "thrust_hold_n": float(summed[hold].mean()),
             "fuel_proxy": float((thrust ** 1.5).sum(axis=1).mean()),
             "saturated_share": float(f["alloc_saturated"].mean()),
-            "est_within_10_share": _within_share(f, t >= 60.0, 10.0)}
+            "est_within_10_share": _within_share(f, t >= 60.0, 10.0),
+            "truth_60s_within_10_share": _within_share(f, t >= 60.0, 10.0,
+                                                       "true_weather_from_deg")}
 
 
-def _within_share(f: pd.DataFrame, rows: np.ndarray, bound_deg: float) -> float:
-    """The share of ``rows`` whose in-loop estimate is within ``bound_deg`` of the sharp
-    truth (an estimate not given counts as outside); NaN for a log without one."""
-    if "est_weather_from_deg" not in f.columns:
+def _within_share(f: pd.DataFrame, rows: np.ndarray, bound_deg: float,
+                  column: str = "est_weather_from_deg") -> float:
+    """The share of ``rows`` whose direction in ``column`` (the in-loop estimate by default)
+    is within ``bound_deg`` of the sharp truth (a direction not given counts as outside);
+    NaN for a log without that column."""
+    if column not in f.columns:
         return math.nan
-    err = np.abs(circular_error_deg(f["est_weather_from_deg"].to_numpy()[rows],
+    err = np.abs(circular_error_deg(f[column].to_numpy()[rows],
                                     f["true_weather_from_10s_deg"].to_numpy()[rows]))
     return float(np.mean(np.where(np.isfinite(err), err, np.inf) <= bound_deg))
 
@@ -774,7 +780,10 @@ def write_report(table: pd.DataFrame, out: Path, ident: dict, *, quick: bool, se
                   "summed |thrust|^1.5), the share of time saturated, with an estimator in "
                   "the loop the share of the time from 60 s on that its estimate is within "
                   "10° of the sharp truth (`est_within_10_share`: through the boat's own "
-                  "turns and the veer), and ratios to `fixed`. "
+                  "turns and the veer) beside the same share for the 60 s truth "
+                  "(`truth_60s_within_10_share`: what a perfect estimate of the minute's "
+                  "mean force would score, since the gusts swing the 10 s mean), and ratios "
+                  "to `fixed`. "
                   "Targets: feed-forward hold p95 and worst excursion ≤ 0.7 × fixed; "
                   "weather-optimal thrust in the holds ≤ 0.5 × fixed with a hold p95 no "
                   "worse (the weather-optimal modes); the estimate within 10° through the "
