@@ -117,7 +117,8 @@ pub struct ControllerSpec {
     /// fault injection (tests, demonstrations): the fed-forward force turned by this
     pub feed_forward_error_rad: f64,
     /// a reference for the simulator only: feed forward the simulator's own environmental
-    /// force (the truth, X, Y and N) instead of the estimate, at full gain
+    /// force (the truth on the hull at rest, X, Y and N) instead of the estimate, at full
+    /// gain
     pub feed_forward_exact: bool,
     /// with `feed_forward_exact`: that force through an exponential mean in NED over this
     /// time, s (0 = at each step): what an estimate as good as the truth's own mean, lagging

@@ -160,7 +160,8 @@ pub struct InLoop {
     /// weather-optimal heading: the heading setpoint follows the estimate; none = fixed
     pub heading: Option<WeatherHeading>,
     /// a reference, not an estimator: feed forward the simulator's own environmental force
-    /// (X, Y and N, at each control step, gusts and wave oscillation included) in place of
+    /// on the hull at rest ([`exact_reference_force`]: X, Y and N, at each control step,
+    /// gusts and wave oscillation included) in place of
     /// the estimate, at full gain; what perfect knowledge of the weather would give. The
     /// estimate is still run and logged. Never available on a boat.
     pub exact_disturbance: bool,
