@@ -373,9 +373,8 @@ impl Method for Kalman {
             next.x.fixed_rows_mut::<6>(0).copy_from_slice(&motion);
             next.p = M9::from_diagonal(&V9::from_iterator(self.p0_std.iter().map(|v| v * v)));
             next.clock.start(s.time_s);
-            if let Some((act, tau)) = self.actuators.tau(&next.actuators, s, 0.0) {
-                next.actuators = act;
-                next.tau = tau;
+            if let Some(drive) = self.actuators.drive_in_place(&mut next.actuators, s, 0.0) {
+                next.tau = drive.tau;
             }
         } else {
             // predict with the actuator force held over the interval; the bias walks faster
@@ -397,11 +396,8 @@ impl Method for Kalman {
             if self.common.restarts_model_mean(bias_gain) {
                 next.actuators.restart_model_mean();
             }
-            match self.actuators.tau(&next.actuators, s, dt) {
-                Some((act, tau)) => {
-                    next.actuators = act;
-                    next.tau = tau;
-                }
+            match self.actuators.drive_in_place(&mut next.actuators, s, dt) {
+                Some(drive) => next.tau = drive.tau,
                 None => skipped = true,
             }
             skipped |=

@@ -547,8 +547,7 @@ impl<const N: usize> EnvironmentFilter<N> {
         // F P F^T with F = I + dt J, J zero below its sixth row (J and its products taken at
         // the step's start, before x and P are overwritten)
         let j6 = self.jacobian(x, p, act);
-        let jp: SMatrix<f64, 6, N> = j6 * *p;
-        let jpj: SMatrix<f64, 6, 6> = jp * j6.transpose();
+        let (jp, jpj) = sparse_products(&j6, p);
         for i in 0..6 {
             x[i] += dt * k2[i];
         }
@@ -631,6 +630,53 @@ impl<const N: usize> EnvironmentFilter<N> {
     }
 }
 
+/// The columns of each of the Jacobian's first six rows that can be nonzero
+/// ([`EnvironmentFilter::jacobian`]): the kinematics `eta_dot = R(psi) nu` reach psi, u and v
+/// (north and east rows) or r alone (psi row); `nu_dot` reaches everything but the position.
+#[inline]
+fn jacobian_columns<const N: usize>(row: usize) -> core::ops::Range<usize> {
+    match row {
+        0 | 1 => PSI..U + 2,
+        2 => U + 2..U + 3,
+        _ => PSI..N,
+    }
+}
+
+/// `J P` and `J P J^T` for the Jacobian's first six rows, over its nonzero columns only
+/// ([`jacobian_columns`]; the position columns are zero in every row, the kinematic rows
+/// have one to three entries): the same sums, term by term in the same order, as the dense
+/// products, without the products of zeros (some 40 % of them).
+#[inline]
+fn sparse_products<const N: usize>(
+    j6: &SMatrix<f64, 6, N>,
+    p: &SMatrix<f64, N, N>,
+) -> (SMatrix<f64, 6, N>, SMatrix<f64, 6, 6>) {
+    debug_assert!((0..6).all(|r| (0..N)
+        .filter(|k| !jacobian_columns::<N>(r).contains(k))
+        .all(|k| j6[(r, k)] == 0.0)));
+    let mut jp = SMatrix::<f64, 6, N>::zeros();
+    for c in 0..N {
+        for r in 0..6 {
+            let mut acc = 0.0;
+            for k in jacobian_columns::<N>(r) {
+                acc += j6[(r, k)] * p[(k, c)];
+            }
+            jp[(r, c)] = acc;
+        }
+    }
+    let mut jpj = SMatrix::<f64, 6, 6>::zeros();
+    for c in 0..6 {
+        for r in 0..6 {
+            let mut acc = 0.0;
+            for k in jacobian_columns::<N>(c) {
+                acc += jp[(r, k)] * j6[(c, k)];
+            }
+            jpj[(r, c)] = acc;
+        }
+    }
+    (jp, jpj)
+}
+
 impl<const N: usize> Method for EnvironmentFilter<N> {
     type State = EnvironmentFilterState<N>;
 
@@ -686,14 +732,13 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 next.p[(j0 + 1, j0)] = cs * sn * (vx - vy);
             }
             next.clock.start(s.time_s);
-            if let Some((act, drive)) = self.actuators.drive(&next.actuators, s, 0.0) {
-                next.actuators = act;
+            if let Some(drive) = self.actuators.drive_in_place(&mut next.actuators, s, 0.0) {
                 next.drive = drive;
             }
         } else {
             // predict with the thrusters' force held over the interval; the weather walks
             // faster while the innovations say it has changed
-            let drive = next.drive;
+            let drive = &next.drive;
             let (dt, walk_gain, z) = self.common.time_update(
                 &mut next.x,
                 &mut next.p,
@@ -705,16 +750,13 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                         p[(w, w)] += self.q[w] * dt;
                     }
                 },
-                |x, p, h, gain| self.predict(x, p, &drive, h, gain),
+                |x, p, h, gain| self.predict(x, p, drive, h, gain),
             );
             if self.common.restarts_model_mean(walk_gain) {
                 next.actuators.restart_model_mean();
             }
-            match self.actuators.drive(&next.actuators, s, dt) {
-                Some((act, drive)) => {
-                    next.actuators = act;
-                    next.drive = drive;
-                }
+            match self.actuators.drive_in_place(&mut next.actuators, s, dt) {
+                Some(drive) => next.drive = drive,
                 None => skipped = true,
             }
             skipped |=
@@ -787,6 +829,40 @@ mod tests {
             ..Drive::default()
         };
         check_jacobian(&k, &Vx::<NX>::from_column_slice(&X13), &act);
+    }
+
+    #[test]
+    fn the_sparse_covariance_products_are_the_dense_ones() {
+        // a Jacobian of the scaled filter at a turning state, and a full covariance
+        let mut st = KalmanSettings::default();
+        st.environment.thrust_scales = true;
+        let k = ThrustScaleKalman::with_settings(&thesis_boat(), &st).unwrap();
+        let mut x = Vx::<NX_SCALED>::zeros();
+        x.fixed_rows_mut::<NX>(0).copy_from_slice(&X13);
+        x[SCALE] = 0.05;
+        let mut act = Drive {
+            tau: [300.0, -150.0, 900.0],
+            ..Drive::default()
+        };
+        act.each[0] = [2100.0, 150.0, -1900.0];
+        act.each[1] = [-1800.0, -300.0, 2800.0];
+        let a = Mx::<NX_SCALED>::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.1 - 0.4);
+        let p = a * a.transpose() + Mx::<NX_SCALED>::identity();
+        let j6 = k.jacobian(&x, &p, &act);
+        // every column the sparse product skips is zero, and the rest are reached
+        for r in 0..6 {
+            for c in 0..NX_SCALED {
+                if !jacobian_columns::<NX_SCALED>(r).contains(&c) {
+                    assert_eq!(j6[(r, c)], 0.0, "J[{r},{c}]");
+                }
+            }
+        }
+        assert!(j6[(0, PSI)] != 0.0 && j6[(3, SCALE + 1)] != 0.0);
+        let (jp, jpj) = sparse_products(&j6, &p);
+        let dense_jp: SMatrix<f64, 6, NX_SCALED> = j6 * p;
+        let dense_jpj: SMatrix<f64, 6, 6> = dense_jp * j6.transpose();
+        assert!((jp - dense_jp).abs().max() <= 1e-12 * dense_jp.abs().max());
+        assert!((jpj - dense_jpj).abs().max() <= 1e-12 * dense_jpj.abs().max());
     }
 
     #[test]

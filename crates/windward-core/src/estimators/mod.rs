@@ -591,6 +591,20 @@ impl ActuatorModel {
         dt_s: f64,
     ) -> Option<(ActuatorState, Drive)> {
         let mut next = *state;
+        self.drive_in_place(&mut next, s, dt_s)
+            .map(|drive| (next, drive))
+    }
+
+    /// [`Self::drive`] on the state in place (the state is most of a kilobyte, and the
+    /// filters step once per sample): None, the state untouched, when a helm signal is
+    /// missing.
+    #[inline]
+    pub fn drive_in_place(
+        &self,
+        state: &mut ActuatorState,
+        s: &Sample,
+        dt_s: f64,
+    ) -> Option<Drive> {
         let mut drive = Drive::default();
         let mut cmd = [0.0; MAX_THRUSTERS];
         for (i, c) in cmd.iter_mut().enumerate().take(self.n) {
@@ -600,10 +614,11 @@ impl ActuatorModel {
             }
         }
         let mut tau = [0.0; 3];
-        self.average_sensitivities(&mut next, s, dt_s);
+        let started = state.started;
+        self.average_sensitivities(state, s, dt_s);
         for (i, c) in cmd.iter().enumerate().take(self.n) {
             let t = self.spec(i);
-            let thrust = if !state.started {
+            let thrust = if !started {
                 *c
             } else if self.gain_free {
                 // the gain-free variant has no thrust dynamics: the throttle as logged
@@ -615,17 +630,17 @@ impl ActuatorModel {
                 let a = (-dt_s.max(0.0) / t.time_constant_s).exp();
                 state.commanded_n[i] + (state.thrust_n[i] - state.commanded_n[i]) * a
             };
-            next.thrust_n[i] = thrust;
-            next.commanded_n[i] = *c;
+            state.thrust_n[i] = thrust;
+            state.commanded_n[i] = *c;
             let ti = t.tau(thrust, t.thrust_direction_rad(s.angle_rad[i]));
             tau[0] += ti[0];
             tau[1] += ti[1];
             tau[2] += ti[2];
             drive.each[i] = ti;
         }
-        next.started = true;
+        state.started = true;
         drive.tau = tau;
-        Some((next, drive))
+        Some(drive)
     }
 }
 
