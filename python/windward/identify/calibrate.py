@@ -57,6 +57,9 @@ from windward.log import Log
 BLOCK_S = 10.0
 #: Time over which the balance's residuals stay correlated, s (gusts, slow drift).
 CORRELATION_S = 30.0
+#: Least noise of the balance, as a share of the actuator force a window carries (what the
+#: model cannot say of the hull).
+NOISE_FLOOR_SHARE = 0.02
 #: The heading span (largest minus smallest block heading) a calibration needs, deg.
 MIN_SPAN_DEG = 40.0
 #: Weak priors of each log's weather: current m/s, wind m/s, other force (share of thrust).
@@ -388,14 +391,17 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     before = balance(np.r_[np.zeros(len(params)), np.zeros(nw)])
     fit = least_squares(residuals, z0, x_scale=1.0, method="trf")
     # the balance's noise from the first fit's residuals: per degree of freedom, with the
-    # windows counted as independent only every 30 s (gusts, slow wave drift and the
-    # controller's own motion correlate neighbouring windows, which also overlap by half),
-    # and not below 2 % of the actuator force a window carries (what the model cannot say
-    # of the hull)
+    # windows counted as independent only every CORRELATION_S (gusts, slow wave drift and
+    # the controller's own motion correlate neighbouring windows, which also overlap by
+    # half), and not below NOISE_FLOOR_SHARE of the actuator force a window carries. A 200 s
+    # sweep has fewer such equations than parameters, so n_eff stays at 1 and CORRELATION_S
+    # then sets how far sigma is widened beyond the residuals' rms (sqrt(rows * BLOCK_S /
+    # CORRELATION_S)); scripts/tune_calibration_noise.py chose both constants
     r1 = balance(fit.x)
     n_eff = max(len(r1) * BLOCK_S / CORRELATION_S - len(params) - nw, 1.0)
     scale = float(np.sqrt(np.sum(r1 ** 2) / n_eff * BLOCK_S / CORRELATION_S))
-    floor = 0.02 * float(np.nanmean([np.nanmean(np.hypot(*_tau_ne(v, b).T)) for b in blocks]))
+    floor = NOISE_FLOOR_SHARE * float(np.nanmean([np.nanmean(np.hypot(*_tau_ne(v, b).T))
+                                               for b in blocks]))
     sigma[0] = max(scale, floor, 1e-6 * total)
     fit = least_squares(residuals, fit.x, x_scale=1.0, method="trf")
     after = balance(fit.x)
