@@ -233,6 +233,22 @@ def test_estimate_command_on_bad_logs(tmp_path, boat_log):
         one_line_error(cli("estimate", str(upper), "--vessel", "thesis-30ft", *args), *words)
 
 
+def test_a_log_without_a_drives_helm_signals_names_what_it_has(boat_log):
+    # a reader that found only rpm and steering (as the NMEA 2000 sample gives)
+    rpm_only = boat_log.drop(columns=["port_throttle_pct", "port_gear"]).assign(
+        port_shaft_rpm=1000.0)
+    with pytest.raises(LogError) as e:
+        ww.estimate(rpm_only, "thesis-30ft", methods=["baseline"])
+    msg = str(e.value)
+    assert "['port']" in msg and "port_throttle_pct" in msg and "port_gear" in msg
+    assert "has of them only ['port_shaft_rpm', 'port_steering_deg']" in msg, msg
+    # other names for the drives: the log's own thrusters are named
+    renamed = boat_log.rename(columns=lambda c: c.replace("port_", "p1_").replace(
+        "stbd_", "p2_"))
+    with pytest.raises(LogError, match=r"has thrusters \['p1', 'p2'\]"):
+        ww.estimate(renamed, "thesis-30ft", methods=["baseline"])
+
+
 def test_command_line_values_out_of_range_are_one_line(tmp_path):
     log = tmp_path / "f.parquet"
     ww.Log(pd.DataFrame({"time_s": [0.0, 1.0]})).write(log)

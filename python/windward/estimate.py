@@ -97,10 +97,15 @@ def check_columns(columns: Iterable[str], vessel: Vessel) -> None:
     lacking = {tid: [c for c in cols if c not in columns] for tid, cols in needed.items()}
     lacking = {k: v for k, v in lacking.items() if v}
     if lacking:
-        in_log = _log_thruster_ids(columns)
+        # what the log does have of those drives (a reader may find only rpm and steering)
+        have = sorted(c for c in columns if not c.startswith(("true_", "ref_"))
+                      and any(c.startswith(f"{tid}_") for tid in lacking))
+        has = (f"has of them only {have}" if have
+               else f"has thrusters {_log_thruster_ids(columns)}")
         raise LogError(
             f"log: no signals for thrusters {sorted(lacking)} of vessel {vessel.name!r} "
-            f"(missing {sum(lacking.values(), [])}); the log has thrusters {in_log}")
+            f"(missing {sum(lacking.values(), [])}); the log {has}; expected each drive's "
+            "helm signals as its thrust map reads them (docs/log-format.md, docs/vessels.md)")
     extra = sorted(set(_log_thruster_ids(columns)) - set(needed))
     if extra:
         raise LogError(f"log: thrusters {extra} are not in vessel {vessel.name!r} "
