@@ -99,3 +99,37 @@ def test_the_wind_sensor_needs_its_columns_and_is_read_only_by_kalman(tmp_path):
                         "--vessel", "thesis-30ft", "--method", "kalman", "--wind-sensor"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def test_a_hull_that_feels_the_waves_more_abeam_is_followed_through_its_turn():
+    # the supply given a hull with 3 times the wave drift abeam (the presets have 1), in
+    # waves that dominate a light current, turning by 90 deg with the waves 45-315 deg off
+    # the bow: the waves' force turns and grows with the hull. Told the hull's ratio, the
+    # filter's wave drift state pushes as the simulator's does; told 1 it is a plain NED
+    # force and the current's state has to stand in (benchmarks/wave_drift_turns.py)
+    truth = ww.load_vessel("supply").model_copy(update={"wave_drift_abeam_ratio": 3.0})
+    vd = truth.model_dump(mode="json")
+    scns = []
+    for off in (45.0, 135.0, 225.0, 315.0):
+        for seed in (100, 101):
+            h = 200.0 - off
+            scns.append(load_scenario({
+                "name": "waves-turn", "vessel": vd, "duration_s": 300.0,
+                "seed": seed + int(off), "initial": {"heading_deg": h}, "controller": {},
+                "setpoints": [{"time_s": 0.0, "north_m": 0.0, "east_m": 0.0, "heading_deg": h},
+                              {"time_s": TURN_TIME_S, "heading_deg": h + 90.0}],
+                "current": {"speed_mps": 0.1, "to_deg": 20.0},
+                "waves": {"mean_force_n": 5e4, "from_deg": 200.0, "oscillation_std_n": 2e4}}))
+    logs = simulate_many(scns)
+    settled = {}
+    for told in (3.0, 1.0):
+        model = truth.model_copy(update={"wave_drift_abeam_ratio": told}).exactly_known()
+        settle = []
+        for log in logs:
+            r = ww.estimate(log.without_truth(), model, methods=["kalman"])["kalman"]
+            r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+            settle.append(cell_metrics(r, None, TURN_TIME_S,
+                                       log["true_weather_from_10s_deg"].to_numpy())
+                          ["turn_settle_10_s"])
+        settled[told] = np.mean(np.array(settle) <= 30.0)
+    assert settled[3.0] >= 7 / 8 and settled[3.0] > settled[1.0], settled

@@ -405,6 +405,7 @@ class _VesselRules(_Strict):
             "mass_matrix": self.mass.mass_matrix(),
             "damping": self.damping.to_core(),
             "windage": self.windage.model_dump(),
+            "wave_drift_abeam_ratio": self.wave_drift_abeam_ratio,
             "thrusters": [t.to_core() for t in self.thrusters],
             "uncertainty_correlation": (None if self.uncertainty_correlation is None
                                         else core_form(self.uncertainty_correlation)),
@@ -426,7 +427,7 @@ Vessel = core_section(
                "mass": (MassProperties, ...), "damping": (DampingCoefficients, ...),
                "sources": (dict[str, str], Field(default_factory=dict))},
     order=["name", "description", "length_m", "beam_m", "mass", "damping", "windage",
-           "thrusters", "uncertainty_correlation", "sources"])
+           "wave_drift_abeam_ratio", "thrusters", "uncertainty_correlation", "sources"])
 
 
 # ----------------------------------------------------------------------------- scenario

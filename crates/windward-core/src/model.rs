@@ -224,12 +224,24 @@ pub struct Vessel {
     pub damping: Damping,
     /// wind areas and coefficients
     pub windage: Windage,
+    /// the hull's mean wave drift force in beam seas over that in head or following seas of
+    /// the same waves (1: the drift does not depend on how the hull lies; a long, slender
+    /// hull several times more abeam)
+    #[serde(default = "Vessel::default_wave_drift_abeam_ratio")]
+    #[schemars(extend("exclusiveMinimum" = 0.0), range(max = 20.0))]
+    pub wave_drift_abeam_ratio: f64,
     /// the thrusters, 1 to [`crate::MAX_THRUSTERS`]
     #[schemars(length(min = 1, max = 8))]
     pub thrusters: Vec<Thruster>,
     /// how the thrusters' errors go together (none: independent)
     #[serde(default)]
     pub uncertainty_correlation: Option<crate::thruster::UncertaintyCorrelation>,
+}
+
+impl Vessel {
+    fn default_wave_drift_abeam_ratio() -> f64 {
+        1.0
+    }
 }
 
 /// Weather held constant over one integration step, in the earth frame.
@@ -308,6 +320,10 @@ impl Model {
         };
         pos("vessel.length_m", vessel.length_m)?;
         pos("vessel.mass_kg", vessel.mass_kg)?;
+        pos(
+            "vessel.wave_drift_abeam_ratio",
+            vessel.wave_drift_abeam_ratio,
+        )?;
         let m = Matrix3::from_fn(|i, j| vessel.mass_matrix[i][j]);
         if m.iter().any(|x| !x.is_finite()) {
             return Err(CoreError::invalid(
@@ -457,11 +473,17 @@ impl Model {
         ]
     }
 
-    /// Second-order wave drift force in the body frame with its yaw moment.
+    /// Second-order wave drift force in the body frame with its yaw moment: the drift `F`
+    /// (NED, along the waves, its size that of head or following seas) with its body sway
+    /// component scaled by the hull's `wave_drift_abeam_ratio` k, `X = F_x`, `Y = k F_y`, so
+    /// that the force turns and grows towards the beam as the hull lies across the waves
+    /// (the relative-angle coefficient `(cos g, k sin g)` of a drift coefficient's simplest
+    /// form; Fossen 2021 sec. 10.2.3 tabulates it per hull).
     #[inline]
     pub fn wave_force(&self, cos_psi: f64, sin_psi: f64, w: &WeatherInput) -> [f64; 3] {
         let x = cos_psi * w.wave_north_n + sin_psi * w.wave_east_n;
-        let y = -sin_psi * w.wave_north_n + cos_psi * w.wave_east_n;
+        let y = self.vessel.wave_drift_abeam_ratio
+            * (-sin_psi * w.wave_north_n + cos_psi * w.wave_east_n);
         // the same sin(2 gamma) shape as the wind moment: -2 c L X Y / |F|
         [x, y, w.wave_yaw_factor_per_n * self.vessel.length_m * x * y]
     }

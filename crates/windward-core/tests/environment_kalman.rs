@@ -154,3 +154,68 @@ fn with_the_wind_sensor_the_wind_state_follows_the_anemometer_and_without_it_nee
     );
     assert!(off > 2.0 * with, "without {off:.2} m/s, with {with:.2} m/s");
 }
+
+#[test]
+fn a_boat_spinning_in_steady_waves_follows_their_force_better_when_told_its_hull() {
+    // waves alone (200 N head-sea drift, from 200 deg) on a hull that feels 3 times as much
+    // abeam: the force on the hull turns and grows with the heading, the drift does not. The
+    // filter told the hull's ratio follows the force through the spin better than one told
+    // 1 (a plain NED force; its current and wind states then stand in, turning by the
+    // damping's and the windage's ratios). The drift state itself stays partly confounded
+    // with the wind's (the windage's ratio abeam is close to 3 on this boat), so only its
+    // error against the one told 1 is bounded.
+    use std::f64::consts::PI;
+    use windward_core::model::{Model, WeatherInput};
+    for seed in [31, 32, 33] {
+        let mut scn = spinning(seed);
+        scn.vessel.wave_drift_abeam_ratio = 3.0;
+        let w = &mut scn.weather;
+        w.current.speed_mps = 0.0;
+        w.waves.mean_force_n = 200.0;
+        w.waves.from_rad = 200f64.to_radians();
+        let log = sim::run(&scn).unwrap();
+        let to = 20f64.to_radians();
+        let truth = [200.0 * to.cos(), 200.0 * to.sin()];
+        let hull = Model::new(scn.vessel.clone()).unwrap();
+        let mut waves = WeatherInput::default();
+        waves.set_wave(truth[0], truth[1], 0.0);
+        let mut scores = Vec::new();
+        for told in [3.0, 1.0] {
+            let mut vessel = scn.vessel.clone();
+            vessel.wave_drift_abeam_ratio = told;
+            let k = EnvironmentKalman::new(&vessel).unwrap();
+            let mut st = k.init();
+            let (mut drift, mut dir) = (Vec::new(), Vec::new());
+            for s in samples(&log).iter() {
+                let e = k.update(&mut st, s);
+                if s.time_s < 140.0 {
+                    continue; // from the second turn (90 deg of heading) on
+                }
+                let (_, _, b) = EnvironmentKalman::weather_of(&st.x);
+                drift.push(((b[0] - truth[0]).powi(2) + (b[1] - truth[1]).powi(2)).sqrt());
+                // the waves' force on the hull at rest at this heading, where it comes from
+                let (sp, cp) = s.heading_rad.sin_cos();
+                let f = hull.wave_force(cp, sp, &waves);
+                let from = (-(sp * f[0] + cp * f[1])).atan2(-(cp * f[0] - sp * f[1]));
+                let d = (e.weather_from_rad - from + PI).rem_euclid(2.0 * PI) - PI;
+                dir.push(d.abs().to_degrees());
+            }
+            for v in [&mut drift, &mut dir] {
+                v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            }
+            scores.push((
+                drift[drift.len() / 2],
+                dir[(0.95 * dir.len() as f64) as usize],
+            ));
+        }
+        let ((drift_k, p95_k), (drift_1, p95_1)) = (scores[0], scores[1]);
+        assert!(
+            p95_k < p95_1 && p95_k < 7.0,
+            "seed {seed}: direction p95 {p95_k:.1} deg told the ratio, {p95_1:.1} told 1"
+        );
+        assert!(
+            drift_k < 0.8 * drift_1,
+            "seed {seed}: drift error median {drift_k:.0} N told the ratio, {drift_1:.0} told 1"
+        );
+    }
+}

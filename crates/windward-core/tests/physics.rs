@@ -60,6 +60,7 @@ fn boat() -> Vessel {
         },
         thrusters: vec![drive("port", -0.34), drive("stbd", 0.34)],
         uncertainty_correlation: None,
+        wave_drift_abeam_ratio: 1.0,
     }
 }
 
@@ -433,4 +434,66 @@ fn the_exact_reference_is_the_weathers_force_on_the_hull_at_rest() {
     // through the water, d(nu) - d(nu - nu_c), differs from it by the damping of that motion
     let moving = model.env_forces(1.0, 0.0, &[0.2, 0.1, 0.0], &w);
     assert!((moving.current[0] - f[0]).abs() > 1.0, "{moving:?} {f:?}");
+}
+
+#[test]
+fn the_wave_drift_turns_with_the_hull_by_its_abeam_ratio() {
+    // waves of 300 N (head-sea size) going to 40 deg; a hull with 3 times the drift abeam
+    let mut v = boat();
+    v.wave_drift_abeam_ratio = 3.0;
+    let model = Model::new(v).unwrap();
+    let to = 40f64.to_radians();
+    let mut w = WeatherInput::default();
+    w.set_wave(300.0 * to.cos(), 300.0 * to.sin(), 0.05);
+    let body = |psi: f64| {
+        let (s, c) = psi.sin_cos();
+        model.wave_force(c, s, &w)
+    };
+    // head (or following) seas: the drift as given, along the hull; beam seas: 3 times it
+    let head = body(to + std::f64::consts::PI);
+    assert!(
+        (head[0] + 300.0).abs() < 1e-9 && head[1].abs() < 1e-9,
+        "{head:?}"
+    );
+    let beam = body(to - 0.5 * std::f64::consts::PI);
+    assert!(
+        beam[0].abs() < 1e-9 && (beam[1] - 900.0).abs() < 1e-9,
+        "{beam:?}"
+    );
+    // oblique seas: the force leans towards the beam, off the waves' own direction
+    let psi = to - 45f64.to_radians();
+    let f = body(psi);
+    let (s, c) = psi.sin_cos();
+    let ned_dir = (s * f[0] + c * f[1]).atan2(c * f[0] - s * f[1]);
+    assert!(
+        (ned_dir - to).to_degrees() > 20.0,
+        "{}",
+        (ned_dir - to).to_degrees()
+    );
+    // rotation equivariance: turning the waves and the hull together leaves the body force
+    for turn in [0.3_f64, 1.7, -2.4] {
+        let mut wr = WeatherInput::default();
+        let t = to + turn;
+        wr.set_wave(300.0 * t.cos(), 300.0 * t.sin(), 0.05);
+        let (s, c) = (psi + turn).sin_cos();
+        let g = model.wave_force(c, s, &wr);
+        for i in 0..3 {
+            assert!(
+                (g[i] - f[i]).abs() < 1e-9 * (1.0 + f[i].abs()),
+                "{turn} {i}"
+            );
+        }
+    }
+    // a ratio of 1 gives the same NED force at every heading; none is refused by name
+    let plain = Model::new(boat()).unwrap();
+    for psi in [0.0_f64, 1.0, 2.5] {
+        let (s, c) = psi.sin_cos();
+        let b = plain.wave_force(c, s, &w);
+        assert!((c * b[0] - s * b[1] - 300.0 * to.cos()).abs() < 1e-9);
+        assert!((s * b[0] + c * b[1] - 300.0 * to.sin()).abs() < 1e-9);
+    }
+    let mut bad = boat();
+    bad.wave_drift_abeam_ratio = 0.0;
+    let e = Model::new(bad).unwrap_err().to_string();
+    assert!(e.contains("wave_drift_abeam_ratio"), "{e}");
 }

@@ -16,7 +16,8 @@ per drive the gain, the reverse factor and the idle thrusts ahead and astern (a 
 or the level ahead and astern (a quadratic or table map, every knot of a side scaled
 together: a sweep fixes a drive's level, not its curve's shape) and a movable drive's angle
 offset, and per log a
-current, a wind and a small constant NED force (the waves, what the model lacks). It is
+current, a wind and a small constant NED force (the waves, felt through the hull's
+``wave_drift_abeam_ratio``, and what the model lacks). It is
 regularised toward the given vessel by that vessel's 1σ uncertainty (docs/vessels.md): a
 parameter the data do not reach stays at its prior with its prior sigma. The fitted vessel
 carries the fitted values and their standard errors (from the Jacobian, residuals scaled
@@ -296,6 +297,21 @@ def _weather_ne(v: Vessel, blocks: _Blocks, current: np.ndarray, wind: np.ndarra
     return blocks.mean_ne(body)
 
 
+def _other_ne(v: Vessel, blocks: _Blocks, force_ne: np.ndarray) -> np.ndarray:
+    """Window means (NED) of the other force: waves and what the model lacks, a force along
+    the waves (NED, its head-sea size) whose sway component the hull feels
+    ``wave_drift_abeam_ratio`` times (as the simulator's wave drift and the Kalman filter's
+    ``b_NE``, ``Model::wave_force``); with the ratio 1, the NED force itself."""
+    k = v.wave_drift_abeam_ratio
+    if k == 1.0:
+        return force_ne
+    psi = blocks.cols["heading_rad"]
+    c, s = np.cos(psi), np.sin(psi)
+    x = c * force_ne[0] + s * force_ne[1]
+    y = k * (-s * force_ne[0] + c * force_ne[1])
+    return blocks.mean_ne(np.vstack([x, y]).T)
+
+
 def _correlation(cov: np.ndarray) -> np.ndarray:
     """The correlation matrix of a covariance (a zero variance: uncorrelated)."""
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
@@ -369,7 +385,8 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
         res = []
         for j, b in enumerate(blocks):
             wj = w[6 * weather_of[j]:6 * weather_of[j] + 6]
-            r = _tau_ne(vv, b) + _weather_ne(vv, b, wj[0:2], wj[2:4]) + wj[4:6] - b.lhs_ne
+            r = (_tau_ne(vv, b) + _weather_ne(vv, b, wj[0:2], wj[2:4])
+                 + _other_ne(vv, b, wj[4:6]) - b.lhs_ne)
             res.append(r[np.all(np.isfinite(r), axis=1)].ravel())
         return np.concatenate(res)
 

@@ -9,7 +9,7 @@
 //! State `x = [N, E, psi, u, v, r, V_c,N, V_c,E, a_N, a_E, b_N, b_E, b_psi]` (13):
 //! ```text
 //! eta_dot = R(psi) nu
-//! M nu_dot = tau + tau_wind(a, psi, nu) + [R(psi)^T b_NE ; b_psi] - C_RB(nu) nu - d(nu - nu_c)
+//! M nu_dot = tau + tau_wind(a, psi, nu) + [K R(psi)^T b_NE ; b_psi] - C_RB(nu) nu - d(nu - nu_c)
 //! nu_c = R(psi)^T V_c                                    (the current through the damping)
 //! (V_c, a, b)_dot = w                                    (random walks)
 //! ```
@@ -19,19 +19,22 @@
 //!   is then linear in it, `X = c_x A_F a_x`, `Y = c_y A_L a_y` (body components), where a
 //!   wind velocity state gives a force quadratic in the state with no gradient at zero. The
 //!   filter computes the relative wind with the boat's own velocity, exactly as the model.
-//! * `b_NE` is a small residual force in NED (the wave drift, whose force in the vessel model
-//!   does not depend on the heading, and what the model lacks); `b_psi` a yaw moment.
+//! * `b_NE` is the wave drift and what the model lacks, a force in NED along the waves (its
+//!   size that of head or following seas) that acts on the hull as the simulator's drift
+//!   does, through the hull's relative-angle coefficient `K = diag(1, k)`, k the vessel's
+//!   `wave_drift_abeam_ratio` ([`Model::wave_force`]; k = 1, the default, a plain NED
+//!   force); `b_psi` a yaw moment. Its direction is the waves' once they dominate it.
 //!
 //! The lumped force reported is the one on the boat at rest at its heading,
-//! `R(psi) [tau_wind(nu = 0) - d(-nu_c)] + b_NE` (station keeping's mean velocity is zero;
-//! the simulator's truth is the same force at the true velocity, averaged), with its
+//! `R(psi) [tau_wind(nu = 0) - d(-nu_c) + K R(psi)^T b_NE]` (station keeping's mean velocity
+//! is zero; the simulator's truth is the same force at the true velocity, averaged), with its
 //! covariance `G P G^T`, G its gradient in (V_c, a, b_NE).
 //!
 //! **Observability.** At one heading the filter sees only the lumped force: any split of it
 //! between current, wind and residual that sums to the same force fits the data equally well.
 //! The split is then the priors' (in force terms the wider prior takes the larger share),
 //! the lumped force is observable with an honest sigma, and the split's sigma stays wide.
-//! When the heading changes the three turn differently (the residual not at all, the
+//! When the heading changes the three turn differently (the residual not at all, or by k, the
 //! current's force by the damping's ratio abeam to ahead, the wind's by the windage's), so
 //! the split sharpens with every turn (docs/estimators.md).
 //!
@@ -319,7 +322,7 @@ impl<const N: usize> EnvironmentFilter<N> {
         let (bx, by) = to_body(c, s, x[BN], x[BN + 1]);
         let mut total = [
             tau[0] + wind[0] + bx,
-            tau[1] + wind[1] + by,
+            tau[1] + wind[1] + self.model.vessel.wave_drift_abeam_ratio * by,
             tau[2] + wind[2] + x[BPSI],
         ];
         for k in 0..self.n_scales {
@@ -339,10 +342,11 @@ impl<const N: usize> EnvironmentFilter<N> {
     }
 
     /// The lumped weather force in NED on the boat at rest at its heading: wind and current
-    /// through the model, plus b_NE. At rest, because what station keeping resists is the
-    /// weather's force about the hold, and the filter's velocity is noisy where the hold's
-    /// mean velocity is zero (the boat's own small motion changes the quadratic damping's
-    /// share by a few per cent, and it is in the dynamics, not in the reported force).
+    /// through the model, plus b_NE's (through k). At rest, because what station keeping
+    /// resists is the weather's force about the hold, and the filter's velocity is noisy
+    /// where the hold's mean velocity is zero (the boat's own small motion changes the
+    /// quadratic damping's share by a few per cent, and it is in the dynamics, not in the
+    /// reported force).
     #[inline]
     pub fn lumped_ne(&self, x: &Vx<N>) -> [f64; 2] {
         self.lumped_ne_at(x, x[PSI])
@@ -359,7 +363,11 @@ impl<const N: usize> EnvironmentFilter<N> {
         let d_nur = self.model.damping(-u_c, -v_c, 0.0);
         let (fx, fy) = (wind[0] - d_nur[0], wind[1] - d_nur[1]);
         let (n, e) = to_earth(c, s, fx, fy);
-        [n + x[BN], e + x[BN + 1]]
+        // b_NE's force on the hull, R diag(1, k) R^T b_NE: b_NE plus (k - 1) times its
+        // sway component along the body's y axis
+        let (_, by) = to_body(c, s, x[BN], x[BN + 1]);
+        let extra = (self.model.vessel.wave_drift_abeam_ratio - 1.0) * by;
+        [n + x[BN] - s * extra, e + x[BN + 1] + c * extra]
     }
 
     /// Steps of the central differences in the current's or the wind's pair of states
@@ -429,7 +437,7 @@ impl<const N: usize> EnvironmentFilter<N> {
     /// body forces (Coriolis, damping of the relative velocity, wind) and the kinematics
     /// exactly; the current's and the wind's columns over +-1 sigma along the body axes
     /// ([`Self::pair_derivative`]) of the damping and the windage alone; the residual's
-    /// columns exact (M^-1 [R^T ; 0] and M^-1 e_3), and so are the thrust scales' (M^-1 tau_i).
+    /// columns exact (M^-1 [K R^T ; 0] and M^-1 e_3), and so are the thrust scales' (M^-1 tau_i).
     pub fn jacobian(&self, x: &Vx<N>, p: &Mx<N>, act: &Drive) -> SMatrix<f64, 6, N> {
         let mut jac = SMatrix::<f64, 6, N>::zeros();
         // psi
@@ -496,9 +504,10 @@ impl<const N: usize> EnvironmentFilter<N> {
             }
         }
         let mi = &self.model.m_inv;
+        let k = self.model.vessel.wave_drift_abeam_ratio;
         for i in 0..3 {
-            jac[(3 + i, BN)] = mi[(i, 0)] * c - mi[(i, 1)] * s;
-            jac[(3 + i, BN + 1)] = mi[(i, 0)] * s + mi[(i, 1)] * c;
+            jac[(3 + i, BN)] = mi[(i, 0)] * c - mi[(i, 1)] * (k * s);
+            jac[(3 + i, BN + 1)] = mi[(i, 0)] * s + mi[(i, 1)] * (k * c);
             jac[(3 + i, BPSI)] = mi[(i, 2)];
             for k in 0..self.n_scales {
                 let e = &act.each[k];
@@ -530,8 +539,16 @@ impl<const N: usize> EnvironmentFilter<N> {
             g[(i, 2)] = wind[0][i];
             g[(i, 3)] = wind[1][i];
         }
+        // b_NE's: R diag(1, k) R^T = I + (k - 1) e_y e_y^T, e_y = (-s, c) the body's y axis
+        let k1 = self.model.vessel.wave_drift_abeam_ratio - 1.0;
         g[(0, 4)] = 1.0;
         g[(1, 5)] = 1.0;
+        if k1 != 0.0 {
+            g[(0, 4)] += k1 * s * s;
+            g[(0, 5)] = -k1 * s * c;
+            g[(1, 4)] = -k1 * s * c;
+            g[(1, 5)] += k1 * c * c;
+        }
         g
     }
 
@@ -829,6 +846,60 @@ mod tests {
             ..Drive::default()
         };
         check_jacobian(&k, &Vx::<NX>::from_column_slice(&X13), &act);
+    }
+
+    #[test]
+    fn the_wave_drift_acts_through_the_hulls_relative_angle_coefficient() {
+        // a hull with 2.5 times the drift abeam: the Jacobian still matches f, and b_NE alone
+        // pushes the boat at rest as the simulator's wave drift of the same NED force does
+        let mut vessel = thesis_boat();
+        vessel.wave_drift_abeam_ratio = 2.5;
+        let mut k = EnvironmentKalman::new(&vessel).unwrap();
+        k.min_spread = [1e-6, 1e-6];
+        let act = Drive {
+            tau: [300.0, -150.0, 900.0],
+            ..Drive::default()
+        };
+        check_jacobian(&k, &Vx::<NX>::from_column_slice(&X13), &act);
+        let model = Model::new(vessel).unwrap();
+        let mut x = Vx::<NX>::zeros();
+        x[BN] = 120.0;
+        x[BN + 1] = -80.0;
+        let mut w = crate::model::WeatherInput::default();
+        w.set_wave(120.0, -80.0, 0.0);
+        for psi in [0.0_f64, 0.4, 1.3, 2.9, -2.0] {
+            let (s, c) = psi.sin_cos();
+            let f = model.wave_force(c, s, &w);
+            let (n, e) = to_earth(c, s, f[0], f[1]);
+            let got = k.lumped_ne_at(&x, psi);
+            assert!(
+                (got[0] - n).abs() < 1e-9 && (got[1] - e).abs() < 1e-9,
+                "{psi}"
+            );
+        }
+        // head seas: the drift as given; beam seas: k times it
+        let along = k.lumped_ne_at(&x, (-80.0_f64).atan2(120.0));
+        let across = k.lumped_ne_at(&x, (-80.0_f64).atan2(120.0) + 0.5 * std::f64::consts::PI);
+        let size = 120.0_f64.hypot(80.0);
+        assert!((along[0].hypot(along[1]) - size).abs() < 1e-9);
+        assert!((across[0].hypot(across[1]) - 2.5 * size).abs() < 1e-9);
+        // and the lumped force's gradient in b_NE is that linear map
+        let mut p = Mx::<NX>::zeros();
+        p[(CN, CN)] = 0.01;
+        p[(CN + 1, CN + 1)] = 0.01;
+        let g = k.lumped_gradient(&x, &p);
+        for j in 0..2 {
+            let mut xp = x;
+            xp[BN + j] += 1.0;
+            let (a, b) = (k.lumped_ne(&xp), k.lumped_ne(&x));
+            for i in 0..2 {
+                assert!(
+                    (g[(i, 4 + j)] - (a[i] - b[i])).abs() < 1e-9,
+                    "G[{i},{}]",
+                    4 + j
+                );
+            }
+        }
     }
 
     #[test]
