@@ -596,7 +596,7 @@ pub const WEATHER_COLUMNS: Group = &[
     col!("true_wind_from_deg", "deg", "where the wind comes from", |r, _, _| compass_deg(r.weather[1])),
     col!("true_current_speed_mps", "m/s", "current at the instant", |r, _, _| r.weather[2]),
     col!("true_current_to_deg", "deg", "where the current sets to (its set)", |r, _, _| compass_deg(r.weather[3])),
-    col!("true_wave_force_n", "N", "second-order wave drift force, head-sea size", |r, _, _| r.weather[4]),
+    col!("true_wave_force_n", "N", "second-order wave drift force, head-sea size (the hull feels its sway part `wave_drift_abeam_ratio` times: `true_wave_*` above)", |r, _, _| r.weather[4]),
     col!("true_wave_from_deg", "deg", "where the waves come from", |r, _, _| compass_deg(r.weather[5])),
     col!("true_weather_from_deg", "deg", "where the lumped horizontal force comes from, after a centred 60 s moving average in NED", |_, _, _| f64::NAN),
     col!("true_weather_force_n", "N", "size of that averaged force", |_, _, _| f64::NAN),
