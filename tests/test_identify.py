@@ -312,3 +312,24 @@ def test_an_azimuth_ferry_from_a_base_off_drive_by_drive():
     assert [t.map.k_astern_n_per_rpm2 for t in az] == [0.562, 0.710, 0.601, 0.474]
     assert az[0].resolved_uncertainty()["reverse_factor_rel"] >= \
         base.thrusters[0].resolved_uncertainty()["reverse_factor_rel"]
+
+
+def test_the_trials_constant_force_acts_as_the_waves_drift_on_the_hull():
+    # a constant force along the body's y axis, on a hull that feels the waves' drift 3 times
+    # as much abeam: the open-loop response's sway departs 3 times as fast (less as the
+    # quadratic damping builds up) as on a hull with the ratio 1
+    from windward import _core
+    from windward.estimate import core_columns
+    log = ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=10.0))
+    cols = core_columns(log.without_truth(), BASE)
+    seg = np.zeros(len(cols["time_s"]), dtype=np.int64)
+    psi0 = float(cols["heading_rad"][0])
+    sway = [-1000.0 * math.sin(psi0), 1000.0 * math.cos(psi0), 0.0]
+
+    def v(k: float, force: list[float]) -> np.ndarray:
+        vj = BASE.model_copy(update={"wave_drift_abeam_ratio": k}).to_core_json()
+        return _core.trial_response(vj, cols, seg, [0.0, 0.0], [0.0, 0.0], [force])["v_mps"]
+
+    still = v(1.0, [0.0, 0.0, 0.0])
+    ratio = (v(3.0, sway) - still)[2:11] / (v(1.0, sway) - still)[2:11]
+    assert np.all((ratio > 2.8) & (ratio < 3.01)), ratio

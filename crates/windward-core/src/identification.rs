@@ -4,12 +4,14 @@
 //! is simulated open loop with the logged helm signals (thesis eq. 4.7: "a simulated system
 //! where the input to the real system has been used to actuate an open loop simulation"):
 //! ```text
-//! M nu_dot + C_RB(nu) nu + d(nu - nu_c) = tau + [R(psi)^T F_seg,NE ; N_seg],   psi_dot = r
+//! M nu_dot + C_RB(nu) nu + d(nu - nu_c) = tau + [K R(psi)^T F_seg,NE ; N_seg],   psi_dot = r
 //! ```
 //! with a current nu_c and a wind (one each for the session: through the vessel's own damping
 //! and windage, so their forces turn with the boat) and a constant disturbance force per
-//! segment, so that trials run in weather still give unbiased parameters. tau comes from the estimators' thruster model
-//! ([`crate::estimators::ActuatorModel`]); the force over each interval is the one at its start.
+//! segment (felt as the waves' drift is: `K = diag(1, k)` before R(psi)^T F, k the vessel's
+//! `wave_drift_abeam_ratio`), so that trials run in weather still give unbiased parameters.
+//! tau comes from the estimators' thruster model ([`crate::estimators::ActuatorModel`]); the
+//! force over each interval is the one at its start.
 use crate::estimators::{time_step, ActuatorModel, ActuatorState, Sample};
 use crate::model::{to_body, Model};
 
@@ -97,6 +99,9 @@ pub fn trial_response(
                 let (fx, fy) = to_body(cp, sp, f[0], f[1]);
                 let (uw, vw) = to_body(cp, sp, wind_ne_mps[0], wind_ne_mps[1]);
                 let w = model.wind_force(nu[0] - uw, nu[1] - vw, AIR_DENSITY_KGPM3);
+                // the constant force as the waves' drift acts (Model::wave_force): its sway
+                // part felt wave_drift_abeam_ratio times
+                let fy = model.vessel.wave_drift_abeam_ratio * fy;
                 let total = [tau[0] + fx + w[0], tau[1] + fy + w[1], tau[2] + f[2] + w[2]];
                 (model.nu_dot(nu, &total, uc, vc), nu[2])
             };
