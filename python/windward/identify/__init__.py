@@ -13,7 +13,8 @@ alongside), :mod:`.trials`, :mod:`.fit` (identify), :mod:`.arx`, :mod:`.calibrat
   simulation (the Rust core's ``trial_response``) to all trial segments at once, with the
   weather estimated alongside so that trials in moderate weather still give unbiased
   parameters: one current and one wind for the session (acting through the vessel's own
-  damping and windage, so their forces turn with the boat) and one constant force (waves).
+  damping and windage, so their forces turn with the boat) and one constant force (waves,
+  felt through the hull's ``wave_drift_abeam_ratio``).
   A free constant force *per segment*, as first planned, cannot work: within a segment at one
   heading it is indistinguishable from a body-fixed thrust error (notes.md, identifiability),
   and the fit used it to bend the thrust gain by 20 %. ``method="stepwise"`` is the
