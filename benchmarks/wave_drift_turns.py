@@ -1,7 +1,7 @@
 """What the hull's wave drift coefficient (`wave_drift_abeam_ratio`) gains through a turn of
 the boat in waves.
 
-    python benchmarks/wave_drift_turns.py [--seeds 4] [--ratio 3]
+    python benchmarks/wave_drift_turns.py [--seeds 4] [--ratio 3] [--told 1]
 
 Each preset that turns freely (thesis-30ft, cruiser-50ft, supply) is given a hull that
 feels the waves' drift `--ratio` times more abeam than head-on (a long, slender hull; the
@@ -12,8 +12,9 @@ with a light current and wind (0.3 of nominal) from the same side, and turns by 
 as the bench scores its turns, against the sharp truth (`true_weather_from_10s_deg`): the
 share of runs settled within 10° in ≤ 30 s of the turn command, the share with p95 ≤ 15° in
 the 120 s after it, the median of those p95s, and the median error against the 60 s truth
-between 60 s and the turn. Models: the truth (told the ratio) and the same model told 1
-(the waves' force taken as a plain NED force, as before the ratio existed), each with
+between 60 s and the turn. Models: the truth (told the ratio) and the same model told
+`--told` (1: the waves' force taken as a plain NED force, as before the ratio existed; with
+`--ratio 1 --told 3`, what a wrong guess of the hull's ratio costs), each with
 `kalman` (its residual NED force is the wave drift state) and `kalman-ned` (a NED bias,
 blind to the hull's angle either way). Nothing is tuned on these numbers; they are in
 docs/estimators.md.
@@ -65,7 +66,7 @@ def scenario(vessel: dict, name: str, off_deg: float, seed: int) -> ww.Scenario:
                   "slow_std_n_per_sqrt_s": 0.01 * wave, "slow_bound_n": 0.5 * wave}})
 
 
-def runs(seeds: list[int], ratio: float) -> pd.DataFrame:
+def runs(seeds: list[int], ratio: float, told: float = 1.0) -> pd.DataFrame:
     rows = []
     for name in VESSELS:
         truth = ww.load_vessel(name).model_copy(update={"wave_drift_abeam_ratio": ratio})
@@ -74,7 +75,7 @@ def runs(seeds: list[int], ratio: float) -> pd.DataFrame:
         logs = ww.simulate_many([scenario(vd, name, off, 7919 * seed + int(off))
                                  for off, seed in cases])
         models = {"told the ratio": truth.exactly_known(),
-                  "told 1": truth.model_copy(update={"wave_drift_abeam_ratio": 1.0})
+                  f"told {told:g}": truth.model_copy(update={"wave_drift_abeam_ratio": told})
                   .exactly_known()}
         for log in logs:
             t = log["time_s"].to_numpy()
@@ -112,10 +113,11 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--ratio", type=float, default=3.0)
+    ap.add_argument("--told", type=float, default=1.0)
     a = ap.parse_args()
     print(f"wave drift {a.ratio:g} times more abeam; {len(OFFSETS_DEG)} offsets x {a.seeds} "
           "seeds per vessel")
-    print(summary(runs(list(range(a.seeds)), a.ratio)).round(2).to_string())
+    print(summary(runs(list(range(a.seeds)), a.ratio, a.told)).round(2).to_string())
 
 
 if __name__ == "__main__":
