@@ -29,13 +29,21 @@ def test_simulate_writes_parquet_and_csv(tmp_path):
     pd.testing.assert_frame_equal(pq.frame, csv.frame, check_dtype=False, rtol=1e-9)
 
 
-def test_vessels_and_scenarios_list_and_show():
+def test_vessels_and_scenarios_list_and_show(tmp_path):
     r = run("vessels")
     assert r.returncode == 0 and all(n in r.stdout for n in ww.vessel_presets())
     r = run("vessels", "supply")
     assert r.returncode == 0 and "main_port" in r.stdout
     r = run("scenarios")
     assert r.returncode == 0 and "thesis-quarter-turn" in r.stdout
+    # a preset written as a vessel file (TOML) to start a boat's own from: it loads back as
+    # the same vessel; the core's JSON is not written into a .toml
+    mine = tmp_path / "mine.toml"
+    r = run("vessels", "supply", "-o", str(mine))
+    assert r.returncode == 0, r.stderr
+    assert ww.load_vessel(str(mine)) == ww.load_vessel("supply")
+    r = run("vessels", "supply", "--core", "-o", str(tmp_path / "core.toml"))
+    assert r.returncode == 2 and "expected a .json file with --core" in r.stderr
     r = run("scenarios", "thesis-away")
     assert r.returncode == 0 and "210" in r.stdout
 

@@ -552,16 +552,28 @@ def vessels(
         "--core", help="the core's form (SI, radians, JSON): what the C ABI and the Signal K "
         "plugin read")] = False,
     output: Annotated[Path | None, typer.Option(
-        "-o", "--output", help="write it to this file instead of showing it")] = None,
+        "-o", "--output", help="write it to this file instead of showing it (a .toml file: "
+        "the vessel file's own form, to start a boat's description from a preset)")] = None,
 ) -> None:
     """List the built-in vessels, or show one."""
     try:
         if name is None and (core or output is not None):
             raise WindwardError("vessels: --core and --output need a vessel; expected "
                               "`windward vessels NAME --core -o vessel.json`")
+        to_toml = output is not None and output.suffix.lower() == ".toml"
+        if core and to_toml:
+            raise WindwardError(f"--output: got {output}; expected a .json file with --core "
+                                "(the core's form is JSON), or no --core for a vessel file")
         if name is not None and (core or output is not None):
             v = load_vessel(name)
-            text = v.to_core_json() if core else json.dumps(v.model_dump(mode="json"), indent=2)
+            if to_toml:
+                import tomli_w
+
+                text = tomli_w.dumps(v.model_dump(mode="json", exclude_none=True)).rstrip()
+            elif core:
+                text = v.to_core_json()
+            else:
+                text = json.dumps(v.model_dump(mode="json"), indent=2)
             if output is None:
                 out.print(text, markup=False, highlight=False, soft_wrap=True)
             else:
