@@ -44,6 +44,13 @@ def test_vessels_and_scenarios_list_and_show(tmp_path):
     assert ww.load_vessel(str(mine)) == ww.load_vessel("supply")
     r = run("vessels", "supply", "--core", "-o", str(tmp_path / "core.toml"))
     assert r.returncode == 2 and "expected a .json file with --core" in r.stderr
+    # likewise a scenario, its preset boat by name
+    r = run("scenarios", "thesis-away", "-o", str(tmp_path / "away.toml"))
+    assert r.returncode == 0, r.stderr
+    assert 'vessel = "thesis-30ft"' in (tmp_path / "away.toml").read_text()
+    assert ww.load_scenario(str(tmp_path / "away.toml")) == ww.load_scenario("thesis-away")
+    r = run("scenarios", "thesis-away", "-o", str(tmp_path / "away.json"))
+    assert r.returncode == 2 and "expected a .toml file" in r.stderr
     r = run("scenarios", "thesis-away")
     assert r.returncode == 0 and "210" in r.stdout
 

@@ -603,9 +603,31 @@ def scenarios(
     name: Annotated[
         str | None, typer.Argument(help="show this built-in (or .toml) in full")
     ] = None,
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", help="write it to this scenario file (.toml) instead of showing it, "
+        "to start a scenario of one's own from")] = None,
 ) -> None:
     """List the built-in scenarios, or show one."""
     try:
+        if output is not None:
+            if name is None or output.suffix.lower() != ".toml":
+                raise WindwardError(f"--output: got {output}; expected a .toml file and a "
+                                    "scenario: `windward scenarios NAME -o mine.toml`")
+            import tomli_w
+
+            from windward.log import output_file
+
+            scn = load_scenario(name)
+            data = scn.model_dump(mode="json", exclude_none=True)
+            # a preset boat by its name, any other inline, so that the file stands alone
+            preset = scn.vessel.name in vessel_presets() and \
+                load_vessel(scn.vessel.name) == scn.vessel
+            data["vessel"] = scn.vessel.name if preset else scn.vessel.model_dump(
+                mode="json", exclude_none=True)
+            with output_file(output, "--output") as target:
+                target.write_text(tomli_w.dumps(data))
+            out.print(f"wrote {output}")
+            return
         if name is None:
             table = Table(title="built-in scenarios")
             for col in ("name", "vessel", "duration", "description"):
