@@ -96,12 +96,10 @@ pub fn trial_response(
             let deriv = |nu: &[f64; 3], psi: f64| -> ([f64; 3], f64) {
                 let (sp, cp) = psi.sin_cos();
                 let (uc, vc) = to_body(cp, sp, current_ne_mps[0], current_ne_mps[1]);
-                let (fx, fy) = to_body(cp, sp, f[0], f[1]);
+                // the constant force as the waves' drift acts (Model::wave_drift_body)
+                let (fx, fy) = model.wave_drift_body(cp, sp, f[0], f[1]);
                 let (uw, vw) = to_body(cp, sp, wind_ne_mps[0], wind_ne_mps[1]);
                 let w = model.wind_force(nu[0] - uw, nu[1] - vw, AIR_DENSITY_KGPM3);
-                // the constant force as the waves' drift acts (Model::wave_force): its sway
-                // part felt wave_drift_abeam_ratio times
-                let fy = model.vessel.wave_drift_abeam_ratio * fy;
                 let total = [tau[0] + fx + w[0], tau[1] + fy + w[1], tau[2] + f[2] + w[2]];
                 (model.nu_dot(nu, &total, uc, vc), nu[2])
             };

@@ -481,11 +481,19 @@ impl Model {
     /// form; Fossen 2021 sec. 10.2.3 tabulates it per hull).
     #[inline]
     pub fn wave_force(&self, cos_psi: f64, sin_psi: f64, w: &WeatherInput) -> [f64; 3] {
-        let x = cos_psi * w.wave_north_n + sin_psi * w.wave_east_n;
-        let y = self.vessel.wave_drift_abeam_ratio
-            * (-sin_psi * w.wave_north_n + cos_psi * w.wave_east_n);
+        let (x, y) = self.wave_drift_body(cos_psi, sin_psi, w.wave_north_n, w.wave_east_n);
         // the same sin(2 gamma) shape as the wind moment: -2 c L X Y / |F|
         [x, y, w.wave_yaw_factor_per_n * self.vessel.length_m * x * y]
+    }
+
+    /// The body-frame force `(F_x, k F_y)` of a drift `F` given in NED (its head-sea size),
+    /// k the hull's `wave_drift_abeam_ratio`: how the hull feels the waves' drift (and what
+    /// the estimators and identification treat as waves, a force that is not the damping's
+    /// or the windage's).
+    #[inline]
+    pub fn wave_drift_body(&self, cos_psi: f64, sin_psi: f64, north: f64, east: f64) -> (f64, f64) {
+        let (x, y) = to_body(cos_psi, sin_psi, north, east);
+        (x, self.vessel.wave_drift_abeam_ratio * y)
     }
 
     /// Every environmental force on the vessel in the body frame, given psi and nu.

@@ -319,10 +319,10 @@ impl<const N: usize> EnvironmentFilter<N> {
         let nu = [x[U], x[U + 1], x[U + 2]];
         let (u_c, v_c) = to_body(c, s, x[CN], x[CN + 1]);
         let wind = self.wind_body(c, s, &nu, x[AN], x[AN + 1]);
-        let (bx, by) = to_body(c, s, x[BN], x[BN + 1]);
+        let (bx, by) = self.model.wave_drift_body(c, s, x[BN], x[BN + 1]);
         let mut total = [
             tau[0] + wind[0] + bx,
-            tau[1] + wind[1] + self.model.vessel.wave_drift_abeam_ratio * by,
+            tau[1] + wind[1] + by,
             tau[2] + wind[2] + x[BPSI],
         ];
         for k in 0..self.n_scales {
