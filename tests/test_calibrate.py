@@ -53,7 +53,27 @@ def test_a_sweep_recovers_planted_thrust_errors_within_their_standard_errors(see
             assert abs(r["value"] - true) < abs(r["prior"] - true) or abs(
                 r["prior"] - true) < r["std_error"], (i, key, r.to_dict())
     assert res.rms_after_n < 0.2 * res.rms_before_n
+    # the weather alone cannot close the balance on the planted map; the calibrated one can
+    assert res.rms_after_n < 0.2 * res.rms_given_map_n, (res.rms_given_map_n, res.rms_after_n)
     assert res.vessel.thrusters[0].uncertainty.gain_rel < 0.15  # narrower than the prior
+
+
+@pytest.mark.parametrize("seed", [3, 7])
+def test_the_true_map_gains_little_from_calibration_and_the_summary_says_so(seed):
+    # with the boat's own map the weather alone closes the balance nearly as well as the
+    # calibrated map (the summary's middle number is what a user checks for that), and the
+    # parameters the sweep barely told are named in one note
+    res = calibrate(sweep(seed).without_truth(), BOAT)
+    assert res.rms_after_n > 0.6 * res.rms_given_map_n, (res.rms_given_map_n, res.rms_after_n)
+    assert res.rms_given_map_n < 0.05 * res.rms_before_n
+    text = res.summary()
+    assert f"{res.rms_given_map_n:.0f} N with the given map and its weather fitted" in text
+    p = res.parameters.set_index("name")
+    vague = [n for n, r in p.iterrows() if r["std_error"] > 0.8 * r["prior_std"]]
+    told = [n for n, r in p.iterrows() if r["std_error"] < 0.7 * r["prior_std"]]
+    assert vague and told, p
+    note = next(n for n in res.notes if n.startswith("the logs told little about"))
+    assert all(n in note for n in vague) and not any(n in note for n in told), note
 
 
 def test_the_calibrated_boat_points_the_right_way_at_other_headings():

@@ -63,6 +63,9 @@ CORRELATION_S = 30.0
 NOISE_FLOOR_SHARE = 0.02
 #: The heading span (largest minus smallest block heading) a calibration needs, deg.
 MIN_SPAN_DEG = 40.0
+#: A fitted parameter whose standard error stays above this share of its prior's was barely
+#: told anything by the logs; the summary names it (a reading aid, not a tuned constant).
+LITTLE_LEARNED_SHARE = 0.8
 #: Weak priors of each log's weather: current m/s, wind m/s, other force (share of thrust).
 PRIOR_CURRENT_MPS = 1.0
 PRIOR_WIND_MPS = 15.0
@@ -81,6 +84,7 @@ class CalibrationResult:
     vessel: Vessel
     parameters: pd.DataFrame  # name, prior, value, std_error, prior_std
     weather: list[dict[str, float]]  # per log: describe_weather
+    #: the balance's RMS with the given map and no weather at all
     rms_before_n: float
     rms_after_n: float
     heading_span_deg: float
@@ -91,12 +95,17 @@ class CalibrationResult:
         default_factory=list)
     #: the fitted parameters' correlation (their order: ``parameters``)
     correlation: np.ndarray | None = None
+    #: the balance's RMS with the given map and each log's weather fitted to it: what the
+    #: weather alone can explain, so the fall from here to ``rms_after_n`` is the map's part
+    rms_given_map_n: float = float("nan")
 
     def summary(self) -> str:
         lines = [f"calibration from {self.blocks} windows ({2 * BLOCK_S:g} s, every "
                  f"{BLOCK_S:g} s) over "
                  f"{self.heading_span_deg:.0f} deg of heading; force balance RMS "
-                 f"{self.rms_before_n:.0f} N before, {self.rms_after_n:.0f} N after", "",
+                 f"{self.rms_before_n:.0f} N with no weather, {self.rms_given_map_n:.0f} N "
+                 f"with the given map and its weather fitted, {self.rms_after_n:.0f} N "
+                 "calibrated", "",
                  f"{'parameter':<26}{'prior':>12}{'fitted':>12}{'std err':>10}{'prior σ':>10}"]
         for _, r in self.parameters.iterrows():
             lines.append(f"{r['name']:<26}{r['prior']:>12.5g}{r['value']:>12.5g}"
@@ -420,6 +429,9 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     floor = NOISE_FLOOR_SHARE * float(np.nanmean([np.nanmean(np.hypot(*_tau_ne(v, b).T))
                                                for b in blocks]))
     sigma[0] = max(scale, floor, 1e-6 * total)
+    given = least_squares(lambda zw: residuals(np.r_[np.zeros(len(params)), zw]),
+                          fit.x[len(params):], x_scale=1.0, method="trf")
+    given_map = balance(np.r_[np.zeros(len(params)), given.x])
     fit = least_squares(residuals, fit.x, x_scale=1.0, method="trf")
     after = balance(fit.x)
     jac = fit.jac
@@ -440,8 +452,17 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     weather = [describe_weather(c, wd) for c, wd in weather_ne]
     table = pd.DataFrame({"name": [p.name for p in params], "prior": prior, "value": x,
                           "std_error": se, "prior_std": prior_std})
+    notes = []
+    vague = [p.name for p, e, s0 in zip(params, se, prior_std, strict=True)
+             if e > LITTLE_LEARNED_SHARE * s0]
+    if vague:
+        notes.append(f"the logs told little about {', '.join(vague)} (standard error above "
+                     f"{LITTLE_LEARNED_SHARE:g} of the prior's): they keep about their given "
+                     "value and uncertainty; a wider sweep or stronger weather tells more")
     return CalibrationResult(out, table, weather, float(np.sqrt(np.mean(before ** 2))),
                              float(np.sqrt(np.mean(after ** 2))), span,
                              int(sum(np.isfinite(b.heading_deg).sum() for b in blocks)),
                              weather_ne=weather_ne,
-                             correlation=correlation)
+                             correlation=correlation,
+                             notes=notes,
+                             rms_given_map_n=float(np.sqrt(np.mean(given_map ** 2))))
