@@ -54,6 +54,29 @@ def test_unknown_key_is_rejected():
     assert "wind.speed" in _error(ww.load_scenario, s)
 
 
+def test_a_mistyped_key_is_named_first_with_the_key_it_was_probably_meant_to_be():
+    # a required key mistyped: the unknown key leads (not the missing one), with its likely
+    # meaning; an optional key mistyped (no "missing" error beside it) is matched against
+    # the keys that table allows, through lists of thrusters and their map's kind
+    d = _vessel_data()
+    d["mass"]["mas_kg"] = d["mass"].pop("mass_kg")
+    msg = _error(ww.load_vessel, d)
+    assert msg.index("mass.mas_kg: unknown key") < len(msg) // 2, msg
+    assert "did you mean mass_kg, which is missing?" in msg and "\n" not in msg
+    d = _vessel_data()
+    d["thrusters"][1]["map"]["revers_factor"] = 0.5
+    msg = _error(ww.load_vessel, d)
+    assert "thrusters.1.map" in msg and "did you mean reverse_factor?" in msg, msg
+    s = _scenario_data() | {"sede": 3}
+    assert "did you mean seed?" in _error(ww.load_scenario, s)
+    s = _scenario_data() | {"controller": {"feed_forward_exakt": True}}
+    assert "did you mean feed_forward_exact?" in _error(ww.load_scenario, s)
+    # nothing close: the old wording, no guess
+    s = _scenario_data() | {"wind": {"colour": "blue"}}
+    msg = _error(ww.load_scenario, s)
+    assert "expected one of the documented keys" in msg and "did you mean" not in msg
+
+
 def test_negative_mass_names_value_and_expectation():
     d = _vessel_data()
     d["mass"]["mass_kg"] = -5.0

@@ -42,6 +42,12 @@ def test_a_mapping_naming_an_unknown_signal_is_refused_with_the_likely_one(tmp_p
     ok = _mapping(tmp_path, '[signals.port_throttle_pct]\ncolumn = "p"\nunit = "pct"\n'
                             '[signals.ref_wind_speed_mps]\ncolumn = "w"\nunit = "mps"\n')
     assert set(load_mapping(ok).signals) == {"port_throttle_pct", "ref_wind_speed_mps"}
+    # a mistyped key of the mapping's own schema gets the likely one too
+    p = tmp_path / "typo.toml"
+    p.write_text('[tmie]\ncolumn = "t"\nunit = "s"\n[signals.heading_deg]\ncolumn = "h"\n'
+                 'unit = "deg"\n')
+    with pytest.raises(LogError, match=r"tmie: unknown key.*did you mean time, which is miss"):
+        load_mapping(p)
 
 
 def _dp_csv(tmp_path, n: int = 4859) -> tuple:

@@ -32,7 +32,7 @@ import re
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_validator
 
@@ -546,22 +546,59 @@ def _shown(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def _format_error(err: ValidationError, source: str) -> str:
-    first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"] if not str(p).startswith("function-after"))
+def _loc(error: Any) -> list[str]:
+    return [str(p) for p in error["loc"] if not str(p).startswith("function-after")]
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """The schema classes a field's type can hold (through lists, unions and Optional)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for a in get_args(annotation) for m in _models_in(a)]
+
+
+def _keys_at(model: type[BaseModel] | None, path: list[str]) -> list[str]:
+    """Every key the schema allows in the table at ``path`` (list indices and union tags in
+    the path are passed over), for suggesting what a mistyped key meant."""
+    models = [model] if model is not None else []
+    for part in path:
+        inner = [m2 for m in models if part in m.model_fields
+                 for m2 in _models_in(m.model_fields[part].annotation)]
+        models = inner or models  # an index or a tag: the same tables, one level down
+    return sorted({k for m in models for k in m.model_fields})
+
+
+def _format_error(err: ValidationError, source: str,
+                  model: type[BaseModel] | None = None) -> str:
+    import difflib
+
+    errors = err.errors()
+    # an unknown key beside a missing one in the same table is most often a typo: name the
+    # unknown key first, with the missing key it was probably meant to be
+    unknown = [e for e in errors if e["type"] == "extra_forbidden"]
+    first = unknown[0] if unknown else errors[0]
+    loc = ".".join(_loc(first))
     msg = first["msg"].removeprefix("Value error, ")
     kind = first["type"]
     if kind == "missing":
         text = f"{loc}: missing; expected a value"
     elif kind == "extra_forbidden":
-        text = (f"{loc}: unknown key (value {_shown(first['input'])}); expected one of the "
-                "documented keys")
+        here = _loc(first)
+        missing = [_loc(e)[-1] for e in errors
+                   if e["type"] == "missing" and _loc(e)[:-1] == here[:-1]]
+        close = difflib.get_close_matches(here[-1], missing, n=1, cutoff=0.6) if here else []
+        known = difflib.get_close_matches(here[-1], _keys_at(model, here[:-1]), n=1,
+                                          cutoff=0.6) if here and not close else []
+        text = (f"{loc}: unknown key (value {_shown(first['input'])}); " + (
+            f"did you mean {close[0]}, which is missing?" if close
+            else f"did you mean {known[0]}?" if known
+            else "expected one of the documented keys"))
     elif loc:
         text = f"{loc}: got {_shown(first['input'])}; expected: {msg}" if "input" in first \
             and not isinstance(first["input"], dict) else f"{loc}: {msg}"
     else:
         text = msg
-    more = len(err.errors()) - 1
+    more = len(errors) - 1
     suffix = f" (and {more} more problem{'s' if more > 1 else ''})" if more else ""
     return f"{source}: {text}{suffix}"
 
@@ -570,7 +607,7 @@ def _validate(model: type[BaseModel], data: Any, source: str) -> Any:
     try:
         return model.model_validate(data)
     except ValidationError as e:
-        raise ConfigError(_format_error(e, source)) from None
+        raise ConfigError(_format_error(e, source, model)) from None
     except ConfigError as e:
         raise ConfigError(f"{source}: {e}") from None
 

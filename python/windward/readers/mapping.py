@@ -216,11 +216,14 @@ def load_mapping(path: str | Path) -> CsvMapping | FolderMapping | BagMapping | 
 
     p = Path(path)
     text = read_text(p, "mapping", LogError)
+    schema: type[BaseModel] = CsvMapping  # the one the file is checked against, for hints
     try:
         data = tomllib.loads(text)
         if "files" in data:
+            schema = FolderMapping
             return FolderMapping.model_validate(data)
         if "topics" in data:
+            schema = BagMapping
             return BagMapping.model_validate(data)
         if "ardupilot" in data:
             from windward.readers.ardupilot import ArduPilotMapping
@@ -228,12 +231,13 @@ def load_mapping(path: str | Path) -> CsvMapping | FolderMapping | BagMapping | 
             if set(data) != {"ardupilot"}:
                 raise LogError(f"mapping {str(p)!r}: an [ardupilot] mapping has nothing else "
                                f"(it has {sorted(set(data) - {'ardupilot'})})")
+            schema = ArduPilotMapping
             return ArduPilotMapping.model_validate(data["ardupilot"])
         return CsvMapping.model_validate(data)
     except tomllib.TOMLDecodeError as e:
         raise LogError(f"mapping {str(p)!r}: not valid TOML ({e})") from None
     except ValidationError as e:
-        raise LogError(_format_error(e, f"mapping {str(p)!r}")) from None
+        raise LogError(_format_error(e, f"mapping {str(p)!r}", schema)) from None
 
 
 def read_csv_mapped(path: str | Path, mapping: CsvMapping | str | Path
