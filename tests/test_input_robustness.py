@@ -135,6 +135,12 @@ def kalman(frame, method="kalman"):
         "stbd_gear", g["stbd_gear"].where(g.index != 60, 7)), 1),
     ("an empty heading", lambda g: g.__setitem__(
         "heading_deg", g["heading_deg"].where(g.index != 70)), 1),
+    ("an infinite velocity", lambda g: g.__setitem__(
+        "u_mps", g["u_mps"].where(g.index != 80, np.inf)), 0),  # the baseline reads no u
+    ("an infinite throttle", lambda g: g.__setitem__(
+        "port_throttle_pct", g["port_throttle_pct"].where(g.index != 90, np.inf)), 1),
+    ("a heading of -inf", lambda g: g.__setitem__(
+        "heading_deg", g["heading_deg"].where(g.index != 95, -np.inf)), 1),
 ])
 def test_a_bad_value_costs_its_own_sample_with_a_warning(boat_log, what, change, rows_lost):
     ref, _ = kalman(boat_log, "baseline")  # the baseline marks every sample it skips
@@ -142,6 +148,8 @@ def test_a_bad_value_costs_its_own_sample_with_a_warning(boat_log, what, change,
     change(g)
     r, warned = kalman(g, "baseline")
     assert len(warned) == 1, warned
+    if what.startswith(("an infinite", "a heading of -inf")):
+        assert "infinite value (first" in warned[0] and "read as missing" in warned[0], warned
     assert int(r.skipped.sum()) - int(ref.skipped.sum()) == rows_lost
     assert abs((r.final()["weather_from_deg"] - ref.final()["weather_from_deg"] + 180) % 360
                - 180) < 1.0

@@ -125,11 +125,11 @@ class LogCheck:
     """What the sample checks found over a log read block by block (see :func:`core_columns`).
 
     A row whose time is missing, not finite, behind the time already reached or out of line
-    with its neighbours, text where a number belongs, and a helm value outside its range
-    (throttle beyond 0-100 %, a gear other than -1, 0, 1) are made missing: the methods skip
-    that sample and keep the rest. An empty cell in a signal the methods read per sample
-    (position, heading, velocity, each drive's helm) is counted too. :meth:`finish` warns
-    once per kind.
+    with its neighbours, text where a number belongs, an infinite value, and a helm value
+    outside its range (throttle beyond 0-100 %, a gear other than -1, 0, 1) are made
+    missing: the methods skip that sample and keep the rest. An empty cell in a signal the
+    methods read per sample (position, heading, velocity, each drive's helm) is counted too.
+    :meth:`finish` warns once per kind.
     """
 
     rows: int = 0
@@ -141,12 +141,14 @@ class LogCheck:
     not_numeric: dict[str, tuple[int, Any, int]] = field(default_factory=dict)
     out_of_range: dict[str, tuple[int, float, int]] = field(default_factory=dict)
     empty: dict[str, tuple[int, int]] = field(default_factory=dict)
+    not_finite: dict[str, tuple[int, float, int]] = field(default_factory=dict)
 
     def number(self, frame: pd.DataFrame, name: str) -> np.ndarray:
-        """A column as floats; text that is not a number is counted and becomes NaN."""
+        """A column as floats; text that is not a number, and an infinite value, is counted
+        and becomes NaN."""
         col = frame[name]
         try:  # a copy: the checks may mark samples missing, never in the caller's frame
-            return np.array(col.to_numpy(dtype=float), dtype=float, copy=True)
+            out = np.array(col.to_numpy(dtype=float), dtype=float, copy=True)
         except (TypeError, ValueError):
             num = pd.to_numeric(col, errors="coerce")
             bad = np.flatnonzero(num.isna().to_numpy() & col.notna().to_numpy())
@@ -154,7 +156,14 @@ class LogCheck:
                 n, first, row = self.not_numeric.get(name, (0, col.iloc[bad[0]],
                                                             self.rows + int(bad[0])))
                 self.not_numeric[name] = (n + len(bad), first, row)
-            return np.ascontiguousarray(num.to_numpy(dtype=float))
+            out = np.ascontiguousarray(num.to_numpy(dtype=float))
+        inf = np.flatnonzero(np.isinf(out))
+        if len(inf) and name != "time_s":  # a time that is not finite: times() counts it
+            n, first, row = self.not_finite.get(name, (0, float(out[inf[0]]),
+                                                       self.rows + int(inf[0])))
+            self.not_finite[name] = (n + len(inf), first, row)
+            out[inf] = np.nan
+        return out
 
     def count_empty(self, frame: pd.DataFrame, names: list[str], unusable: np.ndarray) -> None:
         """Counts the empty cells (NaN, none) of these columns at rows with a usable time."""
@@ -230,6 +239,9 @@ class LogCheck:
         for name, (n, first, row) in self.not_numeric.items():
             _warn(f"log: {name} has {n} values that are not numbers (first {first!r} at row "
                   f"{row}); read as missing")
+        for name, (n, first, row) in self.not_finite.items():
+            _warn(f"log: {name} has {n} infinite value{'s' if n > 1 else ''} (first {first:g} "
+                  f"at row {row}); expected a finite number; read as missing")
         if self.empty:
             first = min(row for _, row in self.empty.values())
             _warn("log: empty cells in " + ", ".join(
