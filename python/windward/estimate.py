@@ -237,8 +237,9 @@ class LogCheck:
             _warn(f"log: time_s is missing or not finite at {self.bad_time} rows; those "
                   "samples are skipped")
         for name, (n, first, row) in self.not_numeric.items():
-            _warn(f"log: {name} has {n} values that are not numbers (first {first!r} at row "
-                  f"{row}); read as missing")
+            what = "values that are not numbers" if n > 1 else "value that is not a number"
+            _warn(f"log: {name} has {n} {what} (first {first!r} at row {row}); read as "
+                  "missing")
         for name, (n, first, row) in self.not_finite.items():
             _warn(f"log: {name} has {n} infinite value{'s' if n > 1 else ''} (first {first:g} "
                   f"at row {row}); expected a finite number; read as missing")
@@ -249,8 +250,9 @@ class LogCheck:
                 + f", first at row {first}; expected a number in each row (a method skips a "
                 "sample that lacks a signal it reads)")
         for name, (n, first, row) in self.out_of_range.items():
-            _warn(f"log: {name} has {n} values out of range (first {first:g} at row {row}; "
-                  f"expected {_RANGES[name.rsplit('_', 1)[-1]]}); read as missing")
+            _warn(f"log: {name} has {n} value{'s' if n > 1 else ''} out of range (first "
+                  f"{first:g} at row {row}; expected {_RANGES[name.rsplit('_', 1)[-1]]}); "
+                  "read as missing")
 
 
 _RANGES = {"pct": "0 to 100 %", "gear": "-1, 0 or 1"}
