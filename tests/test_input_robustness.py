@@ -229,7 +229,8 @@ def test_estimate_command_on_bad_logs(tmp_path, boat_log):
     g.loc[5, "heading_deg"] = "abc"
     g.to_csv(strings, index=False)
     r = cli("estimate", str(strings), "--vessel", "thesis-30ft", "--method", "baseline")
-    assert r.returncode == 0 and "warning: log: heading_deg has 1 value that is not a number" in r.stderr
+    assert r.returncode == 0
+    assert "warning: log: heading_deg has 1 value that is not a number" in r.stderr
     assert "Traceback" not in r.stderr
     (tmp_path / "out.csv").mkdir()
     for args, words in [
