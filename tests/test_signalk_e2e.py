@@ -177,8 +177,11 @@ def test_live_through_a_real_server_matches_the_truth_and_survives_a_restart(tmp
     err = (est - truth + 180) % 360 - 180
     print(f"e2e: published {est:.1f} deg +- {sigma:.1f}, truth {truth:.1f}, error {err:+.1f}")
     assert sigma < 10.0 and abs(err) <= 3.0 * sigma, (est, truth, sigma)
-    assert final["navigation.windward.bowIntoWeatherHeadingTrue"] == pytest.approx(
-        final["environment.windward.weatherFromTrue"])
+    # the bow into the weather: where the model puts the force dead ahead, near where it comes
+    # from on this boat facing the weather (the flow and the force differ more obliquely)
+    bow = final["navigation.windward.bowIntoWeatherHeadingTrue"]
+    assert abs(math.degrees(math.remainder(
+        bow - final["environment.windward.weatherFromTrue"], 2 * math.pi))) < 10.0
     # the second method on its own branch, within its own bounds too
     b = "environment.windward.methods.baseline"
     est_b = math.degrees(final[f"{b}.weatherFromTrue"]) % 360

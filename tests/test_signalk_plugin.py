@@ -141,6 +141,9 @@ def test_the_plugin_in_the_server_publishes_what_windward_live_publishes(tmp_pat
         if "navigation.windward.thrustSaving" in b:
             assert a["navigation.windward.thrustSaving"] == pytest.approx(
                 b["navigation.windward.thrustSaving"], abs=1e-9)
+        bow = "navigation.windward.bowIntoWeatherHeadingTrue"
+        if bow in b:  # the advisor's heading, the same in both
+            assert abs(math.remainder(float(a[bow]) - float(b[bow]), 2 * math.pi)) < 1e-6
     # the same core on the same samples: equal but for the last bits of the trigonometry
     # (V8 and numpy) in the position and velocity the bridge derives
     assert np.max(diffs) < 1e-6, np.max(diffs)
@@ -174,7 +177,7 @@ def test_a_bad_vessel_file_is_the_plugins_error_and_the_server_runs_on(tmp_path)
 def test_the_branches_setting_moves_every_published_path_and_its_metadata():
     script = """
     const l = require(process.argv[1]);
-    const e = {weatherFromRad: 1, sigmaRad: 0.1, forceN: 100, status: 1};
+    const e = {weatherFromRad: 1, sigmaRad: 0.1, forceN: 100, status: 1, suggestedHeadingRad: 1.1};
     const b = {weather: 'environment.boat.weather', advice: 'navigation.boat.advice'};
     const d = l.deltaOf(e, false, true, 1.7e9, {baseline: e}, 20, 'w', true, b);
     const live = l.deltaOf(e, false, true, 1.7e9, {baseline: e}, 20, 'w');

@@ -83,7 +83,11 @@ def test_the_advice_predicts_the_saving_the_turn_then_gives():
                                       np.array([truth]))[0]) < 10.0
         turned = ww.simulate(beam_on(seed, "weather-optimal"))
         actual = 100.0 * (1.0 - summed_thrust_n(turned, 300.0) / summed_thrust_n(fixed, 300.0))
-        assert abs(f["thrust_saving_pct"] - actual) < 5.0, (f["thrust_saving_pct"], actual)
+        # the prediction is the force's alone: bow-on the station keeper's own work against
+        # the gusts and the waves' oscillation, a few per cent of the beam-on thrust, is left
+        # out, so it says a little more than the turn gives (measured 96.9 against 91.5 %;
+        # with the force kept as estimated it said 91.9 %)
+        assert -1.0 < f["thrust_saving_pct"] - actual < 7.0, (f["thrust_saving_pct"], actual)
     # an estimate that is not ok gives no advice
     assert np.isnan(r.extra["suggested_heading_deg"][np.asarray(r.status != "ok")]).all()
 
@@ -108,8 +112,11 @@ def held_out(name: str) -> dict:
 @pytest.mark.parametrize("seed", [61, 62])
 def test_a_single_outboard_with_a_bow_thruster_gets_advice_off_the_weather(seed):
     """Held 60 deg off the weather, the RIB's drives cannot make the force with no yaw
-    moment; the advice still suggests the bow into the weather and a saving, with the
-    moment that suits the drives best: a lower bound on the saving the turn then gives."""
+    moment; the advice still suggests a heading and a saving (the thrust now with the moment
+    that suits the drives best). The heading puts the bow into the weather itself (the lumped
+    force then from dead ahead; at 60 deg off the hull's sway damping turns the force 25 deg
+    towards the beam), and the saving is near the one the turn gives (measured: heading 2 deg
+    off, said 52-53 %, made 51-53 %)."""
     def run(mode: str) -> ww.Log:
         return ww.simulate(ww.load_scenario({
             "name": "rib", "vessel": rib(), "duration_s": 300.0, "seed": seed,
@@ -126,13 +133,15 @@ def test_a_single_outboard_with_a_bow_thruster_gets_advice_off_the_weather(seed)
     assert ok[len(ok) // 2:].mean() > 0.9
     saving = r.extra["thrust_saving_pct"][ok]
     assert np.isfinite(saving).mean() > 0.95, np.isfinite(saving).mean()
-    truth = fixed["true_weather_from_deg"].to_numpy()[ok]
-    off = circular_error_deg(r.extra["suggested_heading_deg"][ok], truth)
-    assert np.median(np.abs(off)) < 10.0
+    # the wind, the current and the waves all come from 200 deg; the force, at 60 deg off,
+    # from about 225 (bow into that would leave the weather 25 deg on the other bow)
+    off = circular_error_deg(r.extra["suggested_heading_deg"][ok], np.full(ok.sum(), 200.0))
+    assert np.median(np.abs(off)) < 6.0, np.median(np.abs(off))
     turned = run("weather-optimal")
+    # the force kept as estimated (the advice before) said 11 %
     actual = 100.0 * (1.0 - summed_thrust_n(turned, 150.0) / summed_thrust_n(fixed, 150.0))
     late = np.median(saving[len(saving) // 2:])
-    assert 0.0 < late <= actual, (late, actual)
+    assert abs(late - actual) < 8.0, (late, actual)
 
 
 @pytest.mark.parametrize("seed", [41, 42, 43])

@@ -10,9 +10,10 @@ of its own (an estimate is not a measured wind or current):
   ``environment.windward.status`` (``converging``/``ok``/``unobservable``/``model-doubt``/
   ``stale``);
 * ``navigation.windward.bowIntoWeatherHeadingTrue`` (rad): the heading that puts the bow into
-  the weather, and ``navigation.windward.thrustSaving`` (ratio): the share of the summed
-  thrust the model predicts that heading saves (:mod:`windward.advice` in the core; only
-  while the estimate is ``ok``). This is advice: windward never commands a boat's actuators
+  the weather (where the vessel's model says the lumped force then comes from dead ahead),
+  and ``navigation.windward.thrustSaving`` (ratio): the share of the summed thrust the model
+  predicts that heading saves (the core's ``advice`` module; both only while the estimate
+  is ``ok``). This is advice: windward never commands a boat's actuators
   or autopilot, and ``live`` writes no path that any of them reads;
 
 with Signal K metadata (units, description, the "from" convention) in the first delta. It
@@ -63,7 +64,8 @@ OUR_PATHS = {
         None, "converging, ok, unobservable, model-doubt (the data contradict the boat's "
               "model), or stale inputs"),
     "navigation.windward.bowIntoWeatherHeadingTrue": (
-        "rad", "Heading that puts the bow into the weather (= weatherFromTrue)"),
+        "rad", "Heading that puts the bow into the weather: where the vessel's model says the "
+        "lumped force then comes from dead ahead (advice only: windward commands nothing)"),
     "navigation.windward.thrustSaving": (
         "ratio", "Share of the summed thrust the vessel's model predicts turning the bow into "
         "the weather saves (advice only: windward commands nothing)"),
@@ -185,17 +187,20 @@ def method_path(method: str) -> str:
 def delta_of(est: dict[str, Any], stale: bool, with_meta: bool,
              stamp_s: float | None = None,
              others: dict[str, dict[str, Any]] | None = None,
-             saving_pct: float | None = None) -> dict[str, Any]:
+             saving_pct: float | None = None,
+             suggested_rad: float | None = None) -> dict[str, Any]:
     """The Signal K delta that publishes an estimate (and the metadata, the first time),
     stamped with the data's time ``stamp_s`` (Unix seconds; now when None). ``others`` are
-    the estimates of further methods, each on its own branch (:func:`method_path`)."""
+    the estimates of further methods, each on its own branch (:func:`method_path`); the
+    advice (:func:`advice_of`) goes with it while it is fresh."""
     status = "stale" if stale else STATUS[int(est["status"])]
     vals = []
     if math.isfinite(est["weather_from_rad"]):
-        vals += [{"path": "environment.windward.weatherFromTrue",
-                  "value": est["weather_from_rad"]},
-                 {"path": "navigation.windward.bowIntoWeatherHeadingTrue",
-                  "value": est["weather_from_rad"]}]
+        vals.append({"path": "environment.windward.weatherFromTrue",
+                     "value": est["weather_from_rad"]})
+    if suggested_rad is not None and math.isfinite(suggested_rad) and not stale:
+        vals.append({"path": "navigation.windward.bowIntoWeatherHeadingTrue",
+                     "value": suggested_rad})
     if math.isfinite(est["sigma_rad"]):
         vals.append({"path": "environment.windward.weatherFromSigma", "value": est["sigma_rad"]})
     if math.isfinite(est["force_n"]):
@@ -263,27 +268,29 @@ def _deg(x: float | None) -> float | None:
     return compass_deg(math.degrees(x)) if x is not None and math.isfinite(x) else None
 
 
-def saving_of(vessel_json: str, est: dict[str, Any], heading_rad: float) -> float:
-    """The summed-thrust saving (%) the model predicts for the bow into the weather (NaN
-    unless the estimate is ok), by the core's advisor."""
+def advice_of(vessel_json: str, est: dict[str, Any], heading_rad: float) -> tuple[float, float]:
+    """The suggested heading (rad: the bow into the weather) and the summed-thrust saving (%)
+    the model predicts for it, by the core's advisor (NaN unless the estimate is ok)."""
     import numpy as np
 
     from windward import _core
 
     a = _core.advise(vessel_json, np.array([est["weather_from_rad"]]), np.array([est["force_n"]]),
                      np.array([int(est["status"])], dtype=np.uint8), np.array([heading_rad]), 0.0)
-    return float(a["thrust_saving_pct"][0])
+    return float(a["suggested_heading_rad"][0]), float(a["thrust_saving_pct"][0])
 
 
 def _view_of(e: dict[str, Any], stale: bool, t_data: float, heading_rad: float | None,
              method: str, others: dict[str, dict[str, Any]] | None = None,
-             saving_pct: float | None = None) -> dict[str, Any]:
+             saving_pct: float | None = None,
+             suggested_rad: float | None = None) -> dict[str, Any]:
     """What the console and the live page show of an estimate, in degrees."""
     sig = lambda x: math.degrees(x["sigma_rad"]) if math.isfinite(x["sigma_rad"]) else None  # noqa: E731
     status = lambda x: "stale" if stale else STATUS[int(x["status"])]  # noqa: E731
     return {"time_s": t_data, "method": method, "status": status(e),
             "heading_deg": _deg(heading_rad), "weather_from_deg": _deg(e["weather_from_rad"]),
-            "sigma_deg": sig(e), "suggested_heading_deg": _deg(e["weather_from_rad"]),
+            "sigma_deg": sig(e),
+            "suggested_heading_deg": None if stale else _deg(suggested_rad),
             "force_n": e["force_n"] if math.isfinite(e["force_n"]) else None,
             "thrust_saving_pct": saving_pct if saving_pct is not None
             and math.isfinite(saving_pct) and not stale else None,
@@ -389,12 +396,14 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                     ests, stale, t_data, heading, stamp = last
                     e = ests[primary]
                     others = {m: o for m, o in ests.items() if m != primary}
-                    saving = saving_of(vjson, e, heading)
+                    suggested, saving = advice_of(vjson, e, heading)
                     await ws.send(json.dumps(delta_of(e, stale, with_meta=not meta_sent,
                                                       stamp_s=stamp, others=others,
-                                                      saving_pct=saving)))
+                                                      saving_pct=saving,
+                                                      suggested_rad=suggested)))
                     meta_sent = True
-                    view = _view_of(e, stale, t_data, heading, primary, others, saving)
+                    view = _view_of(e, stale, t_data, heading, primary, others, saving,
+                                    suggested)
                     if page is not None:
                         page.publish(view)
                     if on_estimate is not None:

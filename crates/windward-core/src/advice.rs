@@ -8,14 +8,48 @@
 //! sideways force to the lengthwise one), the weather's own moment is what lets the boat hold,
 //! and the thrust now is taken with the yaw moment that needs the least thrust
 //! ([`Advisor::thrust_to_hold_free_moment_n`]): a lower bound, so the saving errs low.
-//! The prediction keeps F as estimated: it does not turn the force with the hull
-//! (the environment model's split would, but a split the data leave open would only add
-//! noise to a number meant for a skipper). windward never commands actuators or an
-//! autopilot: this is a suggestion.
+//!
+//! Bow into the weather means the heading at which the lumped force comes from dead ahead,
+//! and the force there is smaller than abeam on most hulls (windage and sway damping are
+//! larger abeam). Neither follows from the lumped force alone: a hull whose sway damping is
+//! far larger than its surge damping feels a current from 30 deg off the bow as a force
+//! from 70 deg. So the prediction ([`Advisor::flow`]) takes the weather as one flow: a
+//! current, a wind and a wave drift all from one direction, sharing the force now by a
+//! prior ([`WAVE_SHARE`] to the waves, the rest to the current and the wind equally: at one
+//! heading the data cannot split it). The direction is
+//! the one whose force through the vessel's own damping, windage and wave drift ratio comes
+//! from where the estimate says; the suggested heading puts the bow into it, and the force
+//! there follows from the same model. On three boats unlike the presets, held 60 deg off
+//! the weather, it predicted 51-70 % where the turn saved 53-68 % (docs/live.md); the force
+//! kept as estimated had said 0-41 %. Weather whose current and wind cross is one flow only
+//! roughly. windward never commands actuators or an autopilot: this is a suggestion.
 use crate::allocation::Allocator;
+use crate::angle::ssa;
 use crate::estimators::{Estimate, Status};
+use crate::identification::AIR_DENSITY_KGPM3;
 use crate::model::{Model, Vessel};
 use crate::MAX_THRUSTERS;
+
+/// The share of the lumped force the prediction gives the wave drift (the current and the
+/// wind share the rest equally): a prior, since the data at one heading cannot split it.
+/// Chosen by `scripts/tune_advice_shares.py` over the bench's kinds of weather on the
+/// presets (docs/tune_advice_shares.txt): the waves, whose drift the model does not shrink
+/// end-on unless the hull's ratio says so, pull the flow towards the force's own direction.
+pub const WAVE_SHARE: f64 = 0.2;
+/// Bisection steps of [`Advisor::flow`]'s direction (pi / 2^10, about 0.2 deg).
+const FLOW_SEARCH_STEPS: usize = 10;
+
+/// The weather taken as one flow ([`Advisor::flow`]): where it comes from, and the force it
+/// makes on the boat at rest at another heading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Flow {
+    /// compass direction the flow comes from, rad (its force then comes from dead ahead)
+    pub from_rad: f64,
+    /// the parts' speeds: current and wind, m/s
+    speeds: [f64; 2],
+    /// per part, the factor from its model force to its share of the force
+    scale: [f64; 3],
+}
 
 /// The spacing of [`Advisor::least_thrust`]'s candidate headings.
 pub const LEAST_THRUST_STEP_RAD: f64 = 5.0 * core::f64::consts::PI / 180.0;
@@ -51,6 +85,9 @@ pub struct Advisor {
     pub offset_rad: f64,
     /// the largest yaw moment the thrusters could make together, N m (the free moment's range)
     moment_span_nm: f64,
+    /// the prediction's share of the force for the waves ([`WAVE_SHARE`]; a tuning script
+    /// sets others)
+    pub wave_share: f64,
 }
 
 /// Steps of [`Advisor::thrust_to_hold_free_moment_n`]'s golden-section search (the moment
@@ -74,6 +111,7 @@ impl Advisor {
             alloc,
             offset_rad,
             moment_span_nm,
+            wave_share: WAVE_SHARE,
         })
     }
 
@@ -181,30 +219,150 @@ impl Advisor {
         Some((best.0, best.1, at_center))
     }
 
-    /// The suggested heading alone (the cheap part of [`Self::advise`]): bow into the
-    /// weather plus the offset, or NaN when the estimate is not `ok` with a direction, a
-    /// force and a heading.
+    /// The suggested heading alone (the cheap part of [`Self::advise`]): bow into the flow
+    /// plus the offset, or NaN when the estimate is not `ok` with a direction, a force and
+    /// a heading.
     pub fn suggest(&self, est: &Estimate, heading_rad: f64) -> f64 {
-        if est.status != Status::Ok
-            || !(est.weather_from_rad.is_finite()
-                && est.force_n.is_finite()
-                && heading_rad.is_finite())
-        {
-            return f64::NAN;
-        }
-        (est.weather_from_rad + self.offset_rad).rem_euclid(core::f64::consts::TAU)
+        self.suggest_with_flow(est, heading_rad)
+            .map_or(f64::NAN, |(h, _)| h)
     }
 
-    /// The advice for an estimate at the boat's heading; allocation-free.
-    pub fn advise(&self, est: &Estimate, heading_rad: f64) -> Advice {
-        let suggested = self.suggest(est, heading_rad);
-        if suggested.is_nan() {
-            return Advice::default();
+    fn suggest_with_flow(&self, est: &Estimate, heading_rad: f64) -> Option<(f64, Flow)> {
+        if est.status != Status::Ok {
+            return None;
         }
+        let flow = self.flow(est.weather_from_rad, est.force_n, heading_rad)?;
+        Some((
+            (flow.from_rad + self.offset_rad).rem_euclid(core::f64::consts::TAU),
+            flow,
+        ))
+    }
+
+    /// The parts' forces (body frame, where they push) on the boat at rest with the flow
+    /// from `relative_rad` off the bow: a current of `speeds[0]` m/s through the damping of
+    /// the hull's velocity relative to the water, a wind of `speeds[1]` m/s through the
+    /// windage, and a unit wave drift along them through the hull's abeam ratio.
+    fn part_forces(&self, relative_rad: f64, speeds: [f64; 2]) -> [[f64; 2]; 3] {
+        let (s, c) = relative_rad.sin_cos();
+        let d = self.model.damping(speeds[0] * c, speeds[0] * s, 0.0);
+        let w = self
+            .model
+            .wind_force(speeds[1] * c, speeds[1] * s, AIR_DENSITY_KGPM3);
+        let k = self.model.vessel.wave_drift_abeam_ratio;
+        [[-d[0], -d[1]], [w[0], w[1]], [-c, -k * s]]
+    }
+
+    /// The lumped force's model as one flow from `relative_rad`: each part at its share
+    /// (`scale`), body frame, where it pushes.
+    fn flow_force(&self, relative_rad: f64, speeds: [f64; 2], scale: [f64; 3]) -> [f64; 2] {
+        let p = self.part_forces(relative_rad, speeds);
+        let mut f = [0.0; 2];
+        for (part, k) in p.iter().zip(scale) {
+            f[0] += k * part[0];
+            f[1] += k * part[1];
+        }
+        f
+    }
+
+    /// The weather of the lumped force `force_n` from `weather_from_rad` on the boat at
+    /// `heading_rad`, taken as one flow (module docs): the current's and the wind's speeds
+    /// that would each make their share of it abeam, and the direction whose force, each
+    /// part at its share, comes from where the estimate says, found by bisection (a dissipative
+    /// hull's force comes from within 90 deg of the flow). None without a finite force or
+    /// where no part makes a force. Allocation-free.
+    pub fn flow(&self, weather_from_rad: f64, force_n: f64, heading_rad: f64) -> Option<Flow> {
+        let usable = force_n.is_finite()
+            && force_n > 0.0
+            && weather_from_rad.is_finite()
+            && heading_rad.is_finite();
+        if !usable {
+            return None;
+        }
+        let ws = self.wave_share.clamp(0.0, 1.0);
+        let shares = [
+            0.5 * (1.0 - ws) * force_n,
+            0.5 * (1.0 - ws) * force_n,
+            ws * force_n,
+        ];
+        let d = &self.model.vessel.damping;
+        let (dv, dvv) = (d.linear[1][1], d.sway_quadratic);
+        let current = if dvv > 0.0 {
+            (-dv + (dv * dv + 4.0 * dvv * shares[0]).sqrt()) / (2.0 * dvv)
+        } else if dv > 0.0 {
+            shares[0] / dv
+        } else {
+            0.0
+        };
+        let w = &self.model.vessel.windage;
+        let q = 0.5 * AIR_DENSITY_KGPM3 * w.c_y * w.lateral_area_m2;
+        let wind = if q > 0.0 { (shares[1] / q).sqrt() } else { 0.0 };
+        let speeds = [current, wind];
+        // each part scaled to its share at the relative direction tried
+        let at = |rel: f64| -> ([f64; 2], [f64; 3]) {
+            let p = self.part_forces(rel, speeds);
+            let mut scale = [0.0; 3];
+            for ((k, part), share) in scale.iter_mut().zip(&p).zip(shares) {
+                let m = part[0].hypot(part[1]);
+                *k = if m > 0.0 { share / m } else { 0.0 };
+            }
+            (self.flow_force(rel, speeds, scale), scale)
+        };
+        // the relative direction a force comes from, unwrapped about the flow's
+        let from_of = |rel: f64, f: [f64; 2]| rel + ssa((-f[1]).atan2(-f[0]) - rel);
+        let target = ssa(weather_from_rad - heading_rad);
+        let (mut lo, mut hi) = (
+            target - 0.5 * core::f64::consts::PI,
+            target + 0.5 * core::f64::consts::PI,
+        );
+        for _ in 0..FLOW_SEARCH_STEPS {
+            let mid = 0.5 * (lo + hi);
+            let (f, _) = at(mid);
+            if f[0] == 0.0 && f[1] == 0.0 {
+                return None;
+            }
+            if from_of(mid, f) < target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let rel = 0.5 * (lo + hi);
+        let (f, mut scale) = at(rel);
+        let m = f[0].hypot(f[1]);
+        if m.is_nan() || m <= 0.0 {
+            return None;
+        }
+        for k in &mut scale {
+            *k *= force_n / m; // the flow's force is the lumped force at this heading
+        }
+        Some(Flow {
+            from_rad: (heading_rad + rel).rem_euclid(core::f64::consts::TAU),
+            speeds,
+            scale,
+        })
+    }
+
+    /// The force (NED, where it pushes, N) the flow makes on the boat at rest at
+    /// `heading_rad`. Allocation-free.
+    pub fn flow_force_ne(&self, flow: &Flow, heading_rad: f64) -> [f64; 2] {
+        let rel = flow.from_rad - heading_rad;
+        let [x, y] = self.flow_force(rel, flow.speeds, flow.scale);
+        let (s, c) = heading_rad.sin_cos();
+        [c * x - s * y, s * x + c * y]
+    }
+
+    /// The advice for an estimate at the boat's heading: the bow into the flow (module docs,
+    /// plus the offset), and the thrust now (the force as estimated) and there (the flow's
+    /// force at that heading); allocation-free.
+    pub fn advise(&self, est: &Estimate, heading_rad: f64) -> Advice {
+        let Some((suggested, flow)) = self.suggest_with_flow(est, heading_rad) else {
+            return Advice::default();
+        };
         let to = est.weather_from_rad + core::f64::consts::PI;
         let f = [est.force_n * to.cos(), est.force_n * to.sin()];
         let now = self.thrust_to_hold_free_moment_n(f, heading_rad);
-        let there = self.thrust_to_hold_free_moment_n(f, suggested);
+        let there =
+            self.thrust_to_hold_free_moment_n(self.flow_force_ne(&flow, suggested), suggested);
         Advice {
             suggested_heading_rad: suggested,
             thrust_now_n: now,

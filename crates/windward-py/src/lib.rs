@@ -437,8 +437,13 @@ impl Actuators {
 
 /// Advice per sample (issue 12): from each estimate (weather from, force, status code) at the
 /// boat's heading, the suggested heading and the summed thrust the model predicts now and
-/// there, and the saving in per cent (NaN where the estimate is not ok).
+/// there, and the saving in per cent (NaN where the estimate is not ok). `wave_share`: the
+/// prediction's prior share of the force for the waves (default the core's `WAVE_SHARE`;
+/// for `scripts/tune_advice_shares.py`).
 #[pyfunction]
+#[pyo3(signature = (vessel_json, weather_from_rad, force_n, status, heading_rad, offset_rad,
+                    wave_share=None))]
+#[allow(clippy::too_many_arguments)]
 fn advise<'py>(
     py: Python<'py>,
     vessel_json: &str,
@@ -447,9 +452,18 @@ fn advise<'py>(
     status: PyReadonlyArray1<u8>,
     heading_rad: PyReadonlyArray1<f64>,
     offset_rad: f64,
+    wave_share: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let vessel: Vessel = parse("vessel", vessel_json)?;
-    let adv = windward_core::advice::Advisor::new(&vessel, offset_rad).map_err(core_err)?;
+    let mut adv = windward_core::advice::Advisor::new(&vessel, offset_rad).map_err(core_err)?;
+    if let Some(ws) = wave_share {
+        if !(0.0..=1.0).contains(&ws) {
+            return Err(PyValueError::new_err(format!(
+                "advise: wave_share {ws}; expected a share in [0, 1]"
+            )));
+        }
+        adv.wave_share = ws;
+    }
     let (w, f, st, h) = (
         weather_from_rad.as_slice()?,
         force_n.as_slice()?,

@@ -20,7 +20,7 @@ const OUR_PATHS = {
   'environment.windward.weatherForce': ['N', 'Size of the lumped weather force (estimate)'],
   'environment.windward.status': [null, 'converging, ok, unobservable, model-doubt (the data contradict the boat\'s ' +
     'model), or stale inputs'],
-  'navigation.windward.bowIntoWeatherHeadingTrue': ['rad', 'Heading that puts the bow into the weather (= weatherFromTrue)'],
+  'navigation.windward.bowIntoWeatherHeadingTrue': ['rad', "Heading that puts the bow into the weather: where the vessel's model says the lumped force then comes from dead ahead (advice only: windward commands nothing)"],
   'navigation.windward.thrustSaving': ['ratio', 'Share of the summed thrust the vessel\'s model predicts turning the bow into ' +
     'the weather saves (advice only: windward commands nothing)']
 }
@@ -183,7 +183,9 @@ function deltaOnLiveBranches (est, stale, withMeta, stampS, others, savingPct, s
   const vals = []
   if (Number.isFinite(est.weatherFromRad)) {
     vals.push({ path: 'environment.windward.weatherFromTrue', value: est.weatherFromRad })
-    if (advice) vals.push({ path: 'navigation.windward.bowIntoWeatherHeadingTrue', value: est.weatherFromRad })
+  }
+  if (advice && Number.isFinite(est.suggestedHeadingRad) && !stale) {
+    vals.push({ path: 'navigation.windward.bowIntoWeatherHeadingTrue', value: est.suggestedHeadingRad })
   }
   if (Number.isFinite(est.sigmaRad)) vals.push({ path: 'environment.windward.weatherFromSigma', value: est.sigmaRad })
   if (Number.isFinite(est.forceN)) vals.push({ path: 'environment.windward.weatherForce', value: est.forceN })
