@@ -16,12 +16,12 @@
 //! from 70 deg. So the prediction ([`Advisor::flow`]) takes the weather as one flow: a
 //! current, a wind and a wave drift all from one direction, sharing the force now by a
 //! prior ([`WAVE_SHARE`] to the waves, the rest to the current and the wind equally: at one
-//! heading the data cannot split it). The direction is
-//! the one whose force through the vessel's own damping, windage and wave drift ratio comes
-//! from where the estimate says; the suggested heading puts the bow into it, and the force
-//! there follows from the same model. On three boats unlike the presets, held 60 deg off
-//! the weather, it predicted 51-70 % where the turn saved 53-68 % (docs/live.md); the force
-//! kept as estimated had said 0-41 %. Weather whose current and wind cross is one flow only
+//! heading the data cannot split it). The direction is the one whose force through the
+//! vessel's own damping, windage and wave drift ratio comes from where the estimate says;
+//! the suggested heading puts the bow into it, and the force there follows from the same
+//! model. On three boats unlike the presets, held 60 deg off the weather, it predicted 52,
+//! 76 and 60 % where the turn saved 53, 66 and 68 % (docs/live.md); the force kept as
+//! estimated had said 11, 41 and 0 %. Weather whose current and wind cross is one flow only
 //! roughly. windward never commands actuators or an autopilot: this is a suggestion.
 use crate::allocation::Allocator;
 use crate::angle::ssa;
@@ -219,9 +219,9 @@ impl Advisor {
         Some((best.0, best.1, at_center))
     }
 
-    /// The suggested heading alone (the cheap part of [`Self::advise`]): bow into the flow
-    /// plus the offset, or NaN when the estimate is not `ok` with a direction, a force and
-    /// a heading.
+    /// The suggested heading alone ([`Self::advise`] without its two allocations): bow into
+    /// the flow plus the offset, or NaN when the estimate is not `ok` with a direction, a
+    /// force and a heading.
     pub fn suggest(&self, est: &Estimate, heading_rad: f64) -> f64 {
         self.suggest_with_flow(est, heading_rad)
             .map_or(f64::NAN, |(h, _)| h)
@@ -267,9 +267,9 @@ impl Advisor {
     /// The weather of the lumped force `force_n` from `weather_from_rad` on the boat at
     /// `heading_rad`, taken as one flow (module docs): the current's and the wind's speeds
     /// that would each make their share of it abeam, and the direction whose force, each
-    /// part at its share, comes from where the estimate says, found by bisection (a dissipative
-    /// hull's force comes from within 90 deg of the flow). None without a finite force or
-    /// where no part makes a force. Allocation-free.
+    /// part at its share, comes from where the estimate says, found by bisection (a
+    /// dissipative hull's force comes from within 90 deg of the flow). None without a finite
+    /// force or where no part makes a force. Allocation-free.
     pub fn flow(&self, weather_from_rad: f64, force_n: f64, heading_rad: f64) -> Option<Flow> {
         let usable = force_n.is_finite()
             && force_n > 0.0
