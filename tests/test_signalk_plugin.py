@@ -138,10 +138,14 @@ def test_the_plugin_in_the_server_publishes_what_windward_live_publishes(tmp_pat
         if "stale" not in (sa, sb):  # stale: a publisher's own timing between samples
             compared += 1
             statuses += sa == sb
-        if "navigation.windward.thrustSaving" in b:
-            assert a["navigation.windward.thrustSaving"] == pytest.approx(
-                b["navigation.windward.thrustSaving"], abs=1e-9)
+        if "stale" in (sa, sb):
+            continue  # the advice goes only with a fresh estimate: each publisher's timing
+        saving = "navigation.windward.thrustSaving"
+        assert (saving in a) == (saving in b), (stamp, sa, sb)
+        if saving in b:
+            assert a[saving] == pytest.approx(b[saving], abs=1e-9)
         bow = "navigation.windward.bowIntoWeatherHeadingTrue"
+        assert (bow in a) == (bow in b), (stamp, sa, sb)
         if bow in b:  # the advisor's heading, the same in both
             assert abs(math.remainder(float(a[bow]) - float(b[bow]), 2 * math.pi)) < 1e-6
     # the same core on the same samples: equal but for the last bits of the trigonometry
