@@ -321,8 +321,11 @@ def live(
         more = "".join(f"  {o['method']} " + ("-" if o["weather_from_deg"] is None
                                                else f"{o['weather_from_deg']:.1f}")
                        for o in v["others"])
-        err.print(f"t {v['time_s']:8.1f} s  weather from {d} deg +- {s}  {v['status']}{more}",
-                  highlight=False)
+        h, p = v.get("suggested_heading_deg"), v.get("thrust_saving_pct")
+        advice = "" if h is None else f"  bow {h:.0f} deg" + (
+            "" if p is None else f" ({'saves' if p >= 0 else 'costs'} {abs(p):.0f} %)")
+        err.print(f"t {v['time_s']:8.1f} s  weather from {d} deg +- {s}  {v['status']}"
+                  f"{advice}{more}", highlight=False)
 
     async def main() -> object:
         if not (math.isfinite(rate) and 0 < rate <= 100):
