@@ -85,11 +85,15 @@ def test_page_renders_the_rose_and_follows_new_estimates(tmp_path):
                 assert await page.locator("#readout-others .other").all_text_contents() == [
                     "baseline 231\u00b0 \u00b1 7\u00b0 (ok)"]
 
-                # stale inputs are shown as such
-                srv.publish(view(22.0, 225.0, 5.0, 200.0, status="stale"))
+                # stale inputs are shown as such, and the advice goes with a fresh `ok` only
+                stale = view(22.0, 225.0, 5.0, 200.0, status="stale")
+                stale["suggested_heading_deg"] = None
+                srv.publish(stale)
                 await page.wait_for_function(
                     "document.getElementById('panel').classList.contains('stale')")
                 assert (await page.text_content("#readout-status")).startswith("stale")
+                assert await page.get_attribute("#suggested", "visibility") == "hidden"
+                assert await page.text_content("#readout-suggested") == "\u2013"
                 await page.screenshot(path=str(tmp_path / "after.png"))
                 await browser.close()
         finally:
