@@ -208,3 +208,28 @@ def test_the_thrust_saving_is_published_as_a_ratio_only_when_ok_and_fresh():
         d = delta_of(e, stale, with_meta=False, saving_pct=saving)
         assert "navigation.windward.thrustSaving" not in {
             v["path"] for v in d["updates"][0]["values"]}
+
+
+def test_the_bow_heading_published_is_the_advisors_and_goes_with_a_fresh_ok_estimate():
+    # weather 60 deg off the thesis boat's bow: the advisor's heading (into the flow the
+    # vessel's model finds) is not the force's direction, and it is what live publishes
+    from windward.live import advice_of
+
+    vjson = ww.load_vessel("thesis-30ft").to_core_json()
+    e = {"weather_from_rad": math.radians(85.0), "sigma_rad": 0.1, "force_n": 300.0,
+         "status": 1}
+    heading = math.radians(25.0)
+    suggested, saving = advice_of(vjson, e, heading)
+    off = math.degrees(math.remainder(suggested - e["weather_from_rad"], 2 * math.pi))
+    assert -40.0 < off < -3.0, off  # the flow comes from nearer the bow than the force
+    assert 0.0 < saving < 100.0
+    bow = "navigation.windward.bowIntoWeatherHeadingTrue"
+    d = delta_of(e, False, with_meta=True, saving_pct=saving, suggested_rad=suggested)
+    assert {v["path"]: v["value"] for v in d["updates"][0]["values"]}[bow] == suggested
+    assert "dead ahead" in {m["path"]: m["value"] for m in d["updates"][0]["meta"]}[bow][
+        "description"]
+    for stale, s in ((True, suggested), (False, float("nan")), (False, None)):
+        d = delta_of(e, stale, with_meta=False, saving_pct=saving, suggested_rad=s)
+        assert bow not in {v["path"] for v in d["updates"][0]["values"]}
+    e["status"] = 2  # not ok: no advice at all
+    assert all(math.isnan(x) for x in advice_of(vjson, e, heading))
