@@ -255,13 +255,7 @@ impl Advisor {
     /// The lumped force's model as one flow from `relative_rad`: each part at its share
     /// (`scale`), body frame, where it pushes.
     fn flow_force(&self, relative_rad: f64, speeds: [f64; 2], scale: [f64; 3]) -> [f64; 2] {
-        let p = self.part_forces(relative_rad, speeds);
-        let mut f = [0.0; 2];
-        for (part, k) in p.iter().zip(scale) {
-            f[0] += k * part[0];
-            f[1] += k * part[1];
-        }
-        f
+        sum_parts(&self.part_forces(relative_rad, speeds), scale)
     }
 
     /// The weather of the lumped force `force_n` from `weather_from_rad` on the boat at
@@ -305,7 +299,7 @@ impl Advisor {
                 let m = part[0].hypot(part[1]);
                 *k = if m > 0.0 { share / m } else { 0.0 };
             }
-            (self.flow_force(rel, speeds, scale), scale)
+            (sum_parts(&p, scale), scale)
         };
         // the relative direction a force comes from, unwrapped about the flow's
         let from_of = |rel: f64, f: [f64; 2]| rel + ssa((-f[1]).atan2(-f[0]) - rel);
@@ -376,4 +370,15 @@ impl Advisor {
             },
         }
     }
+}
+
+/// The parts' forces, each times its factor, summed (body frame).
+#[inline]
+fn sum_parts(parts: &[[f64; 2]; 3], scale: [f64; 3]) -> [f64; 2] {
+    let mut f = [0.0; 2];
+    for (part, k) in parts.iter().zip(scale) {
+        f[0] += k * part[0];
+        f[1] += k * part[1];
+    }
+    f
 }
