@@ -68,21 +68,18 @@ pub const DETECT_SPREAD_FLOOR: f64 = 0.1;
 /// measures its own mean's spread in the data instead, and its departure from the minute's
 /// mean, so a steady misfit of the model (which the minute's mean holds) does not fire it.
 #[inline]
-pub fn walk_gain(
-    innovations: &Innovations,
-    max_step_s: f64,
-    adapt_time_s: f64,
-    adapt_factor: f64,
-    detector: Detector,
-) -> f64 {
-    let a = (max_step_s / adapt_time_s).min(1.0);
-    let threshold = 5.0 * (a / (2.0 - a)).sqrt();
+pub fn walk_gain(innovations: &Innovations, adapt_factor: f64, detector: Detector) -> f64 {
     let fast = detector.z > 0.0
         && (0..2).any(|j| {
             let d = innovations.fast_mean[j] - innovations.misfit_mean[j];
             d * d > detector.z * detector.z * innovations.fast_var[j]
         });
-    if fast || innovations.mean.iter().any(|m| m.abs() > threshold) {
+    // 5 of the means' own standard deviations at the rate their innovations come
+    let slow = (0..2).any(|j| {
+        let m = innovations.mean[j];
+        m * m > 25.0 * innovations.mean_white_var[j]
+    });
+    if fast || slow {
         adapt_factor
     } else {
         1.0
@@ -183,13 +180,7 @@ impl Common {
         let dt = time_step(clock.prev_time_s, s.time_s);
         // a persistent mean in the velocity innovations says the weather has changed: let
         // its states move faster
-        let gain = walk_gain(
-            &clock.innovations,
-            self.max_step_s,
-            self.adapt_time_s,
-            self.adapt_factor,
-            self.detector,
-        );
+        let gain = walk_gain(&clock.innovations, self.adapt_factor, self.detector);
         adaptation_episodes(&mut clock.innovations, gain, dt);
         let z = measurements(s);
         if dt > super::GAP_S {
@@ -352,6 +343,14 @@ pub fn restart_motion<const N: usize>(
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Innovations {
     pub mean: [f64; 2],
+    /// the variance white innovations of unit variance would give `mean` at the interval of
+    /// its last update, `a / (2 - a)` with `a = dt / adapt_time_s` (the bound of
+    /// [`walk_gain`] follows the rate the innovations come at: a log at 1 Hz moves the mean
+    /// ten times as far per innovation as one at 10 Hz)
+    pub mean_white_var: [f64; 2],
+    /// time since each innovation was last recorded, s ([`measure`]): a velocity measured
+    /// on every tenth sample moves its means by ten samples' share, not one
+    pub since_record_s: [f64; 2],
     /// the same over the fast [`Detector`]'s time
     pub fast_mean: [f64; 2],
     /// the variance of `fast_mean`'s departure from `misfit_mean` in these innovations: an
@@ -390,6 +389,8 @@ impl Default for Innovations {
     fn default() -> Self {
         Innovations {
             mean: [0.0; 2],
+            mean_white_var: [f64::INFINITY; 2],
+            since_record_s: [0.0; 2],
             fast_mean: [0.0; 2],
             fast_var: [f64::INFINITY; 2],
             misfit_mean: [0.0; 2],
@@ -467,6 +468,7 @@ pub fn record(innovations: &mut Innovations, k: usize, nu: f64, dt_s: f64, times
     let [adapt_time_s, misfit_time_s, detect_time_s] = times_s;
     let a = (dt_s / adapt_time_s).min(1.0);
     innovations.mean[k] += a * (nu - innovations.mean[k]);
+    innovations.mean_white_var[k] = a / (2.0 - a);
     let b = (dt_s / misfit_time_s).min(1.0);
     innovations.misfit_mean[k] += b * (nu - innovations.misfit_mean[k]);
     let [mu, mv] = innovations.misfit_mean;
@@ -504,6 +506,9 @@ pub fn measure<const N: usize>(
     detect_time_s: f64,
 ) -> usize {
     let mut measured = 0;
+    for t in innovations.since_record_s.iter_mut() {
+        *t += dt_s;
+    }
     for (j, zj) in z.iter().enumerate() {
         if zj.is_finite() {
             let innov = if j == PSI {
@@ -514,7 +519,9 @@ pub fn measure<const N: usize>(
             let s_var = update_scalar(x, p, j, innov, r_std[j] * r_std[j]);
             if j == 3 || j == 4 {
                 let times = [adapt_time_s, misfit_time_s, detect_time_s];
-                record(innovations, j - 3, innov / s_var.sqrt(), dt_s, times);
+                let k = j - 3;
+                let since_s = core::mem::take(&mut innovations.since_record_s[k]);
+                record(innovations, k, innov / s_var.sqrt(), since_s, times);
             }
             measured += 1;
         }
@@ -598,17 +605,28 @@ mod tests {
         detector: Detector,
         nu: impl Fn(f64, f64) -> f64,
     ) -> (Vec<f64>, Vec<f64>) {
+        adaptation_times_at(0.1, seed, until_s, detector, nu)
+    }
+
+    /// [`adaptation_times`] with the innovations coming every `dt` s.
+    fn adaptation_times_at(
+        dt: f64,
+        seed: u64,
+        until_s: f64,
+        detector: Detector,
+        nu: impl Fn(f64, f64) -> f64,
+    ) -> (Vec<f64>, Vec<f64>) {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let (dt, mut inn) = (0.1, Innovations::default());
+        let mut inn = Innovations::default();
         let (mut on, mut fast_only) = (Vec::new(), Vec::new());
         let slow = Detector { z: 0.0, ..detector };
         for k in 0..(until_s / dt) as usize {
             let t = k as f64 * dt;
-            let gain = walk_gain(&inn, dt, 10.0, 30.0, detector);
+            let gain = walk_gain(&inn, 30.0, detector);
             if gain > 1.0 {
                 on.push(t);
-                if walk_gain(&inn, dt, 10.0, 30.0, slow) == 1.0 {
+                if walk_gain(&inn, 30.0, slow) == 1.0 {
                     fast_only.push(t);
                 }
             }
@@ -682,6 +700,64 @@ mod tests {
                 "scale {scale}, offset {offset}: {n} episodes in 20 h"
             );
         }
+    }
+
+    const SLOW: Detector = Detector { z: 0.0, ..FAST };
+
+    #[test]
+    fn white_innovations_seldom_pass_the_slow_bound_at_any_rate() {
+        // 20 hours of white innovations of unit variance at 10 Hz, 2 Hz and 1 Hz: the 10 s
+        // mean's bound is 5 of its own spread at the rate the innovations come, so it is
+        // passed about as seldom at each. A bound set for 10 Hz alone (5 sqrt(a / (2 - a))
+        // with a = 0.1 s / 10 s) is 1.5 of the spread at 1 Hz, and white innovations passed it
+        // (u or v) 23 % of the time there: the weather walked its prior's width all the while
+        for dt in [0.1, 0.5, 1.0] {
+            let on: usize = (0..20)
+                .map(|seed| {
+                    adaptation_times_at(dt, seed, 3600.0, SLOW, |_, n| n)
+                        .0
+                        .len()
+                })
+                .sum();
+            let share = on as f64 * dt / (20.0 * 3600.0);
+            assert!(share < 1e-4, "dt {dt} s: on {share:.5} of the time");
+        }
+    }
+
+    #[test]
+    fn a_velocity_measured_on_every_tenth_sample_moves_the_means_at_their_own_time() {
+        // u and v measured once a second in a 10 Hz log (the other samples without them): a
+        // misfit of two units from 600 s passes the 10 s mean's bound (1.15 units at one
+        // innovation a second) within the 9 s of a mean moved by a 1 s share per measurement,
+        // not the 20 s of one moved by a 0.1 s share (its time 100 s); worst of 10 seeds 9 s
+        // (18 s with the 0.1 s share)
+        use rand::{RngExt, SeedableRng};
+        let mut worst: f64 = 0.0;
+        for seed in 0..10 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let (mut x, r_std) = (SVector::<f64, 6>::zeros(), [1.0; 6]);
+            let mut inn = Innovations::default();
+            let mut first_on = None;
+            for k in 0..7000usize {
+                let t = k as f64 * 0.1;
+                if first_on.is_none() && t >= 600.0 && walk_gain(&inn, 30.0, SLOW) > 1.0 {
+                    first_on = Some(t - 600.0);
+                }
+                let mut z = [f64::NAN; 6];
+                if k % 10 == 0 {
+                    for j in [3, 4] {
+                        let n: f64 = rng.sample(rand_distr::StandardNormal);
+                        z[j] = n + if t >= 600.0 { 2.0 } else { 0.0 };
+                    }
+                }
+                // a state known exactly: the innovation is the measurement, of unit variance
+                let mut p = SMatrix::<f64, 6, 6>::zeros();
+                x.fill(0.0);
+                measure(&mut x, &mut p, &z, &r_std, &mut inn, 0.1, 10.0, 60.0, 4.0);
+            }
+            worst = worst.max(first_on.expect("the misfit never passed the bound"));
+        }
+        assert!(worst < 12.0, "took up to {worst} s");
     }
 
     #[test]
