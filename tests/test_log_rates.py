@@ -12,6 +12,18 @@ from windward.estimate import circular_error_deg
 SEEDS = range(10, 16)
 
 
+def _runs(method, log_of):
+    """Median late error and `ok` share of each thesis-boat hold, its log made by `log_of`."""
+    medians, oks = [], []
+    for scenario in ("thesis-away", "thesis-facing"):
+        for seed in SEEDS:
+            sc = load_scenario(scenario).model_copy(update={"seed": seed})
+            m, ok = _late_error_and_ok(log_of(ww.simulate(sc).frame), method)
+            medians.append(m)
+            oks.append(ok)
+    return medians, oks
+
+
 def _late_error_and_ok(frame, method):
     res = ww.estimate(frame, "thesis-30ft", methods=[method])[method].to_pandas()
     late = frame["time_s"].to_numpy() > 100.0
@@ -28,15 +40,33 @@ def test_kalman_filters_keep_their_accuracy_on_a_log_written_once_a_second(metho
     # of the time at 1 Hz, the weather walked its prior's width all the while, and every
     # seed was 7-26 deg off and never `ok`. Measured after the fix: kalman 1.6-5.3 deg, `ok`
     # on 43-100 % of the samples; kalman-ned 1.3-8.5 deg
-    medians, oks = [], []
-    for scenario in ("thesis-away", "thesis-facing"):
-        for seed in SEEDS:
-            sc = load_scenario(scenario).model_copy(update={"seed": seed})
-            frame = ww.simulate(sc).frame.iloc[::10].reset_index(drop=True)
-            m, ok = _late_error_and_ok(frame, method)
-            medians.append(m)
-            oks.append(ok)
+    medians, oks = _runs(method, lambda frame: frame.iloc[::10].reset_index(drop=True))
     assert np.median(medians) < 4.0, medians
     assert np.mean(np.array(medians) < 10.0) >= 0.9, medians
     if method == "kalman":
         assert np.median(oks) > 0.5, oks
+
+
+def _helm_held_for_a_second(frame):
+    """The helm signals as a reader's 10 Hz grid holds a helm logged once a second."""
+    out = frame.copy()
+    ends = ("_throttle_pct", "_gear", "_shaft_rpm", "_steering_deg", "_azimuth_deg")
+    keep = np.arange(len(out)) % 10 == 0
+    for c in out.columns:
+        if c.endswith(ends) and not c.startswith("true_"):
+            out[c] = out[c].where(keep).ffill()
+    return out
+
+
+@pytest.mark.parametrize("method", ["kalman", "kalman-ned"])
+def test_a_helm_held_by_the_log_is_not_taken_for_a_wrong_model(method):
+    # the thesis boat's holds with the helm logged once a second on the 10 Hz grid (the
+    # DP pulses its gears ten times as often): the thrust between the helm's samples is
+    # unknown, and the filters widen their velocity measurements by what a hold hides, from
+    # how the held command changes (`Drive::held_force_var`). Without it the velocity
+    # innovations misfit at every helm sample and the filters said `model-doubt` on 82-100 %
+    # of the samples (kalman-ned 63-100 %; kalman 1.3-7.3 deg off); with it kalman is
+    # 1.1-4.7 deg off and `ok` on 76-100 %, kalman-ned `ok` on 75-100 %
+    medians, oks = _runs(method, _helm_held_for_a_second)
+    assert np.median(oks) > 0.7, oks
+    assert np.median(medians) < (3.0 if method == "kalman" else 4.0), medians

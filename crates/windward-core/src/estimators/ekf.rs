@@ -217,8 +217,10 @@ impl Common {
         gain > 1.0 && self.adapt_to_prior
     }
 
-    /// The measurement update: the measurements one by one ([`measure`]); returns whether
-    /// too few of them were applied for the sample to count (it is then `skipped`).
+    /// The measurement update: the measurements one by one ([`measure`]), the velocities'
+    /// variance widened by `held_velocity_var` (u, v, r: [`super::held_velocity_var`]);
+    /// returns whether too few of them were applied for the sample to count (it is then
+    /// `skipped`).
     #[inline]
     pub fn measurement_update<const N: usize>(
         &self,
@@ -227,12 +229,14 @@ impl Common {
         clock: &mut Clock,
         z: &[f64; 6],
         dt: f64,
+        held_velocity_var: &[f64; 3],
     ) -> bool {
         let measured = measure(
             x,
             p,
             z,
             &self.r_std,
+            held_velocity_var,
             &mut clock.innovations,
             dt,
             self.adapt_time_s,
@@ -499,6 +503,7 @@ pub fn measure<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     z: &[f64; 6],
     r_std: &[f64; 6],
+    held_velocity_var: &[f64; 3],
     innovations: &mut Innovations,
     dt_s: f64,
     adapt_time_s: f64,
@@ -516,7 +521,13 @@ pub fn measure<const N: usize>(
             } else {
                 zj - x[j]
             };
-            let s_var = update_scalar(x, p, j, innov, r_std[j] * r_std[j]);
+            // a velocity predicted over a helm the log held is off by what the hold hid
+            let held = if (3..6).contains(&j) {
+                held_velocity_var[j - 3]
+            } else {
+                0.0
+            };
+            let s_var = update_scalar(x, p, j, innov, r_std[j] * r_std[j] + held);
             if j == 3 || j == 4 {
                 let times = [adapt_time_s, misfit_time_s, detect_time_s];
                 let k = j - 3;
@@ -753,7 +764,9 @@ mod tests {
                 // a state known exactly: the innovation is the measurement, of unit variance
                 let mut p = SMatrix::<f64, 6, 6>::zeros();
                 x.fill(0.0);
-                measure(&mut x, &mut p, &z, &r_std, &mut inn, 0.1, 10.0, 60.0, 4.0);
+                measure(
+                    &mut x, &mut p, &z, &r_std, &[0.0; 3], &mut inn, 0.1, 10.0, 60.0, 4.0,
+                );
             }
             worst = worst.max(first_on.expect("the misfit never passed the bound"));
         }

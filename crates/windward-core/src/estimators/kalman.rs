@@ -27,7 +27,7 @@
 //! velocity innovations lies beyond 5 of its standard deviations: a persistent misfit, which
 //! is what a change of the weather gives (innovation-based adaptation).
 use super::Scale;
-use super::{ekf, ActuatorModel, ActuatorState, Estimate, Method, Sample};
+use super::{ekf, held_velocity_var, ActuatorModel, ActuatorState, Estimate, Method, Sample};
 use crate::model::{Model, Vessel};
 use nalgebra::{SMatrix, SVector};
 
@@ -53,6 +53,8 @@ pub struct KalmanState {
     pub p: M9,
     pub actuators: ActuatorState,
     pub tau: [f64; 3],
+    /// the actuator force's unmodelled integral over a hold ([`super::Drive::held_force_var`])
+    pub held_force_var: [[f64; 3]; 3],
     pub clock: ekf::Clock,
 }
 
@@ -348,6 +350,7 @@ impl Method for Kalman {
             p: M9::zeros(),
             actuators: ActuatorState::default(),
             tau: [0.0; 3],
+            held_force_var: [[0.0; 3]; 3],
             clock: ekf::Clock::default(),
         }
     }
@@ -374,7 +377,7 @@ impl Method for Kalman {
             next.p = M9::from_diagonal(&V9::from_iterator(self.p0_std.iter().map(|v| v * v)));
             next.clock.start(s.time_s);
             if let Some(drive) = self.actuators.drive_in_place(&mut next.actuators, s, 0.0) {
-                next.tau = drive.tau;
+                (next.tau, next.held_force_var) = (drive.tau, drive.held_force_var);
             }
         } else {
             // predict with the actuator force held over the interval; the bias walks faster
@@ -397,12 +400,19 @@ impl Method for Kalman {
                 next.actuators.restart_model_mean();
             }
             match self.actuators.drive_in_place(&mut next.actuators, s, dt) {
-                Some(drive) => next.tau = drive.tau,
+                Some(drive) => (next.tau, next.held_force_var) = (drive.tau, drive.held_force_var),
                 None => skipped = true,
             }
-            skipped |=
-                self.common
-                    .measurement_update(&mut next.x, &mut next.p, &mut next.clock, &z, dt);
+            // what a helm held by the log hides ([`super::Drive::held_force_var`])
+            let held = held_velocity_var(&self.model.m_inv, &next.held_force_var);
+            skipped |= self.common.measurement_update(
+                &mut next.x,
+                &mut next.p,
+                &mut next.clock,
+                &z,
+                dt,
+                &held,
+            );
             ekf::symmetrize(&mut next.p);
         }
         // the filter's own covariance of the bias, plus the thrust map's uncertainty

@@ -50,7 +50,7 @@
 //! chosen by `scripts/tune_kalman_environment.py` on its own seeds.
 use super::kalman::KalmanSettings;
 use super::scaled;
-use super::{ekf, plus, ActuatorModel, ActuatorState, Drive, Estimate};
+use super::{ekf, held_velocity_var, plus, ActuatorModel, ActuatorState, Drive, Estimate};
 use super::{Method, Sample};
 use crate::model::{to_body, to_earth, Model, Vessel};
 use crate::MAX_THRUSTERS;
@@ -776,9 +776,16 @@ impl<const N: usize> Method for EnvironmentFilter<N> {
                 Some(drive) => next.drive = drive,
                 None => skipped = true,
             }
-            skipped |=
-                self.common
-                    .measurement_update(&mut next.x, &mut next.p, &mut next.clock, &z, dt);
+            // what a helm held by the log hides ([`super::Drive::held_force_var`])
+            let held = held_velocity_var(&self.model.m_inv, &next.drive.held_force_var);
+            skipped |= self.common.measurement_update(
+                &mut next.x,
+                &mut next.p,
+                &mut next.clock,
+                &z,
+                dt,
+                &held,
+            );
             if let Some((std_mps, share)) = self.wind_sensor {
                 self.measure_wind(next, s, std_mps, share);
             }

@@ -486,6 +486,104 @@ pub struct ActuatorState {
     /// per parameter, the mean over [`MODEL_WINDOW_S`] of d(tau_NE)/dp times sigma_p, N
     pub model_sensitivity_ne: [[f64; 2]; MAX_PARAMS],
     pub model_elapsed_s: f64,
+    /// per thruster, how its logged command changes ([`HeldCommand`])
+    pub held: [HeldCommand; MAX_THRUSTERS],
+}
+
+/// How a thruster's logged command changes: the time since it last changed, over the last
+/// [`INPUT_NOISE_TIME_S`] the mean square of its changes (N^2), and the shortest time it was
+/// held between two changes lately (s; a minimum that relaxes by a factor e in
+/// [`HOLD_MEMORY_S`]). A
+/// filter holds each sample's command over the interval to the next
+/// ([`ActuatorModel::drive_in_place`]). Where the log holds the helm longer than the helm
+/// holds itself (a logger writing it once a second, or a reader's grid holding a 1 Hz
+/// signal at 10 Hz) the thrust in between is not the one held, and [`Drive::held_force_var`]
+/// says by how much. What tells the log's hold from the helm's: a logger holds every
+/// drive's command alike, so even the shortest hold of all of them lasts some samples. A
+/// helm that changes from one sample to the next at times (a DP's pulses, a lever moved),
+/// on any drive, is logged as often as it changes (a drive pulsing in and out of neutral
+/// holds itself for a while, its neighbour's command does not); so is one whose shortest
+/// hold is longer than [`HELD_MAX_S`] (a throttle set and left).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldCommand {
+    pub since_change_s: f64,
+    pub change_sq_n2: f64,
+    /// infinite until a hold between two changes has been seen (the time before the first
+    /// change is the log's start, not a hold)
+    pub shortest_hold_s: f64,
+    /// how many changes there have been (at most [`HOLDS_TO_TRUST`])
+    pub changes: u32,
+}
+
+impl Default for HeldCommand {
+    fn default() -> Self {
+        HeldCommand {
+            since_change_s: 0.0,
+            change_sq_n2: 0.0,
+            shortest_hold_s: f64::INFINITY,
+            changes: 0,
+        }
+    }
+}
+
+/// The time over which [`HeldCommand`] averages a command's changes, s.
+pub const INPUT_NOISE_TIME_S: f64 = 60.0;
+/// The time over which the shortest hold of a command is remembered, s (it relaxes by a
+/// factor e in this time): a logger's hold is the same all day, while a helm that holds
+/// itself (drives pulsing in and out of neutral together) does so for a while.
+pub const HOLD_MEMORY_S: f64 = 300.0;
+/// How many changes of the helm's commands, all drives together, before the shortest hold
+/// is taken as the log's: at the start of a hold a DP may pulse every drive's gear for a
+/// second before its throttles move from one sample to the next.
+pub const HOLDS_TO_TRUST: u32 = 10;
+/// The longest hold taken as the log's, s: loggers write a helm once a second or faster,
+/// and the readers hold a signal for up to 2 s (docs/readers.md); a helm held longer than
+/// that at every change was held by its helmsman.
+pub const HELD_MAX_S: f64 = 2.0;
+
+impl HeldCommand {
+    /// One sample's command `cmd_n`, `prev_n` the one held before it, `dt_s` after it.
+    #[inline]
+    fn record(&mut self, cmd_n: f64, prev_n: f64, dt_s: f64) {
+        self.since_change_s += dt_s.max(0.0);
+        if cmd_n == prev_n {
+            return;
+        }
+        let (change, hold) = (cmd_n - prev_n, self.since_change_s);
+        self.since_change_s = 0.0;
+        self.changes = (self.changes + 1).min(HOLDS_TO_TRUST);
+        if self.changes == 1 {
+            return;
+        }
+        if self.shortest_hold_s.is_infinite() {
+            (self.change_sq_n2, self.shortest_hold_s) = (change * change, hold);
+        } else {
+            let a = (hold / INPUT_NOISE_TIME_S).min(1.0);
+            self.change_sq_n2 += a * (change * change - self.change_sq_n2);
+            let relaxed = self.shortest_hold_s * (hold / HOLD_MEMORY_S).exp();
+            self.shortest_hold_s = relaxed.min(hold);
+        }
+    }
+
+    /// The variance of the integral over one hold of the thrust's departure from the held
+    /// command, N^2 s^2 (see [`Drive::held_force_var`]); `lag_s` the drive's time constant (0: none), `dt_s`
+    /// the log's interval at this sample, `hold_s` the shortest hold of all the drives'
+    /// commands ([`ActuatorModel::drive_in_place`]). The log's hold is that hold when it
+    /// spans three samples or more (2.5 of this interval, for a jittery clock), and none
+    /// when the helm changes from one sample to the next. A log whose rows themselves come
+    /// once a second or slower has none: a hold of its rows is the helm's as likely as not
+    /// (modelled as the log's, it put a thesis-boat hold at 1 Hz into `model-doubt` where
+    /// the shortest hold crept past two rows).
+    #[inline]
+    fn hold_var_n2s2(&self, lag_s: f64, dt_s: f64, hold_s: f64) -> f64 {
+        let hold = hold_s;
+        if hold > HELD_MAX_S || hold <= 2.5 * dt_s {
+            return 0.0;
+        }
+        // the share of a hold's variation the drive's lag lets through
+        let through = hold / (hold + lag_s.max(0.0));
+        through * self.change_sq_n2 * hold * hold / 3.0
+    }
 }
 
 impl ActuatorState {
@@ -506,6 +604,7 @@ impl Default for ActuatorState {
             started: false,
             model_sensitivity_ne: [[0.0; 2]; MAX_PARAMS],
             model_elapsed_s: 0.0,
+            held: [HeldCommand::default(); MAX_THRUSTERS],
         }
     }
 }
@@ -616,8 +715,44 @@ impl ActuatorModel {
         let mut tau = [0.0; 3];
         let started = state.started;
         self.average_sensitivities(state, s, dt_s);
+        // the log's hold of the helm: the shortest of the drives' shortest holds (one logger
+        // holds them all; a drive whose command changes from one sample to the next says the
+        // helm is logged as often as it changes)
+        let mut log_hold_s = f64::INFINITY;
+        if started && !self.gain_free {
+            let mut changes = 0;
+            for (i, c) in cmd.iter().enumerate().take(self.n) {
+                let held = &mut state.held[i];
+                held.record(*c, state.commanded_n[i], dt_s);
+                log_hold_s = log_hold_s.min(held.shortest_hold_s);
+                changes += held.changes;
+            }
+            if changes < HOLDS_TO_TRUST {
+                log_hold_s = f64::INFINITY;
+            }
+        }
         for (i, c) in cmd.iter().enumerate().take(self.n) {
             let t = self.spec(i);
+            let dir = t.thrust_direction_rad(s.angle_rad[i]);
+            if log_hold_s.is_finite() {
+                let lag_s = if t.rpm_source == crate::thruster::RpmSource::Measured {
+                    0.0
+                } else {
+                    t.time_constant_s
+                };
+                // the same error on every sample of the hold: times the samples it spans, so
+                // that the filter does not average it down as if each sample's were its own
+                let q = state.held[i].hold_var_n2s2(lag_s, dt_s, log_hold_s)
+                    * (log_hold_s / dt_s.max(1e-3));
+                if q > 0.0 {
+                    let d = t.tau(1.0, dir);
+                    for (r, row) in drive.held_force_var.iter_mut().enumerate() {
+                        for (k, v) in row.iter_mut().enumerate() {
+                            *v += q * d[r] * d[k];
+                        }
+                    }
+                }
+            }
             let thrust = if !started {
                 *c
             } else if self.gain_free {
@@ -632,7 +767,7 @@ impl ActuatorModel {
             };
             state.thrust_n[i] = thrust;
             state.commanded_n[i] = *c;
-            let ti = t.tau(thrust, t.thrust_direction_rad(s.angle_rad[i]));
+            let ti = t.tau(thrust, dir);
             tau[0] += ti[0];
             tau[1] += ti[1];
             tau[2] += ti[2];
@@ -644,11 +779,41 @@ impl ActuatorModel {
     }
 }
 
+/// The variance a held helm adds to a velocity measurement's innovation, [u, v, r]: the
+/// diagonal of `M⁻¹ V M⁻ᵀ`, `V` the thrust's unmodelled integral over a hold
+/// ([`Drive::held_force_var`]). Zeros when `V` is.
+#[inline]
+pub fn held_velocity_var(m_inv: &nalgebra::Matrix3<f64>, v: &[[f64; 3]; 3]) -> [f64; 3] {
+    if v.iter().flatten().all(|x| *x == 0.0) {
+        return [0.0; 3];
+    }
+    let vm = nalgebra::Matrix3::from_fn(|r, c| v[r][c]);
+    let w = m_inv * vm * m_inv.transpose();
+    [w[(0, 0)], w[(1, 1)], w[(2, 2)]]
+}
+
 /// The actuator force in the body frame, [X, Y, N]: in all, and each thruster's part.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Drive {
     pub tau: [f64; 3],
     pub each: [[f64; 3]; MAX_THRUSTERS],
+    /// The variance of the actuator force's unmodelled integral over a hold of the helm, body
+    /// frame [X, Y, N], N^2 s^2 (N^2 m^2 s^2 for the moment). Per thruster, from how its
+    /// command changes ([`HeldCommand`]): a command that changes by `Δ` after being held `T`
+    /// may have moved anywhere between, and the integral over the hold of the thrust it
+    /// leaves unmodelled has a variance of about `E[Δ²] T² / 3` (a straight ramp from one
+    /// value to the next gives `/ 4`, a DP's pulses, a new value every 0.1 s, about
+    /// `/ 2.2`: a unit test measures it within a factor 2 for both kinds), times
+    /// `T / (T + τ_d)` for the drive's own lag (τ_d its time constant), and times the
+    /// samples a hold spans (`T / dt`: the error is the same on each of them). The filters
+    /// take it as noise of their velocity measurements ([`held_velocity_var`]): a velocity
+    /// predicted over a held helm is off by `M⁻¹` times that integral, and for a helm that
+    /// does not wander off for good the error does not build up from hold to hold (taken as
+    /// process noise, a density `E[Δ²] T / 3`, it grew without bound and left a thesis-boat
+    /// hold `unobservable` for its whole five minutes, 19° off). Zero where the log holds the
+    /// helm no longer than the helm holds itself (the simulator's 10 Hz, a log of 1 Hz rows).
+    /// The drives' departures are taken as independent.
+    pub held_force_var: [[f64; 3]; 3],
 }
 
 impl ActuatorModel {
@@ -1237,5 +1402,141 @@ impl Method for Pipeline {
             }
             None => est,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The variance of the thrust a held log leaves unmodelled, integrated over a hold,
+    /// measured: a drive (lag `lag_s`) follows a helm that takes a new value every `helm_s`
+    /// (`walk`: a small step, else a DP's random pulse); the log's rows come every 0.1 s and
+    /// hold the helm as it was every `log_s` (a reader's grid). Returns (measured,
+    /// [`HeldCommand`]'s), N^2 s^2: the measured one is the variance of the integral, over
+    /// each hold, of the difference between the drive's thrust and the one a filter models
+    /// from the log.
+    fn densities(helm_s: f64, log_s: f64, lag_s: f64, seed: u64, walk: bool) -> (f64, f64) {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let (dt, row_s) = (0.01, 0.1);
+        let every = |t: f64| (t / dt).round() as usize;
+        let (helm_every, log_every, row_every) = (every(helm_s), every(log_s), every(row_s));
+        let a = (-dt / lag_s).exp();
+        let (mut helm, mut logged, mut row, mut thrust, mut model) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut held = HeldCommand::default();
+        let (mut integral, mut sums) = (0.0, Vec::new());
+        for k in 0..(4000.0 / dt) as usize {
+            if k % helm_every == 0 {
+                helm = if walk {
+                    // a helm that wanders: small steps, pulled weakly back to zero
+                    0.99 * helm + 100.0 * rng.random_range(-1.0..1.0)
+                } else {
+                    1000.0 * rng.random_range(-1.0..1.0)
+                };
+            }
+            if k % log_every == 0 {
+                if k > 0 {
+                    sums.push(integral);
+                }
+                integral = 0.0;
+                logged = helm;
+            }
+            if k % row_every == 0 {
+                // a row of the log: the filter holds its command until the next
+                if k > 0 {
+                    held.record(logged, row, row_s);
+                }
+                row = logged;
+            }
+            thrust = helm + (thrust - helm) * a;
+            model = row + (model - row) * a;
+            integral += (thrust - model) * dt;
+        }
+        let n = sums.len() as f64;
+        let mean = sums.iter().sum::<f64>() / n;
+        let var = sums.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        (var, held.hold_var_n2s2(lag_s, row_s, held.shortest_hold_s))
+    }
+
+    #[test]
+    fn a_held_helms_variance_is_the_thrust_it_leaves_unmodelled() {
+        // rows every 0.1 s; a helm of new values every 0.1 s through a 0.5 s lag, held by the
+        // log for 1 s or 0.5 s, and one that wanders in small steps, held for 1 s or 1.9 s:
+        // the variance from the command's changes is within a factor 2 of the measured one
+        // (0.87-1.38 of it for the pulses, 0.94-1.88 for the wandering helm, 3 seeds);
+        // logged as often as it changes there is none, and none is modelled
+        for seed in 0..3 {
+            for (log_s, walk) in [(1.0, false), (0.5, false), (1.0, true), (1.9, true)] {
+                let (measured, modelled) = densities(0.1, log_s, 0.5, seed, walk);
+                let ratio = modelled / measured;
+                assert!(
+                    (0.5..2.0).contains(&ratio),
+                    "log every {log_s} s (walk {walk}): modelled {modelled:.0}, measured {measured:.0}"
+                );
+            }
+            let (exact, none) = densities(0.1, 0.1, 0.5, seed, false);
+            assert!(exact < 1e-9, "logged at the helm's rate: {exact}");
+            assert_eq!(none, 0.0);
+        }
+    }
+
+    #[test]
+    fn a_helm_that_holds_itself_is_not_taken_for_a_logs_hold() {
+        // a DP's pulses with a neutral spell of 0.6 s now and then, and a throttle set and
+        // left for 30 s at a time: each changes from one row to the next at times, or holds
+        // longer than a logger would, so the log is taken to hold none of it
+        let (mut pulses, mut set) = (HeldCommand::default(), HeldCommand::default());
+        let (mut prev_p, mut prev_s) = (0.0, 0.0);
+        for k in 1..6000usize {
+            let p = if k % 50 < 6 {
+                0.0
+            } else {
+                200.0 + (k % 7) as f64 * 50.0
+            };
+            pulses.record(p, prev_p, 0.1);
+            prev_p = p;
+            let c = 1000.0 * ((k / 300) % 3) as f64;
+            set.record(c, prev_s, 0.1);
+            prev_s = c;
+        }
+        assert_eq!(pulses.hold_var_n2s2(0.5, 0.1, pulses.shortest_hold_s), 0.0);
+        assert_eq!(set.hold_var_n2s2(0.5, 0.1, set.shortest_hold_s), 0.0);
+        assert!(set.shortest_hold_s > HELD_MAX_S);
+    }
+
+    /// The held helm's variance of the thesis boat's drives after `n` samples at 0.1 s, the helm's
+    /// throttles from `port(k)` and `stbd(k)` (both ahead, wheel amidships).
+    fn thesis_held_var(n: usize, port: impl Fn(usize) -> f64, stbd: impl Fn(usize) -> f64) -> f64 {
+        let vessel: Vessel =
+            serde_json::from_str(include_str!("../../tests/data/vessel-thesis-30ft.json")).unwrap();
+        let model = ActuatorModel::new(&vessel, false);
+        let mut state = ActuatorState::default();
+        let mut last = 0.0;
+        for k in 0..n {
+            let mut s = Sample {
+                time_s: k as f64 * 0.1,
+                ..Sample::default()
+            };
+            (s.throttle[0], s.throttle[1]) = (port(k), stbd(k));
+            (s.gear[0], s.gear[1]) = (1.0, 1.0);
+            (s.angle_rad[0], s.angle_rad[1]) = (0.0, 0.0);
+            let drive = model
+                .drive_in_place(&mut state, &s, if k == 0 { 0.0 } else { 0.1 })
+                .unwrap();
+            last = drive.held_force_var[1][1] + drive.held_force_var[0][0];
+        }
+        last
+    }
+
+    #[test]
+    fn one_drive_logged_at_the_helms_rate_says_the_log_holds_no_helm() {
+        // both throttles held for 1 s by the log: a variance; the same port throttle with the
+        // starboard one changing at every sample (a drive that holds itself between pulses
+        // beside one that does not): none
+        let pulse = |k: usize| 0.2 + 0.1 * ((k / 10 * 7) % 5) as f64;
+        let busy = |k: usize| 0.2 + 0.05 * ((k * 3) % 4) as f64;
+        assert!(thesis_held_var(600, pulse, pulse) > 0.0);
+        assert_eq!(thesis_held_var(600, pulse, busy), 0.0);
     }
 }
