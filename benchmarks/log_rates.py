@@ -10,7 +10,8 @@ share of samples marked ``ok``).
 
     python benchmarks/log_rates.py [--seeds 4] [--methods kalman,kalman-ned,baseline]
 
-A diagnostic: nothing is tuned on it.
+A diagnostic: nothing is tuned on it. The numbers are in docs/estimators.md (*A helm held by
+the log*).
 """
 
 from __future__ import annotations
@@ -44,6 +45,18 @@ def _held(frame: pd.DataFrame, columns: list[str], every: int) -> pd.DataFrame:
     return out
 
 
+def _quantised(frame: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
+    """The helm as a bus carries it: throttle in whole per cent, angles in whole degrees,
+    shaft speed in tens of rpm."""
+    out = frame.copy()
+    for c in columns:
+        if c.endswith("_shaft_rpm"):
+            out[c] = (out[c] / 10.0).round() * 10.0
+        elif not c.endswith("_gear"):
+            out[c] = out[c].round()
+    return out
+
+
 def variants(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
     gnss_gaps = frame.copy()
     gnss_gaps.loc[np.arange(len(frame)) % 10 != 0, GNSS] = np.nan
@@ -54,7 +67,11 @@ def variants(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
         "rows at 1 Hz": frame.iloc[::10].reset_index(drop=True),
         "GNSS at 1 Hz, missing between": gnss_gaps,
         "GNSS at 1 Hz, held": _held(frame, GNSS, 10),
+        "helm at 5 Hz, held": _held(frame, helm, 2),
+        "helm at 2 Hz, held": _held(frame, helm, 5),
         "helm at 1 Hz, held": _held(frame, helm, 10),
+        "helm quantised (1 %, 1 deg)": _quantised(frame, helm),
+        "heading at 1 Hz, held": _held(frame, ["heading_deg", "r_dps"], 10),
         "all at 1 Hz, held on 10 Hz": _held(frame, GNSS + helm + ["heading_deg", "r_dps"], 10),
     }
 
