@@ -9,6 +9,11 @@ against the simulator's truth (median error after 100 s, then the median over ru
 share of samples marked ``ok``).
 
     python benchmarks/log_rates.py [--seeds 4] [--methods kalman,kalman-ned,baseline]
+        [--heldout]
+
+``--heldout``: the boats unlike the presets instead (benchmarks/heldout_boats.py: a 7 m RIB,
+a 15 m yacht, a 40 m ferry, each holding 60° off its moderate weather), with their exact
+models.
 
 A diagnostic: nothing is tuned on it. The numbers are in docs/estimators.md (*A helm held by
 the log*).
@@ -17,7 +22,9 @@ the log*).
 from __future__ import annotations
 
 import argparse
+import tomllib
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 import pandas as pd
@@ -76,18 +83,33 @@ def variants(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
     }
 
 
+def _cases(heldout: bool) -> list[tuple[Callable[[int], ww.Scenario], ww.Vessel | str]]:
+    """(scenario by seed, the estimators' vessel) per hold."""
+    if not heldout:
+        return [(lambda seed, name=name: load_scenario(name).model_copy(update={"seed": seed}),
+                 vessel) for name, vessel in SCENARIOS.items()]
+    from heldout_boats import VESSELS, WEATHER, scenario  # the sibling benchmark's boats
+
+    out = []
+    for name, weather in WEATHER.items():
+        data = tomllib.loads((VESSELS / f"{name}.toml").read_text())
+        out.append((lambda seed, data=data, weather=weather: scenario(data, weather, seed, {}),
+                    ww.load_vessel(data).exactly_known()))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--methods", default="kalman,kalman-ned,baseline,passive-observer")
+    ap.add_argument("--heldout", action="store_true", help="the held-out boats instead")
     args = ap.parse_args()
     methods = args.methods.split(",")
     warnings.simplefilter("ignore")
     rows = []
-    for scenario, vessel in SCENARIOS.items():
+    for scenario_of, vessel in _cases(args.heldout):
         for seed in range(args.seeds):
-            sc = load_scenario(scenario).model_copy(update={"seed": seed})
-            frame = ww.simulate(sc).frame
+            frame = ww.simulate(scenario_of(seed)).frame
             for name, log in variants(frame).items():
                 res = ww.estimate(log, vessel, methods=methods)
                 late = log["time_s"].to_numpy() > 100.0
@@ -95,7 +117,7 @@ def main() -> None:
                 for method, r in res.items():
                     f = r.to_pandas()
                     err = np.abs(circular_error_deg(f["weather_from_deg"].to_numpy(), truth))
-                    rows.append({"variant": name, "vessel": vessel, "method": method,
+                    rows.append({"variant": name, "method": method,
                                  "median_deg": float(np.nanmedian(err[late])),
                                  "ok_share": float(np.mean(f["status"].to_numpy()[late] == "ok"))})
     d = pd.DataFrame(rows)
@@ -105,7 +127,7 @@ def main() -> None:
                                                  ok_share=("ok_share", "mean")).reset_index()
     table["variant"] = pd.Categorical(table["variant"], order, ordered=True)
     print(f"{len(d) // len(methods)} runs per method ({args.seeds} seeds x "
-          f"{len(SCENARIOS)} scenarios x {len(order)} variants)")
+          f"{len(_cases(args.heldout))} boats' holds x {len(order)} variants)")
     print(table.sort_values(["variant", "method"]).to_string(index=False, float_format="%.2f"))
 
 
