@@ -38,8 +38,10 @@ def test_kalman_filters_keep_their_accuracy_on_a_log_written_once_a_second(metho
     # the simulated log kept (a logger at 1 Hz). The filters' bound on their innovations'
     # 10 s mean follows the rate the innovations come at: set for 10 Hz, it was passed most
     # of the time at 1 Hz, the weather walked its prior's width all the while, and every
-    # seed was 7-26 deg off and never `ok`. Measured after the fix: kalman 1.6-5.3 deg, `ok`
-    # on 43-100 % of the samples; kalman-ned 1.3-8.5 deg
+    # seed was 7-26 deg off and never `ok`. Measured with that fix: kalman 1.6-5.3 deg, `ok`
+    # on 43-100 % of the samples; kalman-ned 1.3-8.5 deg; and with the rows' hold of the helm
+    # taken into the velocity's noise (`Drive::held_force_var`): kalman 1.5-3.8 deg, `ok` on
+    # 68-100 %; kalman-ned 1.4-5.5 deg
     medians, oks = _runs(method, lambda frame: frame.iloc[::10].reset_index(drop=True))
     assert np.median(medians) < 4.0, medians
     assert np.mean(np.array(medians) < 10.0) >= 0.9, medians

@@ -502,8 +502,9 @@ pub struct ActuatorState {
 /// drive's command alike, so even the shortest hold of all of them lasts some samples. A
 /// helm that changes from one sample to the next at times (a DP's pulses, a lever moved),
 /// on any drive, is logged as often as it changes (a drive pulsing in and out of neutral
-/// holds itself for a while, its neighbour's command does not); so is one whose shortest
-/// hold is longer than [`HELD_MAX_S`] (a throttle set and left).
+/// holds itself for a while, its neighbour's command does not), unless the rows come more
+/// slowly than the drive answers; one whose shortest hold is longer than [`HELD_MAX_S`] (a
+/// throttle set and left) holds itself.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeldCommand {
     pub since_change_s: f64,
@@ -568,16 +569,16 @@ impl HeldCommand {
     /// The variance of the integral over one hold of the thrust's departure from the held
     /// command, N^2 s^2 (see [`Drive::held_force_var`]); `lag_s` the drive's time constant (0: none), `dt_s`
     /// the log's interval at this sample, `hold_s` the shortest hold of all the drives'
-    /// commands ([`ActuatorModel::drive_in_place`]). The log's hold is that hold when it
-    /// spans three samples or more (2.5 of this interval, for a jittery clock), and none
-    /// when the helm changes from one sample to the next. A log whose rows themselves come
-    /// once a second or slower has none: a hold of its rows is the helm's as likely as not
-    /// (modelled as the log's, it put a thesis-boat hold at 1 Hz into `model-doubt` where
-    /// the shortest hold crept past two rows).
+    /// commands ([`ActuatorModel::drive_in_place`]). The hold counts when it spans three
+    /// samples or more (2.5 of this interval, for a jittery clock: the log held the helm), or
+    /// when it is as long as the drive's lag or longer (rows that come more slowly than the
+    /// drive answers: what the helm did between them shows in the thrust). A helm that
+    /// changes from one sample to the next, on rows faster than the drive's lag (the
+    /// simulator's 10 Hz, a lag of 0.5-1 s), is logged as the drive can follow it: none.
     #[inline]
     fn hold_var_n2s2(&self, lag_s: f64, dt_s: f64, hold_s: f64) -> f64 {
         let hold = hold_s;
-        if hold > HELD_MAX_S || hold <= 2.5 * dt_s {
+        if hold > HELD_MAX_S || (hold <= 2.5 * dt_s && hold < lag_s) {
             return 0.0;
         }
         // the share of a hold's variation the drive's lag lets through
@@ -811,8 +812,9 @@ pub struct Drive {
     /// does not wander off for good the error does not build up from hold to hold (taken as
     /// process noise, a density `E[Δ²] T / 3`, it grew without bound and left a thesis-boat
     /// hold `unobservable` for its whole five minutes, 19° off). Zero where the log holds the
-    /// helm no longer than the helm holds itself (the simulator's 10 Hz, a log of 1 Hz rows).
-    /// The drives' departures are taken as independent.
+    /// helm no longer than the helm holds itself, on rows faster than the drive answers (the
+    /// simulator's 10 Hz); rows once a second get it. The drives' departures are taken as
+    /// independent.
     pub held_force_var: [[f64; 3]; 3],
 }
 
@@ -1417,9 +1419,21 @@ mod tests {
     /// each hold, of the difference between the drive's thrust and the one a filter models
     /// from the log.
     fn densities(helm_s: f64, log_s: f64, lag_s: f64, seed: u64, walk: bool) -> (f64, f64) {
+        densities_on_rows(helm_s, log_s, lag_s, seed, walk, 0.1)
+    }
+
+    /// [`densities`] with the log's rows every `row_s`.
+    fn densities_on_rows(
+        helm_s: f64,
+        log_s: f64,
+        lag_s: f64,
+        seed: u64,
+        walk: bool,
+        row_s: f64,
+    ) -> (f64, f64) {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let (dt, row_s) = (0.01, 0.1);
+        let dt = 0.01;
         let every = |t: f64| (t / dt).round() as usize;
         let (helm_every, log_every, row_every) = (every(helm_s), every(log_s), every(row_s));
         let a = (-dt / lag_s).exp();
@@ -1478,6 +1492,14 @@ mod tests {
             let (exact, none) = densities(0.1, 0.1, 0.5, seed, false);
             assert!(exact < 1e-9, "logged at the helm's rate: {exact}");
             assert_eq!(none, 0.0);
+            // rows themselves once a second, slower than the drive's 0.5 s lag: within a
+            // factor 2 as well (0.87-1.38)
+            let (measured, modelled) = densities_on_rows(0.1, 1.0, 0.5, seed, false, 1.0);
+            let ratio = modelled / measured;
+            assert!(
+                (0.5..2.0).contains(&ratio),
+                "rows at 1 s: {modelled:.0}, {measured:.0}"
+            );
         }
     }
 
