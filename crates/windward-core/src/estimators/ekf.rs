@@ -123,6 +123,8 @@ pub struct Common {
     pub detector: Detector,
     /// misfit z-score beyond which the status is `model-doubt` (0 = never)
     pub model_doubt_z: f64,
+    /// [`super::kalman::KalmanSettings::fix_wander_factor`]
+    pub fix_wander_factor: f64,
 }
 
 /// A filter state's clock, its innovations' means and its doubt latch.
@@ -236,7 +238,7 @@ impl Common {
             p,
             z,
             &self.r_std,
-            held_velocity_var,
+            (held_velocity_var, self.fix_wander_factor),
             &mut clock.innovations,
             dt,
             self.adapt_time_s,
@@ -355,6 +357,11 @@ pub struct Innovations {
     /// time since each innovation was last recorded, s ([`measure`]): a velocity measured
     /// on every tenth sample moves its means by ten samples' share, not one
     pub since_record_s: [f64; 2],
+    /// the position fixes' error variance as their innovations show it, N and E, m^2
+    /// (covariance matching: the mean over [`FIX_NOISE_TIME_S`] of `nu^2 - P_jj`); the fixes
+    /// are weighted by it where it is larger than the sensor's own ([`measure`])
+    pub fix_var_m2: [f64; 2],
+    pub since_fix_s: [f64; 2],
     /// the same over the fast [`Detector`]'s time
     pub fast_mean: [f64; 2],
     /// the variance of `fast_mean`'s departure from `misfit_mean` in these innovations: an
@@ -395,6 +402,8 @@ impl Default for Innovations {
             mean: [0.0; 2],
             mean_white_var: [f64::INFINITY; 2],
             since_record_s: [0.0; 2],
+            fix_var_m2: [0.0; 2],
+            since_fix_s: [0.0; 2],
             fast_mean: [0.0; 2],
             fast_var: [f64::INFINITY; 2],
             misfit_mean: [0.0; 2],
@@ -494,6 +503,18 @@ pub fn record(innovations: &mut Innovations, k: usize, nu: f64, dt_s: f64, times
     }
 }
 
+/// The time over which the position fixes' error variance is matched to their innovations,
+/// s ([`Innovations::fix_var_m2`]).
+pub const FIX_NOISE_TIME_S: f64 = 60.0;
+/// How many times what a wandering fix's innovations show beyond the sensor's own variance
+/// is added to it: the filter's position follows part of a slow wander, so its innovations
+/// show less than the wander. A fix whose innovations show no more than the sensor's own
+/// noise keeps its weight. Chosen by `scripts/tune_fix_wander.py` (docs/tune_fix_wander.txt):
+/// the error keeps falling, ever more slowly, as a wandering fix is widened towards not
+/// counting at all (the velocity then carries the motion), and 30 is the smallest factor
+/// within 0.1° of the grid's best.
+pub const FIX_WANDER_FACTOR: f64 = 30.0;
+
 /// The measurements one by one (NaN = not applied), updating the [`Innovations`]; returns
 /// how many were applied.
 #[inline]
@@ -503,7 +524,7 @@ pub fn measure<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     z: &[f64; 6],
     r_std: &[f64; 6],
-    held_velocity_var: &[f64; 3],
+    (held_velocity_var, fix_wander_factor): (&[f64; 3], f64),
     innovations: &mut Innovations,
     dt_s: f64,
     adapt_time_s: f64,
@@ -511,7 +532,11 @@ pub fn measure<const N: usize>(
     detect_time_s: f64,
 ) -> usize {
     let mut measured = 0;
-    for t in innovations.since_record_s.iter_mut() {
+    for t in innovations
+        .since_record_s
+        .iter_mut()
+        .chain(innovations.since_fix_s.iter_mut())
+    {
         *t += dt_s;
     }
     for (j, zj) in z.iter().enumerate() {
@@ -527,7 +552,18 @@ pub fn measure<const N: usize>(
             } else {
                 0.0
             };
-            let s_var = update_scalar(x, p, j, innov, r_std[j] * r_std[j] + held);
+            let mut r_var = r_std[j] * r_std[j] + held;
+            if j < 2 {
+                // a fix that wanders more than the sensor says (an ordinary GNSS: metres over
+                // minutes) is weighted by what its innovations show
+                let seen = innov * innov - p[(j, j)];
+                let since_s = core::mem::take(&mut innovations.since_fix_s[j]);
+                let a = (since_s / FIX_NOISE_TIME_S).min(1.0);
+                innovations.fix_var_m2[j] += a * (seen - innovations.fix_var_m2[j]);
+                let excess = (innovations.fix_var_m2[j] - r_var).max(0.0);
+                r_var += fix_wander_factor * excess;
+            }
+            let s_var = update_scalar(x, p, j, innov, r_var);
             if j == 3 || j == 4 {
                 let times = [adapt_time_s, misfit_time_s, detect_time_s];
                 let k = j - 3;
@@ -765,7 +801,16 @@ mod tests {
                 let mut p = SMatrix::<f64, 6, 6>::zeros();
                 x.fill(0.0);
                 measure(
-                    &mut x, &mut p, &z, &r_std, &[0.0; 3], &mut inn, 0.1, 10.0, 60.0, 4.0,
+                    &mut x,
+                    &mut p,
+                    &z,
+                    &r_std,
+                    (&[0.0; 3], 0.0),
+                    &mut inn,
+                    0.1,
+                    10.0,
+                    60.0,
+                    4.0,
                 );
             }
             worst = worst.max(first_on.expect("the misfit never passed the bound"));
@@ -785,5 +830,63 @@ mod tests {
             }
         });
         assert!(fast.is_empty(), "fired at {:?}", &fast[..fast.len().min(3)]);
+    }
+
+    /// Position fixes with an error `err(k)` at 10 Hz into [`measure`], the state known
+    /// exactly (its innovation is the fix's error); returns the fixes' weight, as variance,
+    /// after each sample (the sensor's own 0.5 m, widened by what the innovations show).
+    fn fix_weights(err: impl Fn(usize) -> f64, n: usize) -> Vec<f64> {
+        let (r_std, mut inn) = ([0.5, 0.5, 0.01, 0.05, 0.05, 0.01], Innovations::default());
+        let mut x = SVector::<f64, 6>::zeros();
+        (0..n)
+            .map(|k| {
+                let mut z = [f64::NAN; 6];
+                z[0] = err(k);
+                let mut p = SMatrix::<f64, 6, 6>::zeros();
+                x.fill(0.0);
+                measure(
+                    &mut x,
+                    &mut p,
+                    &z,
+                    &r_std,
+                    (&[0.0; 3], FIX_WANDER_FACTOR),
+                    &mut inn,
+                    0.1,
+                    10.0,
+                    60.0,
+                    4.0,
+                );
+                0.25 + FIX_WANDER_FACTOR * (inn.fix_var_m2[0] - 0.25).max(0.0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_fix_that_wanders_loses_its_weight_and_one_within_its_noise_keeps_it() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // a receiver wandering 2 m over 60 s (first order), and one with 0.25 m of white
+        // error (within the sensor's 0.5 m, as the simulator's default receiver)
+        let a = (-0.1f64 / 60.0).exp();
+        let mut wander = vec![0.0f64; 6000];
+        for k in 1..wander.len() {
+            let n: f64 = rng.sample(rand_distr::StandardNormal);
+            wander[k] = a * wander[k - 1] + 2.0 * (1.0 - a * a).sqrt() * n;
+        }
+        let white: Vec<f64> = (0..6000)
+            .map(|_| 0.25 * rng.sample::<f64, _>(rand_distr::StandardNormal))
+            .collect();
+        let wandering = fix_weights(|k| wander[k], wander.len());
+        let quiet = fix_weights(|k| white[k], white.len());
+        // after two minutes the wandering fix counts as if its error were metres
+        let late = wandering[1200..]
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min);
+        assert!(late > 4.0, "weight {late} m^2");
+        assert!(
+            quiet.iter().all(|w| *w == 0.25),
+            "the quiet fix lost its weight"
+        );
     }
 }

@@ -93,6 +93,10 @@ pub struct KalmanSettings {
     /// misfit z-score beyond which the status is `model-doubt` (0 = never; default
     /// [`super::MODEL_DOUBT_Z`])
     pub model_doubt_z: f64,
+    /// how many times what a position fix's innovations show beyond the sensor's variance is
+    /// added to its weight (0 = the sensor's own always; default
+    /// [`super::ekf::FIX_WANDER_FACTOR`], chosen by `scripts/tune_fix_wander.py`)
+    pub fix_wander_factor: f64,
 }
 
 /// What the Kalman filter's weather states are.
@@ -128,6 +132,7 @@ impl Default for KalmanSettings {
             weather_model: WeatherModel::default(),
             environment: Default::default(),
             model_doubt_z: super::MODEL_DOUBT_Z,
+            fix_wander_factor: super::ekf::FIX_WANDER_FACTOR,
         }
     }
 }
@@ -174,6 +179,7 @@ impl KalmanSettings {
             adapt_to_prior: self.adapt_to_prior,
             detector: self.detector()?,
             model_doubt_z: self.model_doubt_z,
+            fix_wander_factor: self.fix_wander_factor.max(0.0),
         })
     }
 }

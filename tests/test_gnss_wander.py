@@ -1,0 +1,39 @@
+"""A GNSS that wanders by metres over minutes, as an ordinary receiver does (docs/estimators.md,
+*A position fix that wanders*; scripts/tune_fix_wander.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import windward as ww
+from windward.config import load_scenario
+from windward.estimate import circular_error_deg
+
+VESSEL = ww.load_vessel("thesis-30ft").exactly_known()
+
+
+def _hold_with_receiver(scenario: str, seed: int, std_m: float, time_s: float) -> ww.Log:
+    data = load_scenario(scenario).model_copy(update={"seed": seed}).model_dump(mode="python")
+    data["sensors"] = dict(data.get("sensors") or {})
+    data["sensors"]["gnss_position"] = {"noise_std_m": std_m, "time_constant_s": time_s}
+    return ww.simulate(ww.load_scenario(data))
+
+
+def test_kalman_takes_a_wandering_fix_for_a_wandering_fix_not_for_motion():
+    # the thesis boat holding station with a receiver whose error wanders 2 m over 60 s (the
+    # simulator's default is 0.3 m over 30 s; the filters take a fix as 0.5 m, white). The
+    # fixes' weight now follows what their innovations show: before, the wander was taken
+    # for motion and the motion for force, and kalman was 2.4-9.6 deg off (median 6.1, the
+    # truth within 1 sigma 32 % of the time); measured now 0.7-6.0 deg (median 1.9, 67 %)
+    medians, within = [], []
+    for scenario in ("thesis-away", "thesis-facing"):
+        for seed in range(10, 16):
+            log = _hold_with_receiver(scenario, seed, 2.0, 60.0)
+            res = ww.estimate(log, VESSEL, methods=["kalman"])["kalman"].to_pandas()
+            late = log["time_s"].to_numpy() > 100.0
+            err = np.abs(circular_error_deg(res["weather_from_deg"].to_numpy(),
+                                            log["true_weather_from_deg"].to_numpy()))[late]
+            medians.append(float(np.median(err)))
+            within.append(float(np.mean(err < res["sigma_deg"].to_numpy()[late])))
+    assert np.median(medians) < 3.0, medians
+    assert np.mean(within) > 0.5, within
