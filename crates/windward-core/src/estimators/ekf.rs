@@ -782,7 +782,7 @@ mod tests {
         let mut worst: f64 = 0.0;
         for seed in 0..10 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            let (mut x, r_std) = (SVector::<f64, 6>::zeros(), [1.0; 6]);
+            let r_std = [1.0; 6];
             let mut inn = Innovations::default();
             let mut first_on = None;
             for k in 0..7000usize {
@@ -798,20 +798,7 @@ mod tests {
                     }
                 }
                 // a state known exactly: the innovation is the measurement, of unit variance
-                let mut p = SMatrix::<f64, 6, 6>::zeros();
-                x.fill(0.0);
-                measure(
-                    &mut x,
-                    &mut p,
-                    &z,
-                    &r_std,
-                    (&[0.0; 3], 0.0),
-                    &mut inn,
-                    0.1,
-                    10.0,
-                    60.0,
-                    4.0,
-                );
+                measure_known_state(&z, &r_std, 0.0, &mut inn);
             }
             worst = worst.max(first_on.expect("the misfit never passed the bound"));
         }
@@ -832,30 +819,34 @@ mod tests {
         assert!(fast.is_empty(), "fired at {:?}", &fast[..fast.len().min(3)]);
     }
 
+    /// One sample's measurements `z` at 10 Hz into [`measure`] with the state known exactly
+    /// (zero, with no covariance): each innovation is its measurement.
+    fn measure_known_state(z: &[f64; 6], r_std: &[f64; 6], wander: f64, inn: &mut Innovations) {
+        let (mut x, mut p) = (SVector::<f64, 6>::zeros(), SMatrix::<f64, 6, 6>::zeros());
+        measure(
+            &mut x,
+            &mut p,
+            z,
+            r_std,
+            (&[0.0; 3], wander),
+            inn,
+            0.1,
+            10.0,
+            60.0,
+            4.0,
+        );
+    }
+
     /// Position fixes with an error `err(k)` at 10 Hz into [`measure`], the state known
     /// exactly (its innovation is the fix's error); returns the fixes' weight, as variance,
     /// after each sample (the sensor's own 0.5 m, widened by what the innovations show).
     fn fix_weights(err: impl Fn(usize) -> f64, n: usize) -> Vec<f64> {
         let (r_std, mut inn) = ([0.5, 0.5, 0.01, 0.05, 0.05, 0.01], Innovations::default());
-        let mut x = SVector::<f64, 6>::zeros();
         (0..n)
             .map(|k| {
                 let mut z = [f64::NAN; 6];
                 z[0] = err(k);
-                let mut p = SMatrix::<f64, 6, 6>::zeros();
-                x.fill(0.0);
-                measure(
-                    &mut x,
-                    &mut p,
-                    &z,
-                    &r_std,
-                    (&[0.0; 3], FIX_WANDER_FACTOR),
-                    &mut inn,
-                    0.1,
-                    10.0,
-                    60.0,
-                    4.0,
-                );
+                measure_known_state(&z, &r_std, FIX_WANDER_FACTOR, &mut inn);
                 0.25 + FIX_WANDER_FACTOR * (inn.fix_var_m2[0] - 0.25).max(0.0)
             })
             .collect()
