@@ -37,3 +37,22 @@ def test_kalman_takes_a_wandering_fix_for_a_wandering_fix_not_for_motion():
             within.append(float(np.mean(err < res["sigma_deg"].to_numpy()[late])))
     assert np.median(medians) < 3.0, medians
     assert np.mean(within) > 0.5, within
+
+
+def test_a_fix_that_jumps_for_twenty_seconds_does_not_throw_the_estimate():
+    # multipath: the fix jumps 8 m north for 20 s and back. Before, the filters took the jump
+    # for motion and force (the p95 error after 100 s of the four built-in holds, 4 seeds:
+    # median 25.6 deg, worst 37.5); the jump's innovations now widen the fixes until it is
+    # over. Measured on these 12 runs: p95 1.8-6.2 deg
+    p95s = []
+    for scenario in ("thesis-away", "thesis-facing"):
+        for seed in range(10, 16):
+            log = ww.simulate(load_scenario(scenario).model_copy(update={"seed": seed}))
+            frame = log.frame.copy()
+            t = frame["time_s"].to_numpy()
+            frame.loc[(t >= 150.0) & (t < 170.0), "north_m"] += 8.0
+            res = ww.estimate(frame, VESSEL, methods=["kalman"])["kalman"].to_pandas()
+            err = np.abs(circular_error_deg(res["weather_from_deg"].to_numpy(),
+                                            frame["true_weather_from_deg"].to_numpy()))
+            p95s.append(float(np.percentile(err[t > 100.0], 95)))
+    assert max(p95s) < 10.0, p95s
