@@ -41,9 +41,10 @@ def test_kalman_takes_a_wandering_fix_for_a_wandering_fix_not_for_motion():
 
 def test_a_fix_that_jumps_for_twenty_seconds_does_not_throw_the_estimate():
     # multipath: the fix jumps 8 m north for 20 s and back. Before, the filters took the jump
-    # for motion and force (the p95 error after 100 s of the four built-in holds, 4 seeds:
-    # median 25.6 deg, worst 37.5); the jump's innovations now widen the fixes until it is
-    # over. Measured on these 12 runs: p95 1.8-6.2 deg
+    # for motion and force (benchmarks/gnss_errors.py, the p95 error after 100 s of the four
+    # built-in holds, 4 seeds: median 25.6 deg, worst 37.5); the jump's innovations now
+    # widen the fixes until it is over (2.3, worst 4.6). Measured on these 12 runs: p95
+    # 1.8-6.2 deg
     p95s = []
     for scenario in ("thesis-away", "thesis-facing"):
         for seed in range(10, 16):
