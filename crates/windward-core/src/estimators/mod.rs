@@ -491,7 +491,7 @@ pub struct ActuatorState {
 }
 
 /// How a thruster's logged command changes: the time since it last changed, over the last
-/// [`INPUT_NOISE_TIME_S`] the mean square of its changes (N^2), and the shortest time it was
+/// [`HELD_CHANGE_TIME_S`] the mean square of its changes (N^2), and the shortest time it was
 /// held between two changes lately (s; a minimum that relaxes by a factor e in
 /// [`HOLD_MEMORY_S`]). A
 /// filter holds each sample's command over the interval to the next
@@ -528,7 +528,7 @@ impl Default for HeldCommand {
 }
 
 /// The time over which [`HeldCommand`] averages a command's changes, s.
-pub const INPUT_NOISE_TIME_S: f64 = 60.0;
+pub const HELD_CHANGE_TIME_S: f64 = 60.0;
 /// The time over which the shortest hold of a command is remembered, s (it relaxes by a
 /// factor e in this time): a logger's hold is the same all day, while a helm that holds
 /// itself (drives pulsing in and out of neutral together) does so for a while.
@@ -559,7 +559,7 @@ impl HeldCommand {
         if self.shortest_hold_s.is_infinite() {
             (self.change_sq_n2, self.shortest_hold_s) = (change * change, hold);
         } else {
-            let a = (hold / INPUT_NOISE_TIME_S).min(1.0);
+            let a = (hold / HELD_CHANGE_TIME_S).min(1.0);
             self.change_sq_n2 += a * (change * change - self.change_sq_n2);
             let relaxed = self.shortest_hold_s * (hold / HOLD_MEMORY_S).exp();
             self.shortest_hold_s = relaxed.min(hold);
@@ -568,7 +568,7 @@ impl HeldCommand {
 
     /// The variance of the integral over one hold of the thrust's departure from the held
     /// command, N^2 s^2 (see [`Drive::held_force_var`]); `lag_s` the drive's time constant (0: none), `dt_s`
-    /// the log's interval at this sample, `hold_s` the shortest hold of all the drives'
+    /// the log's interval at this sample, `hold` the shortest hold of all the drives'
     /// commands ([`ActuatorModel::drive_in_place`]). The hold counts when it spans three
     /// samples or more (2.5 of this interval, for a jittery clock: the log held the helm), or
     /// when it is as long as the drive's lag or longer (rows that come more slowly than the
@@ -576,8 +576,7 @@ impl HeldCommand {
     /// changes from one sample to the next, on rows faster than the drive's lag (the
     /// simulator's 10 Hz, a lag of 0.5-1 s), is logged as the drive can follow it: none.
     #[inline]
-    fn hold_var_n2s2(&self, lag_s: f64, dt_s: f64, hold_s: f64) -> f64 {
-        let hold = hold_s;
+    fn hold_var_n2s2(&self, lag_s: f64, dt_s: f64, hold: f64) -> f64 {
         if hold > HELD_MAX_S || (hold <= 2.5 * dt_s && hold < lag_s) {
             return 0.0;
         }
