@@ -35,12 +35,11 @@ RECEIVERS = {"default receiver (0.3 m, 30 s)": None, "receiver 2 m, 60 s": (2.0,
 
 
 def simulate(hold: str, seed: int, receiver: tuple[float, float] | None) -> pd.DataFrame:
-    data = load_scenario(hold).model_copy(update={"seed": seed}).model_dump(mode="python")
+    sc = load_scenario(hold).with_changes(seed=seed)
     if receiver is not None:
-        data["sensors"] = dict(data.get("sensors") or {})
-        data["sensors"]["gnss_position"] = {"noise_std_m": receiver[0],
-                                            "time_constant_s": receiver[1]}
-    return ww.simulate(ww.load_scenario(data)).frame
+        gnss = {"noise_std_m": receiver[0], "time_constant_s": receiver[1]}
+        sc = sc.with_changes(sensors=sc.sensors.model_dump() | {"gnss_position": gnss})
+    return ww.simulate(sc).frame
 
 
 def variants(hold: str, seed: int) -> dict[str, pd.DataFrame]:

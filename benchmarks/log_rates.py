@@ -86,7 +86,7 @@ def variants(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
 def _cases(heldout: bool) -> list[tuple[Callable[[int], ww.Scenario], ww.Vessel | str]]:
     """(scenario by seed, the estimators' vessel) per hold."""
     if not heldout:
-        return [(lambda seed, name=name: load_scenario(name).model_copy(update={"seed": seed}),
+        return [(lambda seed, name=name: load_scenario(name).with_changes(seed=seed),
                  vessel) for name, vessel in SCENARIOS.items()]
     from heldout_boats import VESSELS, WEATHER, scenario  # the sibling benchmark's boats
 

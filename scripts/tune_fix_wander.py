@@ -47,11 +47,11 @@ NEAR_BEST_DEG = 0.1
 
 
 def log_of(hold: str, seed: int, gnss: tuple[float, float] | None) -> pd.DataFrame:
-    data = load_scenario(hold).model_copy(update={"seed": seed}).model_dump(mode="python")
+    sc = load_scenario(hold).with_changes(seed=seed)
     if gnss is not None:
-        data["sensors"] = dict(data.get("sensors") or {})
-        data["sensors"]["gnss_position"] = {"noise_std_m": gnss[0], "time_constant_s": gnss[1]}
-    return ww.simulate(ww.load_scenario(data)).frame
+        receiver = {"noise_std_m": gnss[0], "time_constant_s": gnss[1]}
+        sc = sc.with_changes(sensors=sc.sensors.model_dump() | {"gnss_position": receiver})
+    return ww.simulate(sc).frame
 
 
 def main() -> None:

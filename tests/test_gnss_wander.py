@@ -13,10 +13,10 @@ VESSEL = ww.load_vessel("thesis-30ft").exactly_known()
 
 
 def _hold_with_receiver(scenario: str, seed: int, std_m: float, time_s: float) -> ww.Log:
-    data = load_scenario(scenario).model_copy(update={"seed": seed}).model_dump(mode="python")
-    data["sensors"] = dict(data.get("sensors") or {})
-    data["sensors"]["gnss_position"] = {"noise_std_m": std_m, "time_constant_s": time_s}
-    return ww.simulate(ww.load_scenario(data))
+    sc = load_scenario(scenario)
+    receiver = {"noise_std_m": std_m, "time_constant_s": time_s}
+    return ww.simulate(sc.with_changes(seed=seed, sensors=sc.sensors.model_dump()
+                                       | {"gnss_position": receiver}))
 
 
 def test_kalman_takes_a_wandering_fix_for_a_wandering_fix_not_for_motion():
@@ -48,7 +48,7 @@ def test_a_fix_that_jumps_for_twenty_seconds_does_not_throw_the_estimate():
     p95s = []
     for scenario in ("thesis-away", "thesis-facing"):
         for seed in range(10, 16):
-            log = ww.simulate(load_scenario(scenario).model_copy(update={"seed": seed}))
+            log = ww.simulate(load_scenario(scenario).with_changes(seed=seed))
             frame = log.frame.copy()
             t = frame["time_s"].to_numpy()
             frame.loc[(t >= 150.0) & (t < 170.0), "north_m"] += 8.0

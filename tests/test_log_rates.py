@@ -17,7 +17,7 @@ def _runs(method, log_of):
     medians, oks = [], []
     for scenario in ("thesis-away", "thesis-facing"):
         for seed in SEEDS:
-            sc = load_scenario(scenario).model_copy(update={"seed": seed})
+            sc = load_scenario(scenario).with_changes(seed=seed)
             m, ok = _late_error_and_ok(log_of(ww.simulate(sc).frame), method)
             medians.append(m)
             oks.append(ok)
