@@ -10,6 +10,11 @@ error and the p95 error per run (their median over runs, and the worst run's p95
 share of samples ``ok``.
 
     python benchmarks/gnss_errors.py [--seeds 4] [--methods kalman,kalman-ned,baseline]
+        [--fixes-only]
+
+``--fixes-only``: every log without its velocity (a receiver that gives fixes alone, no SOG
+and COG, and no speed log): the filters then learn the motion from the fixes. The share of
+samples within ±1σ is printed beside the errors.
 
 A diagnostic: nothing is tuned on it (the fixes' weighting was chosen by
 scripts/tune_fix_wander.py on other seeds). The numbers are in docs/estimators.md (*A
@@ -42,8 +47,11 @@ def simulate(hold: str, seed: int, receiver: tuple[float, float] | None) -> pd.D
     return ww.simulate(sc).frame
 
 
-def variants(hold: str, seed: int) -> dict[str, pd.DataFrame]:
+def variants(hold: str, seed: int, fixes_only: bool = False) -> dict[str, pd.DataFrame]:
     out = {name: simulate(hold, seed, spec) for name, spec in RECEIVERS.items()}
+    if fixes_only:
+        for frame in out.values():
+            frame[["u_mps", "v_mps"]] = np.nan
     base = out["default receiver (0.3 m, 30 s)"]
     t = base["time_s"].to_numpy()
     jump = base.copy()
@@ -59,6 +67,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--methods", default="kalman,kalman-ned,baseline")
+    ap.add_argument("--fixes-only", action="store_true", help="the logs without velocity")
     args = ap.parse_args()
     methods = args.methods.split(",")
     warnings.simplefilter("ignore")
@@ -66,7 +75,7 @@ def main() -> None:
     for hold, vessel_name in HOLDS.items():
         vessel = ww.load_vessel(vessel_name).exactly_known()
         for seed in range(args.seeds):
-            for name, frame in variants(hold, seed).items():
+            for name, frame in variants(hold, seed, args.fixes_only).items():
                 late = frame["time_s"].to_numpy() > 100.0
                 truth = frame["true_weather_from_deg"].to_numpy()
                 for method, r in ww.estimate(frame, vessel, methods=methods).items():
@@ -75,12 +84,16 @@ def main() -> None:
                     rows.append({"variant": name, "method": method,
                                  "median_deg": float(np.nanmedian(err[late])),
                                  "p95_deg": float(np.nanpercentile(err[late], 95)),
+                                 "within_1sigma": float(np.mean(
+                                     err[late] <= f["sigma_deg"].to_numpy()[late])),
                                  "ok_share": float(np.mean(f["status"].to_numpy()[late] == "ok"))})
     d = pd.DataFrame(rows)
     table = d.groupby(["variant", "method"], sort=False).agg(
         median_deg=("median_deg", "median"), p95_deg=("p95_deg", "median"),
-        worst_p95_deg=("p95_deg", "max"), ok_share=("ok_share", "mean")).reset_index()
-    print(f"{args.seeds} seeds x {len(HOLDS)} holds per variant, exact models")
+        worst_p95_deg=("p95_deg", "max"), within_1sigma=("within_1sigma", "mean"),
+        ok_share=("ok_share", "mean")).reset_index()
+    print(f"{args.seeds} seeds x {len(HOLDS)} holds per variant, exact models"
+          + (", fixes only (no velocity)" if args.fixes_only else ""))
     print(table.to_string(index=False, float_format="%.2f"))
 
 

@@ -81,6 +81,27 @@ def test_missing_helm_signals_mark_the_sample_stale():
     assert "comes from" in meta["environment.windward.weatherFromTrue"]["description"]
 
 
+def test_a_fresh_fix_without_speed_over_ground_is_not_stale():
+    # a receiver that sends positions and no SOG or COG: the Kalman filters learn the
+    # motion from the fixes (tests/test_fixes_only.py), so the sample is fed, not stale
+    st = SignalState()
+    helm = [{"path": f"propulsion.{t}.{k}", "value": v} for t in ("port", "stbd")
+            for k, v in (("throttle", 0.1), ("transmission.gear", "Forward"))]
+    helm.append({"path": "steering.rudderAngle", "value": 0.0})
+    st.apply(json.dumps({"updates": [{"values": [
+        {"path": "navigation.headingTrue", "value": 0.5},
+        {"path": "navigation.position", "value": {"latitude": 57.7, "longitude": 11.9}},
+        *helm]}]}), 0.0)
+    vessel = ww.load_vessel("thesis-30ft")
+    s, stale = sample_of(st, vessel, 0.0, 0.0)
+    assert not stale and math.isnan(s["u_mps"]) and s["north_m"] == 0.0
+    # with neither a fix nor a velocity the motion is unknown: stale
+    later = SignalState()
+    later.apply(json.dumps({"updates": [{"values": [
+        {"path": "navigation.headingTrue", "value": 0.5}, *helm]}]}), 0.0)
+    assert sample_of(later, vessel, 0.0, 0.0)[1]
+
+
 def test_further_methods_publish_on_their_own_branches_with_metadata():
     from windward.live import method_path
 

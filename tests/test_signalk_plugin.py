@@ -198,3 +198,31 @@ def test_the_branches_setting_moves_every_published_path_and_its_metadata():
         assert a == b.replace("environment.windward", "environment.boat.weather").replace(
             "navigation.windward", "navigation.boat.advice"), (a, b)
     assert not any("windward" in p for p in moved)
+
+
+def test_the_plugin_feeds_a_fresh_fix_without_speed_over_ground_as_live_py_does():
+    # the plugin's sample rule is live.py's (tests/test_live.py): a fix and no SOG is fed,
+    # neither a fix nor a SOG is stale
+    script = """
+    const l = require(process.argv[1]);
+    const helm = [];
+    for (const t of ['port', 'stbd']) {
+      helm.push({path: `propulsion.${t}.throttle`, value: 0.1});
+      helm.push({path: `propulsion.${t}.transmission.gear`, value: 'Forward'});
+    }
+    helm.push({path: 'steering.rudderAngle', value: 0.0});
+    const th = [{id: 'port', usesThrottle: true, turns: true},
+                {id: 'stbd', usesThrottle: true, turns: true}];
+    const fix = new l.SignalState();
+    fix.apply({updates: [{values: [{path: 'navigation.headingTrue', value: 0.5},
+      {path: 'navigation.position', value: {latitude: 57.7, longitude: 11.9}}, ...helm]}]}, 0);
+    const none = new l.SignalState();
+    none.apply({updates: [{values: [{path: 'navigation.headingTrue', value: 0.5}, ...helm]}]}, 0);
+    const [s, stale] = l.sampleOf(fix, th, 0, 0);
+    process.stdout.write(JSON.stringify({stale, north: s.northM, u: String(s.uMps),
+                                         none: l.sampleOf(none, th, 0, 0)[1]}));
+    """
+    p = subprocess.run(["node", "-e", script, str(ROOT / "plugins/signalk/lib/live.js")],
+                       capture_output=True, text=True, check=True)
+    out = json.loads(p.stdout)
+    assert out == {"stale": False, "north": 0.0, "u": "NaN", "none": True}, out

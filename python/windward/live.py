@@ -152,7 +152,9 @@ def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
                          "u_mps": u, "v_mps": v, "r_radps": nan if r is None else r,
                          "throttle": [], "gear": [], "shaft_rpm": [], "angle_rad": []}
     rudder = g("steering.rudderAngle")
-    stale = heading is None or math.isnan(u)
+    # the motion from the velocity over ground, or from the fixes alone (a receiver that
+    # sends no SOG: the Kalman filters learn the velocity from the fixes)
+    stale = heading is None or (math.isnan(u) and math.isnan(north))
     gears = {"Forward": 1.0, "Neutral": 0.0, "Reverse": -1.0}
     for t in vessel.thrusters:
         base = f"propulsion.{t.id}"

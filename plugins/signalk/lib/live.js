@@ -121,7 +121,9 @@ function sampleOf (state, thrusters, tS, nowMs, staleS = 3.0) {
     angleRad: []
   }
   const rudder = g('steering.rudderAngle')
-  let stale = heading === null || Number.isNaN(u)
+  // the motion from the velocity over ground, or from the fixes alone (a receiver that
+  // sends no SOG: the Kalman filters learn the velocity from the fixes)
+  let stale = heading === null || (Number.isNaN(u) && Number.isNaN(north))
   const gears = { Forward: 1.0, Neutral: 0.0, Reverse: -1.0 }
   for (const t of thrusters) {
     const base = `propulsion.${t.id}`

@@ -5,7 +5,7 @@
 //! state's size; the motion states are the first six, [N, E, psi, u, v, r]. Each filter
 //! keeps its own model: its prediction, its prior, which states walk over a gap, and its
 //! lumped force and covariance.
-use super::{finish, time_step, Estimate, ForceEstimate, Sample};
+use super::{finish, time_step, Estimate, ForceEstimate, Sample, Status};
 use crate::angle::ssa;
 use nalgebra::{SMatrix, SVector};
 
@@ -25,16 +25,33 @@ pub fn measurements(s: &Sample) -> [f64; 6] {
     ]
 }
 
-/// The motion states from the first sample (a missing yaw rate as 0), or None when it lacks
-/// the position, the heading or the velocity.
+/// The motion states from the first sample (a missing yaw rate as 0, a missing velocity as
+/// at rest: the filters hold station, and the fixes that follow tell the velocity within
+/// seconds), or None when it lacks the position or the heading.
 #[inline]
 pub fn first_motion(s: &Sample) -> Option<[f64; 6]> {
     let z = measurements(s);
-    if z[..5].iter().any(|v| !v.is_finite()) {
+    if z[..3].iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let r = if z[5].is_finite() { z[5] } else { 0.0 };
-    Some([z[0], z[1], z[2], z[3], z[4], r])
+    let or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
+    Some([
+        z[0],
+        z[1],
+        z[2],
+        or_zero(z[3]),
+        or_zero(z[4]),
+        or_zero(z[5]),
+    ])
+}
+
+/// Whether a sample's measurements let it count (else it is `skipped`): the heading, and
+/// the position fix or the velocity over ground (a log of fixes alone, with no SOG and COG
+/// or speed log, tells the velocity through them).
+#[inline]
+pub fn counts(z: &[f64; 6]) -> bool {
+    let both = |a: f64, b: f64| a.is_finite() && b.is_finite();
+    z[PSI].is_finite() && (both(z[0], z[1]) || both(z[3], z[4]))
 }
 
 /// The fast change detector of [`walk_gain`]: the normalised u and v innovations' mean over
@@ -221,8 +238,8 @@ impl Common {
 
     /// The measurement update: the measurements one by one ([`measure`]), the velocities'
     /// variance widened by `held_velocity_var` (u, v, r: [`super::held_velocity_var`]);
-    /// returns whether too few of them were applied for the sample to count (it is then
-    /// `skipped`).
+    /// returns whether the sample is `skipped`: nothing applied, or not the heading with a
+    /// fix or a velocity ([`counts`]).
     #[inline]
     pub fn measurement_update<const N: usize>(
         &self,
@@ -245,7 +262,22 @@ impl Common {
             super::MISFIT_TIME_S,
             self.detector.time_s,
         );
-        measured < 5
+        measured == 0 || !counts(z)
+    }
+
+    /// With no velocity measured for [`VELOCITY_MEMORY_S`] (a log of fixes alone), the motion
+    /// rests on the fixes; when they wander beyond the sensor's own noise
+    /// ([`Innovations::fix_var_m2`], an ordinary receiver's metres over minutes) the filter
+    /// cannot tell the wander from motion, nor so the force from the boat's own acceleration
+    /// and damping, and its covariance does not know it (the wander is not white): the
+    /// estimate is then `unobservable`, not `ok`.
+    #[inline]
+    pub fn motion_unknown(&self, innovations: &Innovations) -> bool {
+        let unmeasured = innovations
+            .since_record_s
+            .iter()
+            .all(|&t| t > VELOCITY_MEMORY_S);
+        unmeasured && (0..2).any(|j| innovations.fix_var_m2[j] > self.r_std[j] * self.r_std[j])
     }
 
     /// The sample's estimate from the filter's lumped force (NED, N) and its covariance: the
@@ -266,7 +298,7 @@ impl Common {
         } else {
             psi_state
         };
-        let est = finish(&ForceEstimate {
+        let mut est = finish(&ForceEstimate {
             force_ne_n,
             cov,
             heading_rad,
@@ -274,6 +306,9 @@ impl Common {
             min_force_n: self.min_force_n,
             force_known: true,
         });
+        if est.status == Status::Ok && self.motion_unknown(&clock.innovations) {
+            est.status = Status::Unobservable;
+        }
         conclude(
             est,
             skipped,
@@ -503,6 +538,10 @@ pub fn record(innovations: &mut Innovations, k: usize, nu: f64, dt_s: f64, times
     }
 }
 
+/// A velocity last measured longer ago than this, s, is not being measured
+/// ([`Common::motion_unknown`]).
+pub const VELOCITY_MEMORY_S: f64 = 10.0;
+
 /// The time over which the position fixes' error variance is matched to their innovations,
 /// s ([`Innovations::fix_var_m2`]).
 pub const FIX_NOISE_TIME_S: f64 = 60.0;
@@ -564,6 +603,10 @@ pub fn measure<const N: usize>(
                 r_var += fix_wander_factor * excess;
             }
             let s_var = update_scalar(x, p, j, innov, r_var);
+            // the velocity's innovations alone feed the adaptation and the doubt: in a log of
+            // fixes alone a fix's innovations would, but an ordinary receiver's wander makes
+            // them far from white, and the adaptation then followed the wander (2 m over 60 s:
+            // 3.9 -> 11 deg; an 8 m jump's p95 5 -> 92 deg: docs/estimators.md)
             if j == 3 || j == 4 {
                 let times = [adapt_time_s, misfit_time_s, detect_time_s];
                 let k = j - 3;
@@ -879,5 +922,73 @@ mod tests {
             quiet.iter().all(|w| *w == 0.25),
             "the quiet fix lost its weight"
         );
+    }
+
+    fn common() -> Common {
+        Common {
+            r_std: [0.5, 0.5, 0.01, 0.03, 0.03, 0.01],
+            max_step_s: 0.1,
+            settle_s: 5.0,
+            min_force_n: 1.0,
+            adapt_time_s: 10.0,
+            adapt_factor: 30.0,
+            adapt_to_prior: true,
+            detector: Detector {
+                time_s: 2.0,
+                z: 0.0,
+            },
+            model_doubt_z: 5.0,
+            fix_wander_factor: FIX_WANDER_FACTOR,
+        }
+    }
+
+    #[test]
+    fn a_log_of_fixes_alone_starts_at_rest_and_its_samples_count() {
+        let fix = Sample {
+            north_m: 3.0,
+            east_m: -2.0,
+            heading_rad: 1.0,
+            ..Sample::default()
+        };
+        assert_eq!(first_motion(&fix), Some([3.0, -2.0, 1.0, 0.0, 0.0, 0.0]));
+        assert!(counts(&measurements(&fix)));
+        // the velocity alone counts as well; the heading is needed, and so is a fix or a
+        // velocity, each with both of its axes
+        let speed_log = Sample {
+            heading_rad: 1.0,
+            u_mps: 0.2,
+            v_mps: 0.0,
+            ..Sample::default()
+        };
+        assert!(counts(&measurements(&speed_log)));
+        assert_eq!(first_motion(&speed_log), None);
+        let no_heading = Sample {
+            heading_rad: f64::NAN,
+            ..fix
+        };
+        assert!(!counts(&measurements(&no_heading)) && first_motion(&no_heading).is_none());
+        let half_fix = Sample {
+            east_m: f64::NAN,
+            ..fix
+        };
+        assert!(!counts(&measurements(&half_fix)));
+    }
+
+    #[test]
+    fn fixes_that_wander_with_no_velocity_leave_the_motion_unknown() {
+        let c = common();
+        let mut inn = Innovations {
+            since_record_s: [VELOCITY_MEMORY_S + 1.0; 2],
+            ..Innovations::default()
+        };
+        // fixes within the sensor's noise: the motion rests on them
+        inn.fix_var_m2 = [0.2, 0.1];
+        assert!(!c.motion_unknown(&inn));
+        // a wander beyond it, and no velocity for longer than the memory
+        inn.fix_var_m2 = [0.2, 2.0];
+        assert!(c.motion_unknown(&inn));
+        // with a velocity measured within the memory the wander is weighed, not fatal
+        inn.since_record_s = [1.0, 1.0];
+        assert!(!c.motion_unknown(&inn));
     }
 }
