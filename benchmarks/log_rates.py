@@ -68,6 +68,8 @@ def variants(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
     gnss_gaps = frame.copy()
     gnss_gaps.loc[np.arange(len(frame)) % 10 != 0, GNSS] = np.nan
     helm = _helm(frame)
+    fixes_only = frame.copy()  # a receiver that gives no SOG and COG, and no speed log
+    fixes_only[["u_mps", "v_mps"]] = np.nan
     return {
         "10 Hz (as simulated)": frame,
         "rows at 2 Hz": frame.iloc[::5].reset_index(drop=True),
@@ -80,6 +82,8 @@ def variants(frame: pd.DataFrame) -> dict[str, pd.DataFrame]:
         "helm quantised (1 %, 1 deg)": _quantised(frame, helm),
         "heading at 1 Hz, held": _held(frame, ["heading_deg", "r_dps"], 10),
         "all at 1 Hz, held on 10 Hz": _held(frame, GNSS + helm + ["heading_deg", "r_dps"], 10),
+        "fixes only (no velocity)": fixes_only,
+        "fixes only, rows at 1 Hz": fixes_only.iloc[::10].reset_index(drop=True),
     }
 
 

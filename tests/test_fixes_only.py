@@ -32,7 +32,7 @@ def _run(scenario, method, vessel="thesis-30ft"):
 def test_the_kalman_filters_estimate_from_fixes_alone(method):
     # before, the filters waited for a sample with a velocity to start, and on a log of
     # fixes alone every sample was empty. Measured over these 12 runs: kalman 1.3-5.0 deg
-    # (median 2.6), kalman-ned 1.5-5.3 deg; within ±1σ 64-98 % and 42-100 % of the time
+    # (median 2.5), kalman-ned 1.5-5.3 deg; within ±1σ 64-98 % and 42-100 % of the time
     medians, within = [], []
     for hold in HOLDS:
         for seed in SEEDS:
