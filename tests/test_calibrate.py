@@ -272,3 +272,57 @@ def test_holds_at_two_headings_calibrate_only_when_they_share_one_weather():
     assert abs(p.loc["thrusters[0].gain_n", "value"] - 8600.0) < abs(9890.0 - 8600.0)
     assert res.rms_after_n < 0.3 * res.rms_before_n
     assert len(res.weather) == 2 and res.weather[0] == res.weather[1]
+
+
+def _fixes_alone(log: ww.Log) -> ww.Log:
+    frame = log.frame.copy()
+    frame[["u_mps", "v_mps"]] = np.nan
+    return ww.Log(frame, log.metadata)
+
+
+@pytest.mark.parametrize("seed", [3, 7])
+def test_a_sweep_logged_without_a_velocity_calibrates_from_the_fixes_slope(seed):
+    # a logger with GGA and no RMC: no SOG and COG. Before, calibrate found "0 windows of
+    # 20 s with heading and velocity"; now it takes the fixes' slope, and the planted
+    # errors are recovered as from the velocity (within 2.5 standard errors, and closer than
+    # the planted prior or within one standard error of it)
+    log = sweep(seed).without_truth()
+    res = calibrate(_fixes_alone(log), planted())
+    with_velocity = calibrate(log, planted()).parameters.set_index("name")
+    p = res.parameters.set_index("name")
+    for i in (0, 1):
+        for key, true in {"gain_n": 8600.0, "reverse_factor": 0.6}.items():
+            r = p.loc[f"thrusters[{i}].{key}"]
+            assert abs(r["value"] - true) < 2.5 * r["std_error"], (i, key, r.to_dict())
+            assert abs(r["value"] - true) < abs(r["prior"] - true) or abs(
+                r["prior"] - true) < r["std_error"], (i, key, r.to_dict())
+            # and about where the velocity put it
+            w = with_velocity.loc[f"thrusters[{i}].{key}"]
+            assert abs(r["value"] - w["value"]) < w["std_error"], (i, key, r["value"], w)
+    assert res.rms_after_n < 0.2 * res.rms_before_n
+    assert any("came from the fixes' slope" in n for n in res.notes), res.notes
+    assert not any("fixes' slope" in n for n in calibrate(log, planted()).notes)
+
+
+def test_the_fixes_slope_is_the_velocity_of_a_known_path():
+    from windward.readers.geo import velocity_from_fixes
+
+    # a boat drifting on a parabola and a sine (a quadratic fit is exact on the first and
+    # follows the second within its span), heading 30 deg, fixes at 10 Hz with a gap
+    t = np.arange(0.0, 120.0, 0.1)
+    north = 0.5 * 0.002 * t ** 2 + 0.05 * t
+    east = 0.4 * np.sin(2 * np.pi * t / 60.0)
+    psi = np.full_like(t, np.radians(30.0))
+    gap = (t > 50.0) & (t < 60.0)
+    north[gap] = np.nan
+    u, v = velocity_from_fixes(t, north, east, psi)
+    vn, ve = 0.002 * t + 0.05, 0.4 * 2 * np.pi / 60.0 * np.cos(2 * np.pi * t / 60.0)
+    u_true = vn * np.cos(psi) + ve * np.sin(psi)
+    v_true = -vn * np.sin(psi) + ve * np.cos(psi)
+    inside = (t > 3.0) & (t < 117.0) & ~((t > 46.0) & (t < 64.0))
+    assert np.max(np.abs(u[inside] - u_true[inside])) < 2e-3
+    assert np.max(np.abs(v[inside] - v_true[inside])) < 2e-3
+    # no fix within half the span: no velocity
+    assert np.isnan(u[(t > 53.0) & (t < 57.0)]).all()
+    # fewer than three fixes: nothing
+    assert np.isnan(velocity_from_fixes(t[:2], north[:2], east[:2], psi[:2])[0]).all()

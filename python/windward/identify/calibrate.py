@@ -53,6 +53,7 @@ from windward.identify.parameters import (
 )
 from windward.identify.weather import describe_weather, weather_line
 from windward.log import Log
+from windward.readers.geo import FIX_VELOCITY_SPAN_S, velocity_from_fixes
 
 #: Step between the balance's windows, s (each window spans two steps).
 BLOCK_S = 10.0
@@ -158,6 +159,8 @@ class _Blocks:
     n_blocks: int
     heading_deg: np.ndarray  # circular mean per window (NaN: window left out)
     lhs_ne: np.ndarray  # (n_blocks, 2): mean of R(psi) (M nu_dot + own) that is known
+    #: samples whose velocity came from the fixes' slope (the log had none there)
+    velocity_from_fixes: int = 0
 
     def mean(self, x: np.ndarray) -> np.ndarray:
         """Window means of the per-sample rows of ``x`` (NaN rows weigh nothing)."""
@@ -196,12 +199,23 @@ def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
     mean_w(d(R M nu)/dt) = -sum w'(t) R M nu dt / sum w dt, and R M nu_dot =
     d(R M nu)/dt - R S(r) M nu. So no velocity is differentiated: a single sample's noise,
     0.03 m/s at 10 Hz, differenced over a block, would give a 6 t boat 25 N of false force;
-    through the window it gives about 3 N, without the bias of a fitted slope."""
+    through the window it gives about 3 N, without the bias of a fitted slope. A sample
+    with no velocity takes the fixes' slope (:func:`velocity_from_fixes`), counted in
+    ``velocity_from_fixes``."""
     frame = log.frame if isinstance(log, Log) else log
     check_columns(frame.columns, vessel)
     cols = core_columns(frame, vessel)
     t = cols["time_s"]
     psi = cols["heading_rad"]
+    # a log with no velocity over ground (GGA alone, no SOG and COG): the fixes' own slope
+    no_velocity = ~(np.isfinite(cols["u_mps"]) & np.isfinite(cols["v_mps"]))
+    from_fixes = 0
+    if no_velocity.any():
+        u_fix, v_fix = velocity_from_fixes(t, cols["north_m"], cols["east_m"], psi)
+        fill = no_velocity & np.isfinite(u_fix) & np.isfinite(v_fix)
+        from_fixes = int(fill.sum())
+        cols["u_mps"] = np.where(fill, u_fix, cols["u_mps"])
+        cols["v_mps"] = np.where(fill, v_fix, cols["v_mps"])
     r = np.where(np.isfinite(cols["r_radps"]), cols["r_radps"], 0.0)
     ok = np.isfinite(psi) & np.isfinite(cols["u_mps"]) & np.isfinite(cols["v_mps"])
     phase = (t - t[0]) / BLOCK_S
@@ -216,7 +230,7 @@ def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
     i_fall = np.where(ok & (j >= 1) & (j <= n), j - 1, n)
     blocks = _Blocks(cols, i_rise, np.where(i_rise < n, rise * dt, 0.0), i_fall,
                      np.where(i_fall < n, (1.0 - rise) * dt, 0.0), n,
-                     np.full(n, np.nan), np.full((n, 2), np.nan))
+                     np.full(n, np.nan), np.full((n, 2), np.nan), from_fixes)
     if n == 0:
         return blocks
     # a window is used when its samples cover at least 95 % of it (the by-parts mean of
@@ -362,7 +376,8 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     headings = headings[np.isfinite(headings)]
     if len(headings) < 6:
         raise CalibrationError(f"calibrate: {len(headings)} windows of {2 * BLOCK_S:g} s "
-                               "with heading and velocity; expected at least 3 minutes of "
+                               "with heading and velocity (or fixes to take it from); expected "
+                               "at least 3 minutes of "
                                "station keeping")
     together = _span_deg(headings)
     span = together if one_weather or len(blocks) == 1 else max(
@@ -453,6 +468,12 @@ def calibrate(logs: list[Log | pd.DataFrame] | Log | pd.DataFrame, vessel: str |
     table = pd.DataFrame({"name": [p.name for p in params], "prior": prior, "value": x,
                           "std_error": se, "prior_std": prior_std})
     notes = []
+    derived = sum(b.velocity_from_fixes for b in blocks)
+    if derived:
+        notes.append(f"the velocity of {derived} samples came from the fixes' slope over "
+                     f"{FIX_VELOCITY_SPAN_S:g} s (the logs have no SOG and COG or speed log "
+                     "there): the boat's motion against the receiver's wander is then unseen, "
+                     "and the fit looser than with a velocity (docs/identification.md)")
     vague = [p.name for p, e, s0 in zip(params, se, prior_std, strict=True)
              if e > LITTLE_LEARNED_SHARE * s0]
     if vague:
