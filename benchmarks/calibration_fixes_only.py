@@ -22,23 +22,16 @@ import warnings
 import numpy as np
 
 from windward import bench
-from windward.config import load_scenario, load_vessel
-from windward.estimate import estimate
+from windward.config import load_vessel
 from windward.identify import calibrate
 from windward.log import Log
 from windward.perturb import perturbed_vessel
-from windward.sim import simulate_many
 
 
 def cell_scores(model, logs) -> np.ndarray:
     """Per cell: the median error, deg, and the share of samples within ±1σ."""
-    out = []
-    for log in logs:
-        r = estimate(log.without_truth(), model, methods=["kalman"])["kalman"]
-        r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
-        m = bench.cell_metrics(r, None)
-        out.append((m["median_error_deg"], m["coverage_1sigma"]))
-    return np.array(out)
+    return np.array([(m["median_error_deg"], m["coverage_1sigma"])
+                     for m in bench.kalman_cell_metrics(model, logs)])
 
 
 def without_velocity(log: Log) -> Log:
@@ -60,10 +53,7 @@ def main() -> None:
     print(f"{'vessel':13s} {'weather':11s} {'sweep':20s} median    p90  ±1σ share")
     for v in a.vessels:
         for k in a.weathers:
-            sweep = simulate_many([load_scenario(bench.sweep_scenario(v, k, a.base_seed))])[0]
-            cells = [bench.Cell(v, k, 30.0 * i, s) for s in range(2) for i in range(12)]
-            logs = simulate_many([load_scenario(bench.scenario_of(c, a.base_seed))
-                                  for c in cells])
+            sweep, logs = bench.calibration_case(v, k, a.base_seed)
             sweeps = {"with its velocity": sweep.without_truth(),
                       "fixes alone": without_velocity(sweep)}
             for name, log in sweeps.items():

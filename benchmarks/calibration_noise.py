@@ -23,20 +23,13 @@ import argparse
 import numpy as np
 
 from windward import bench
-from windward.config import load_scenario, load_vessel
-from windward.estimate import estimate
+from windward.config import load_vessel
 from windward.identify import calibrate
 from windward.perturb import perturbed_vessel
-from windward.sim import simulate_many
 
 
 def cell_medians(model, logs) -> np.ndarray:
-    out = []
-    for log in logs:
-        r = estimate(log.without_truth(), model, methods=["kalman"])["kalman"]
-        r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
-        out.append(bench.cell_metrics(r, None)["median_error_deg"])
-    return np.array(out)
+    return np.array([m["median_error_deg"] for m in bench.kalman_cell_metrics(model, logs)])
 
 
 def main() -> None:
@@ -53,10 +46,7 @@ def main() -> None:
     for v in a.vessels:
         truth = load_vessel(v)
         for k in a.weathers:
-            sweep = simulate_many([load_scenario(bench.sweep_scenario(v, k, a.base_seed))])[0]
-            cells = [bench.Cell(v, k, 30.0 * i, s) for s in range(2) for i in range(12)]
-            logs = simulate_many([load_scenario(bench.scenario_of(c, a.base_seed))
-                                  for c in cells])
+            sweep, logs = bench.calibration_case(v, k, a.base_seed)
             own = calibrate(sweep.without_truth(), truth)
             p = own.parameters
             move = float(np.max(np.abs((p["value"] - p["prior"]) / p["prior_std"])))

@@ -35,11 +35,9 @@ import time
 import numpy as np
 
 from windward import bench
-from windward.config import load_scenario, load_vessel
-from windward.estimate import estimate
+from windward.config import load_vessel
 from windward.identify import calibrate
 from windward.perturb import perturbed_vessel
-from windward.sim import simulate_many
 
 VESSELS = ("thesis-30ft", "cruiser-50ft", "supply")
 # the function `calibrate` shadows its module's name in windward.identify
@@ -47,15 +45,10 @@ calibrate_module = importlib.import_module("windward.identify.calibrate")
 
 
 def cell_scores(model, logs) -> list[dict]:
-    out = []
-    for log in logs:
-        r = estimate(log.without_truth(), model, methods=["kalman"])["kalman"]
-        r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
-        m = bench.cell_metrics(r, None)
-        out.append({"median": m["median_error_deg"], "cover": m.get("coverage_1sigma", np.nan),
-                    "ok": m.get("ok_share", np.nan),
-                    "ok_over_sigma": m.get("ok_error_over_sigma", np.nan)})
-    return out
+    return [{"median": m["median_error_deg"], "cover": m.get("coverage_1sigma", np.nan),
+             "ok": m.get("ok_share", np.nan),
+             "ok_over_sigma": m.get("ok_error_over_sigma", np.nan)}
+            for m in bench.kalman_cell_metrics(model, logs)]
 
 
 def main() -> None:
@@ -70,10 +63,7 @@ def main() -> None:
         perturbed = {v: perturbed_vessel(load_vessel(v), rng) for v in sorted(bench.NOMINAL)}
         for v in VESSELS:
             for k in bench.WEATHER_KINDS:
-                sweep = simulate_many([load_scenario(bench.sweep_scenario(v, k, base))])[0]
-                cells = [bench.Cell(v, k, 30.0 * i, s) for s in range(2) for i in range(12)]
-                logs = simulate_many([load_scenario(bench.scenario_of(c, base))
-                                      for c in cells])
+                sweep, logs = bench.calibration_case(v, k, base)
                 cases.append((base, v, k, perturbed[v], sweep.without_truth(), logs))
     print(f"{len(cases)} calibrations per setting, {sum(len(c[5]) for c in cases)} cells; "
           f"base seeds {a.base_seeds}")

@@ -184,6 +184,28 @@ def sweep_scenario(vessel: str, weather: str, base_seed: int) -> dict[str, Any]:
     return d
 
 
+def calibration_case(vessel: str, weather: str, base_seed: int) -> tuple[Log, list[Log]]:
+    """The calibration row's sweep in one weather (:func:`sweep_scenario`) and that weather's
+    cells (12 headings to the weather x 2 seeds), simulated: what the calibration
+    diagnostics (benchmarks/calibration_*.py, scripts/tune_calibration_noise.py) fit and
+    score."""
+    from windward.sim import simulate_many
+
+    sweep = simulate_many([load_scenario(sweep_scenario(vessel, weather, base_seed))])[0]
+    cells = [Cell(vessel, weather, 30.0 * i, s) for s in range(2) for i in range(12)]
+    return sweep, simulate_many([load_scenario(scenario_of(c, base_seed)) for c in cells])
+
+
+def kalman_cell_metrics(model: Vessel, logs: list[Log]) -> list[dict[str, float]]:
+    """`kalman` on each log with ``model``, scored against its truth (:func:`cell_metrics`)."""
+    out = []
+    for log in logs:
+        r = estimate(log.without_truth(), model, methods=["kalman"])["kalman"]
+        r.truth_from_deg = log["true_weather_from_deg"].to_numpy()
+        out.append(cell_metrics(r, None))
+    return out
+
+
 def calibrated_models(vessels: list[str], perturbed: dict[str, Vessel], weathers: list[str],
                       base_seed: int, workers: int | None = None
                       ) -> dict[tuple[str, str], tuple[Vessel | None, str, float]]:
