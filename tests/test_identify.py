@@ -139,6 +139,14 @@ def test_nan_rows_are_tolerated_and_bad_logs_are_named(calm_log, truth):
         idn.identify(ww.Log(f.drop(columns=["u_mps"]), {}), BASE)
     with pytest.raises(idn.IdentificationError, match="segment"):
         idn.identify(ww.Log(f.drop(columns=["segment"]), {}), BASE)
+    # a log of fixes alone (no SOG and COG): refused in one line naming what is expected
+    no_velocity = f.copy()
+    no_velocity[["u_mps", "v_mps"]] = np.nan
+    with pytest.raises(idn.IdentificationError, match=r"have no values; expected the "
+                                                      r"velocity over ground \(SOG") as e, \
+            pytest.warns(LogWarning):
+        idn.identify(ww.Log(no_velocity, dict(calm_log.metadata)), BASE)
+    assert "\n" not in str(e.value)
 
 
 def test_stepwise_thesis_procedure_is_as_good_as_its_damping_guess(calm_log, truth):

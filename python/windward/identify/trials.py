@@ -256,7 +256,10 @@ def trial_columns(logs: list[Log], vessel: Vessel
         cols = core_columns(log, vessel)
         bad = [k for k in ("u_mps", "v_mps", "heading_rad") if np.isnan(cols[k]).all()]
         if bad:
-            raise IdentificationError(f"log: columns {bad} have no values")
+            what = ("the heading" if bad == ["heading_rad"] else
+                    "the velocity over ground (SOG and COG, or a speed log), which the "
+                    "trials' fit compares the boat's response with")
+            raise IdentificationError(f"log: columns {bad} have no values; expected {what}")
         cols = dict(cols)
         cols["time_s"] = cols["time_s"] - cols["time_s"][0] + t_offset
         t_offset = cols["time_s"][-1] + 1000.0  # logs never touch
