@@ -8,6 +8,7 @@ import pytest
 
 import windward as ww
 from windward.config import load_scenario
+from windward.errors import LogWarning
 from windward.estimate import circular_error_deg
 
 SEEDS = range(10, 16)
@@ -64,6 +65,20 @@ def test_fixes_that_wander_with_no_velocity_are_not_called_ok():
         assert np.isfinite(res["weather_from_deg"].to_numpy()[t > 10.0]).all()
         oks.append(float(np.mean(res["status"].to_numpy()[t > 100.0] == "ok")))
     assert np.median(oks) < 0.1, oks
+
+
+def test_a_log_without_any_velocity_says_where_the_motion_comes_from():
+    frame = _fixes_only(ww.simulate(load_scenario("thesis-facing").with_changes(seed=1)).frame)
+    with pytest.warns(LogWarning) as got:
+        ww.estimate(frame, "thesis-30ft", methods=["kalman"])
+    said = [str(w.message) for w in got]
+    assert any(m.startswith("log: no velocity over ground in any row") for m in said), said
+    # a velocity missing in some rows only is just empty cells
+    some = ww.simulate(load_scenario("thesis-facing").with_changes(seed=1)).frame
+    some.loc[:100, ["u_mps", "v_mps"]] = np.nan
+    with pytest.warns(LogWarning) as got:
+        ww.estimate(some, "thesis-30ft", methods=["kalman"])
+    assert not any("no velocity over ground" in str(w.message) for w in got)
 
 
 def test_a_receiver_within_its_noise_keeps_its_fixes_ok():

@@ -249,6 +249,11 @@ class LogCheck:
                 f"{name} ({n} row{'s' if n > 1 else ''})" for name, (n, _) in self.empty.items())
                 + f", first at row {first}; expected a number in each row (a method skips a "
                 "sample that lacks a signal it reads)")
+            usable = self.rows - self.bad_time - self.backwards
+            if all(self.empty.get(c, (0, 0))[0] >= usable for c in ("u_mps", "v_mps")):
+                _warn("log: no velocity over ground in any row (u_mps, v_mps: no SOG and COG "
+                      "or speed log); the Kalman filters take the motion from the position "
+                      "fixes (docs/estimators.md, *A log of fixes alone*)")
         for name, (n, first, row) in self.out_of_range.items():
             _warn(f"log: {name} has {n} value{'s' if n > 1 else ''} out of range (first "
                   f"{first:g} at row {row}; expected {_RANGES[name.rsplit('_', 1)[-1]]}); "
