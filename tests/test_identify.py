@@ -177,6 +177,8 @@ def test_trials_program_checklist_and_scenario():
     assert "angle_offset_deg" not in otter.checklist()
     # and of each idle thrust, for the drives with a linear map (the otter's are quadratic)
     assert "idle_astern_n" in text and "idle thrust (for light" not in otter.checklist()
+    # and where the GNSS antenna is, for every boat
+    assert "gnss_antenna_m" in text and "gnss_antenna_m" in otter.checklist()
 
 
 def test_a_boat_without_sway_force_holds_sway_at_the_base():

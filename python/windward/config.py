@@ -406,6 +406,7 @@ class _VesselRules(_Strict):
             "damping": self.damping.to_core(),
             "windage": self.windage.model_dump(),
             "wave_drift_abeam_ratio": self.wave_drift_abeam_ratio,
+            "gnss_antenna_m": list(self.gnss_antenna_m),
             "thrusters": [t.to_core() for t in self.thrusters],
             "uncertainty_correlation": (None if self.uncertainty_correlation is None
                                         else core_form(self.uncertainty_correlation)),
@@ -427,7 +428,8 @@ Vessel = core_section(
                "mass": (MassProperties, ...), "damping": (DampingCoefficients, ...),
                "sources": (dict[str, str], Field(default_factory=dict))},
     order=["name", "description", "length_m", "beam_m", "mass", "damping", "windage",
-           "wave_drift_abeam_ratio", "thrusters", "uncertainty_correlation", "sources"])
+           "wave_drift_abeam_ratio", "gnss_antenna_m", "thrusters", "uncertainty_correlation",
+           "sources"])
 
 
 # ----------------------------------------------------------------------------- scenario

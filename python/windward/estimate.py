@@ -282,6 +282,20 @@ def _warn(message: str) -> None:
     warnings.warn(LogWarning(message), stacklevel=3)
 
 
+def at_origin(cols: dict[str, Any], vessel: Vessel) -> dict[str, Any]:
+    """The core columns with the GNSS fix and velocity referred from the vessel's antenna
+    (``gnss_antenna_m``) to its body origin, by the estimators' own rule (the core's
+    ``Sample::at_origin``: the fix less R(psi) p, the velocity less r z x p where the yaw
+    rate is known). For the offline fits, which read the columns without the core's
+    pipeline (the pipeline refers every sample itself). The same dict at [0, 0]."""
+    if not any(vessel.gnss_antenna_m):
+        return cols
+    ref = _core.at_origin(vessel.to_core_json(), *(np.ascontiguousarray(cols[k], dtype=float)
+                          for k in ("north_m", "east_m", "heading_rad", "u_mps", "v_mps",
+                                    "r_radps")))
+    return {**cols, **{k: np.asarray(v) for k, v in ref.items()}}
+
+
 def core_columns(log: Log | pd.DataFrame, vessel: Vessel,
                  check: LogCheck | None = None,
                  reasons: np.ndarray | None = None,

@@ -233,6 +233,12 @@ pub struct Vessel {
     /// the thrusters, 1 to [`crate::MAX_THRUSTERS`]
     #[schemars(length(min = 1, max = 8))]
     pub thrusters: Vec<Thruster>,
+    /// where the GNSS antenna is, [x forward, y starboard] from the body origin, m: the
+    /// receiver's fixes and velocity over ground are the antenna's, and the estimators
+    /// refer them to the origin (a turn moves an antenna off the origin by its lever arm;
+    /// [0, 0]: at the origin)
+    #[serde(default)]
+    pub gnss_antenna_m: [f64; 2],
     /// how the thrusters' errors go together (none: independent)
     #[serde(default)]
     pub uncertainty_correlation: Option<crate::thruster::UncertaintyCorrelation>,
@@ -382,6 +388,17 @@ impl Model {
             ));
         }
         let reach = vessel.length_m;
+        if vessel
+            .gnss_antenna_m
+            .iter()
+            .any(|x| !x.is_finite() || x.abs() > reach)
+        {
+            return Err(CoreError::invalid(
+                "vessel.gnss_antenna_m",
+                format!("{:?}", vessel.gnss_antenna_m),
+                format!("a place on the hull, within length_m ({reach} m) of the origin"),
+            ));
+        }
         for (i, t) in vessel.thrusters.iter().enumerate() {
             pos(
                 &format!("vessel.thrusters[{i}].time_constant_s"),

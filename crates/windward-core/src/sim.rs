@@ -501,10 +501,10 @@ macro_rules! source_cols {
 /// What a boat has: the measurements and the helm signals.
 pub const BOAT_COLUMNS: Group = &[
     col!("time_s", "s", "sample time; need not be evenly spaced in real logs", |r, _, _| r.time_s),
-    col!("north_m", "m", "GNSS position north, in the local NED frame", |r, _, _| r.measured[0]),
+    col!("north_m", "m", "GNSS position north, in the local NED frame (of the antenna: the vessel's `gnss_antenna_m`)", |r, _, _| r.measured[0]),
     col!("east_m", "m", "GNSS position east, in the local NED frame", |r, _, _| r.measured[1]),
     col!("heading_deg", "deg", "compass heading, true, [0, 360)", heading_deg),
-    col!("u_mps", "m/s", "surge velocity over ground (GNSS velocity and heading)", |r, _, _| r.measured[2]),
+    col!("u_mps", "m/s", "surge velocity over ground (GNSS velocity and heading; the antenna's)", |r, _, _| r.measured[2]),
     col!("v_mps", "m/s", "sway velocity over ground", |r, _, _| r.measured[3]),
     col!("r_dps", "deg/s", "yaw rate, if the boat has a rate sensor", r_dps),
     col!("throttle_pct", "%", "throttle of drive `<id>` (linear thrust map, or a throttle table), 0-100", Has::Throttle, throttle_pct),
@@ -1125,13 +1125,16 @@ impl<'a> Simulator<'a> {
             st.w = st.weather.step(&mut st.rng_weather);
         }
         st.input.weather = st.w.input;
-        // 2. sensors
+        // 2. sensors: the GNSS fix and velocity are the antenna's (`gnss_antenna_m`), a
+        // body point at p: [N, E] + R(psi) p and nu + r z x p
+        let [ax, ay] = model.vessel.gnss_antenna_m;
+        let (sp, cp) = st.x.eta[2].sin_cos();
         let truth = [
-            st.x.eta[0],
-            st.x.eta[1],
+            st.x.eta[0] + cp * ax - sp * ay,
+            st.x.eta[1] + sp * ax + cp * ay,
             st.x.eta[2],
-            st.x.nu[0],
-            st.x.nu[1],
+            st.x.nu[0] - st.x.nu[2] * ay,
+            st.x.nu[1] + st.x.nu[2] * ax,
             st.x.nu[2],
         ];
         let truth_order = [0usize, 1, 3, 4, 2, 5]; // noise index -> truth index
@@ -1157,6 +1160,20 @@ impl<'a> Simulator<'a> {
                 }
             } else {
                 st.sample[j] = f64::NAN;
+            }
+        }
+        if ax != 0.0 || ay != 0.0 {
+            // the station keeper refers the antenna's fix and velocity to the origin with its
+            // own heading and yaw rate, as a DP system with its lever arm does (the
+            // estimators do the same: `Sample::at_origin`)
+            let (sm, cm) = st.meas.eta[2].sin_cos();
+            if due[CHANNEL_OF[0]] && st.sample[0].is_finite() && st.sample[1].is_finite() {
+                st.meas.eta[0] = st.sample[0] - (cm * ax - sm * ay);
+                st.meas.eta[1] = st.sample[1] - (sm * ax + cm * ay);
+            }
+            if due[CHANNEL_OF[2]] && st.sample[2].is_finite() && st.sample[3].is_finite() {
+                st.meas.nu[0] = st.sample[2] + st.meas.nu[2] * ay;
+                st.meas.nu[1] = st.sample[3] - st.meas.nu[2] * ax;
             }
         }
         // 3. control

@@ -61,6 +61,7 @@ fn boat() -> Vessel {
         thrusters: vec![drive("port", -0.34), drive("stbd", 0.34)],
         uncertainty_correlation: None,
         wave_drift_abeam_ratio: 1.0,
+        gnss_antenna_m: [0.0, 0.0],
     }
 }
 
@@ -496,4 +497,90 @@ fn the_wave_drift_turns_with_the_hull_by_its_abeam_ratio() {
     bad.wave_drift_abeam_ratio = 0.0;
     let e = Model::new(bad).unwrap_err().to_string();
     assert!(e.contains("wave_drift_abeam_ratio"), "{e}");
+}
+
+#[test]
+fn a_gnss_antenna_off_the_origin_moves_as_a_body_point_and_is_referred_back_exactly() {
+    use windward_core::estimators::Sample;
+    // the boat turning on the spot (port ahead, starboard astern) and drifting in a current,
+    // its antenna 3 m forward and 0.5 m to starboard of the origin; noiseless sensors
+    let mut vessel = boat();
+    vessel.gnss_antenna_m = [3.0, 0.5];
+    let weather = Weather {
+        current: Current {
+            speed_mps: 0.3,
+            to_rad: 1.0,
+            ..Current::default()
+        },
+        ..Weather::default()
+    };
+    let ahead = CommandSpec {
+        throttle: 0.3,
+        gear: 1,
+        ..CommandSpec::default()
+    };
+    let astern = CommandSpec {
+        throttle: 0.3,
+        gear: -1,
+        ..CommandSpec::default()
+    };
+    let log = sim::run(&open_loop(vessel, weather, vec![ahead, astern], 120.0)).unwrap();
+    let c = |n: &str| log.column(n).unwrap();
+    let (n, e, hd) = (c("north_m"), c("east_m"), c("heading_deg"));
+    let (u, v, r) = (c("u_mps"), c("v_mps"), c("r_dps"));
+    let (tn, te, tu, tv) = (
+        c("true_north_m"),
+        c("true_east_m"),
+        c("true_u_mps"),
+        c("true_v_mps"),
+    );
+    let t = c("time_s");
+    assert!(r[600].abs() > 3.0, "the boat turns: {} deg/s", r[600]);
+    let mut worst_kinematics: f64 = 0.0;
+    for k in 1..t.len() - 1 {
+        // the antenna's velocity is its fix's rate of change (central difference, 0.1 s),
+        // turned into the body: d/dt (eta + R p) = R (nu + r z x p)
+        let psi = hd[k].to_radians();
+        let dn = (n[k + 1] - n[k - 1]) / (t[k + 1] - t[k - 1]);
+        let de = (e[k + 1] - e[k - 1]) / (t[k + 1] - t[k - 1]);
+        let (ub, vb) = (
+            psi.cos() * dn + psi.sin() * de,
+            -psi.sin() * dn + psi.cos() * de,
+        );
+        worst_kinematics = worst_kinematics.max((ub - u[k]).abs().max((vb - v[k]).abs()));
+        // and the estimators' reference to the origin recovers the body origin's own
+        let s = Sample {
+            north_m: n[k],
+            east_m: e[k],
+            heading_rad: psi,
+            u_mps: u[k],
+            v_mps: v[k],
+            r_radps: r[k].to_radians(),
+            ..Sample::default()
+        }
+        .at_origin([3.0, 0.5]);
+        for (got, want) in [
+            (s.north_m, tn[k]),
+            (s.east_m, te[k]),
+            (s.u_mps, tu[k]),
+            (s.v_mps, tv[k]),
+        ] {
+            assert!((got - want).abs() < 1e-9, "row {k}: {got} vs {want}");
+        }
+    }
+    // central differences of a 0.1 s log: second order in the step
+    assert!(worst_kinematics < 5e-3, "{worst_kinematics} m/s");
+    // at the origin the reference is the identity
+    let s = Sample {
+        north_m: 1.0,
+        east_m: -2.0,
+        heading_rad: 0.3,
+        u_mps: 0.2,
+        v_mps: -0.1,
+        r_radps: 0.05,
+        wind_north_mps: 0.0,
+        wind_east_mps: 0.0,
+        ..Sample::default()
+    };
+    assert_eq!(s.at_origin([0.0, 0.0]), s);
 }

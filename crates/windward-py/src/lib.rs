@@ -575,6 +575,65 @@ fn force_balance<'py>(
     Ok(d)
 }
 
+/// The GNSS fix and velocity referred from the vessel's antenna (`gnss_antenna_m`) to its
+/// body origin, sample by sample (`Sample::at_origin`, the estimators' own rule): for the
+/// offline fits (identification, calibration) that read the columns without a pipeline.
+/// Returns north_m, east_m, u_mps, v_mps.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn at_origin<'py>(
+    py: Python<'py>,
+    vessel_json: &str,
+    north_m: PyReadonlyArray1<f64>,
+    east_m: PyReadonlyArray1<f64>,
+    heading_rad: PyReadonlyArray1<f64>,
+    u_mps: PyReadonlyArray1<f64>,
+    v_mps: PyReadonlyArray1<f64>,
+    r_radps: PyReadonlyArray1<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let vessel: Vessel = parse("vessel", vessel_json)?;
+    let (n, e, h, u, v, r) = (
+        north_m.as_slice()?,
+        east_m.as_slice()?,
+        heading_rad.as_slice()?,
+        u_mps.as_slice()?,
+        v_mps.as_slice()?,
+        r_radps.as_slice()?,
+    );
+    if [e.len(), h.len(), u.len(), v.len(), r.len()]
+        .iter()
+        .any(|&l| l != n.len())
+    {
+        return Err(PyValueError::new_err(
+            "at_origin: every column must have the same length",
+        ));
+    }
+    let mut out: [Vec<f64>; 4] = core::array::from_fn(|_| Vec::with_capacity(n.len()));
+    for k in 0..n.len() {
+        let s = Sample {
+            north_m: n[k],
+            east_m: e[k],
+            heading_rad: h[k],
+            u_mps: u[k],
+            v_mps: v[k],
+            r_radps: r[k],
+            ..Sample::default()
+        }
+        .at_origin(vessel.gnss_antenna_m);
+        out[0].push(s.north_m);
+        out[1].push(s.east_m);
+        out[2].push(s.u_mps);
+        out[3].push(s.v_mps);
+    }
+    let d = PyDict::new(py);
+    let [on, oe, ou, ov] = out;
+    d.set_item("north_m", on.into_pyarray(py))?;
+    d.set_item("east_m", oe.into_pyarray(py))?;
+    d.set_item("u_mps", ou.into_pyarray(py))?;
+    d.set_item("v_mps", ov.into_pyarray(py))?;
+    Ok(d)
+}
+
 /// A thruster's uncertainty with the default rule filled in where its table leaves a field
 /// out (the rule lives in the core alone: `ThrusterUncertainty::default_for`).
 #[pyfunction]
@@ -808,6 +867,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(actuator_tau, m)?)?;
     m.add_function(wrap_pyfunction!(resolved_uncertainty, m)?)?;
     m.add_function(wrap_pyfunction!(force_balance, m)?)?;
+    m.add_function(wrap_pyfunction!(at_origin, m)?)?;
     m.add_function(wrap_pyfunction!(advise, m)?)?;
     m.add_function(wrap_pyfunction!(trial_response, m)?)?;
     m.add_function(wrap_pyfunction!(helm_commands, m)?)?;

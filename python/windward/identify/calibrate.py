@@ -40,7 +40,7 @@ from windward import _core
 from windward.angles import signed_deg
 from windward.config import Vessel, load_vessel
 from windward.errors import WindwardError
-from windward.estimate import check_columns, core_columns
+from windward.estimate import at_origin, check_columns, core_columns
 from windward.identify.parameters import (
     REVERSE_FACTOR_MAX,
     AngleOffset,
@@ -204,7 +204,7 @@ def _blocks(log: Log | pd.DataFrame, vessel: Vessel) -> _Blocks:
     ``velocity_from_fixes``."""
     frame = log.frame if isinstance(log, Log) else log
     check_columns(frame.columns, vessel)
-    cols = core_columns(frame, vessel)
+    cols = at_origin(core_columns(frame, vessel), vessel)  # the antenna's lever arm
     t = cols["time_s"]
     psi = cols["heading_rad"]
     # a log with no velocity over ground (GGA alone, no SOG and COG): the fixes' own slope

@@ -14,7 +14,7 @@ import pandas as pd
 
 from windward import _core
 from windward.config import Scenario, Vessel, load_scenario, load_vessel
-from windward.estimate import core_columns
+from windward.estimate import at_origin, core_columns
 from windward.identify.parameters import IdentificationError
 from windward.log import Log
 
@@ -72,6 +72,14 @@ class TrialsProgram:
                   "heading changes of a day at anchor-hold do as well, once they span "
                   "40 deg or more within a log (or across the logs of one outing in the "
                   "same weather, with `--one-weather`)."]
+        x_m, y_m = self.vessel.gnss_antenna_m
+        lines += ["", "## At the dock: where the GNSS antenna is", "",
+                  "The receiver's fix and velocity are the antenna's; through a turn an "
+                  "antenna away from the body origin swings about it, which every fit and "
+                  "estimate would take for motion. Measure the antenna's place from the "
+                  f"origin ({self.vessel.name}'s, docs/conventions.md), metres forward and to "
+                  "starboard, and write it as `gnss_antenna_m` in the vessel file "
+                  f"(docs/vessels.md; now [{x_m:g}, {y_m:g}])."]
         movable = [t.id for t in self.vessel.thrusters if t.mount.kind != "fixed"]
         if movable:
             lines += ["", "## At the dock: the zero of each steering or azimuth sensor", "",
@@ -253,7 +261,7 @@ def trial_columns(logs: list[Log], vessel: Vessel
     for log in logs:
         names = log.metadata.get("segments")
         seg, lab = _segments_of(log, names)
-        cols = core_columns(log, vessel)
+        cols = at_origin(core_columns(log, vessel), vessel)  # the antenna's lever arm
         bad = [k for k in ("u_mps", "v_mps", "heading_rad") if np.isnan(cols[k]).all()]
         if bad:
             what = ("the heading" if bad == ["heading_rad"] else

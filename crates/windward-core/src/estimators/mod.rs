@@ -51,6 +51,33 @@ pub struct Sample {
     pub wind_east_mps: f64,
 }
 
+impl Sample {
+    /// The sample with its GNSS fix and velocity over ground referred from the antenna at
+    /// `antenna_m` ([x, y], body frame, m: the vessel's `gnss_antenna_m`) to the body
+    /// origin, where the estimators' model has them: the fix less the lever arm turned by
+    /// the heading, `[N, E] - R(psi) p`, and the velocity less the arm's own motion,
+    /// `[u, v] - r [-p_y, p_x]` (a body point's velocity is `nu + r z x p`). The heading comes
+    /// from the sample; without it the fix cannot be referred and is left out (NaN). The
+    /// velocity's part needs the yaw rate: without it the velocity is left as measured (its
+    /// error `r |p|` is small while the boat holds its heading). The identity at `[0, 0]`.
+    #[inline]
+    pub fn at_origin(&self, antenna_m: [f64; 2]) -> Sample {
+        let [x, y] = antenna_m;
+        if x == 0.0 && y == 0.0 {
+            return *self;
+        }
+        let mut s = *self;
+        let (sn, cs) = self.heading_rad.sin_cos(); // NaN without a heading
+        s.north_m -= cs * x - sn * y;
+        s.east_m -= sn * x + cs * y;
+        if self.r_radps.is_finite() {
+            s.u_mps += self.r_radps * y;
+            s.v_mps -= self.r_radps * x;
+        }
+        s
+    }
+}
+
 impl Default for Sample {
     fn default() -> Self {
         Sample {
@@ -1230,6 +1257,9 @@ pub struct Pipeline {
     pub method: AnyMethod,
     pub smoother: Option<rls::RlsSmoother>,
     pub check: Option<kalman_environment::EnvironmentKalman>,
+    /// the vessel's GNSS antenna, body frame, m: each sample is referred to the origin
+    /// ([`Sample::at_origin`]) before any method sees it
+    pub antenna_m: [f64; 2],
 }
 
 impl Pipeline {
@@ -1318,6 +1348,7 @@ impl Pipeline {
             method,
             smoother,
             check,
+            antenna_m: vessel.gnss_antenna_m,
         })
     }
 }
@@ -1389,6 +1420,7 @@ impl Method for Pipeline {
 
     #[inline]
     fn update(&self, state: &mut Self::State, s: &Sample) -> Estimate {
+        let s = &s.at_origin(self.antenna_m);
         let mut est = self.method.update(&mut state.0, s);
         if let (Some(check), Some(cs)) = (&self.check, state.2.as_mut()) {
             let c = check.update(cs, s);
