@@ -142,6 +142,10 @@ pub struct Common {
     pub model_doubt_z: f64,
     /// [`super::kalman::KalmanSettings::fix_wander_factor`]
     pub fix_wander_factor: f64,
+    /// the force's 1σ a wandering fix adds per metre of its excess wander, N/m
+    /// ([`super::kalman::KalmanSettings::fix_wander_sigma_per_s`] times the hull's mean
+    /// linear damping in surge and sway; [`Common::wander_force_var`])
+    pub fix_wander_force_n_per_m: f64,
 }
 
 /// A filter state's clock, its innovations' means and its doubt latch.
@@ -280,6 +284,25 @@ impl Common {
         unmeasured && (0..2).any(|j| innovations.fix_var_m2[j] > self.r_std[j] * self.r_std[j])
     }
 
+    /// The force variance, N^2 per NED axis, that a wandering fix adds to the published
+    /// covariance. A fix's wander is correlated over minutes; the filter takes the part it
+    /// does not widen away ([`FIX_WANDER_FACTOR`]) as white, and its covariance then claims
+    /// the force better known than it is: with a receiver wandering 2 m over 60 s the
+    /// truth lay within ±1σ about half the time. The term grows with the wander its
+    /// innovations show beyond the sensor's variance, `e = max_j(fix_var_j - r_j^2)`, as
+    /// `(k D sqrt(e))^2`: a position error `d` drifting over the wander's minutes reads as
+    /// a velocity `k d` the hull's linear damping `D` (surge and sway, mean) turns into
+    /// force (`k`, 1/s, [`FIX_WANDER_SIGMA_PER_S`]; scaled by the mass instead, the light
+    /// and the heavy boats' coverage lay 0.25-0.91 apart, by the damping 0.40-0.80:
+    /// docs/estimators.md). Zero while the fixes show no more than the sensor's noise.
+    #[inline]
+    pub fn wander_force_var(&self, innovations: &Innovations) -> f64 {
+        let excess = (0..2)
+            .map(|j| (innovations.fix_var_m2[j] - self.r_std[j] * self.r_std[j]).max(0.0))
+            .fold(0.0, f64::max);
+        self.fix_wander_force_n_per_m * self.fix_wander_force_n_per_m * excess
+    }
+
     /// The sample's estimate from the filter's lumped force (NED, N) and its covariance: the
     /// direction and status ([`finish`], at the measured heading or `psi_state` where there
     /// is none), then the skip, the misfit and the doubt ([`conclude`]).
@@ -298,6 +321,11 @@ impl Common {
         } else {
             psi_state
         };
+        let wander = self.wander_force_var(&clock.innovations);
+        let cov = [
+            [cov[0][0] + wander, cov[0][1]],
+            [cov[1][0], cov[1][1] + wander],
+        ];
         let mut est = finish(&ForceEstimate {
             force_ne_n,
             cov,
@@ -553,6 +581,10 @@ pub const FIX_NOISE_TIME_S: f64 = 60.0;
 /// counting at all (the velocity then carries the motion), and 30 is the smallest factor
 /// within 0.1° of the grid's best.
 pub const FIX_WANDER_FACTOR: f64 = 30.0;
+/// The force's 1σ a wandering fix adds, per metre of its excess wander and per N/(m/s) of
+/// the hull's linear damping, 1/s ([`Common::wander_force_var`]). Chosen by
+/// `scripts/tune_fix_wander_sigma.py` (docs/tune_fix_wander_sigma.txt).
+pub const FIX_WANDER_SIGMA_PER_S: f64 = 0.005;
 
 /// The measurements one by one (NaN = not applied), updating the [`Innovations`]; returns
 /// how many were applied.
@@ -939,6 +971,7 @@ mod tests {
             },
             model_doubt_z: 5.0,
             fix_wander_factor: FIX_WANDER_FACTOR,
+            fix_wander_force_n_per_m: 0.0,
         }
     }
 
@@ -990,5 +1023,28 @@ mod tests {
         // with a velocity measured within the memory the wander is weighed, not fatal
         inn.since_record_s = [1.0, 1.0];
         assert!(!c.motion_unknown(&inn));
+    }
+
+    #[test]
+    fn a_wandering_fix_widens_the_published_force_by_its_excess_alone() {
+        let c = Common {
+            fix_wander_force_n_per_m: 3.0,
+            ..common()
+        };
+        // within the sensor's variance (0.5 m: 0.25 m^2) on both axes: nothing added
+        let mut inn = Innovations {
+            fix_var_m2: [0.25, 0.1],
+            ..Innovations::default()
+        };
+        assert_eq!(c.wander_force_var(&inn), 0.0);
+        // the larger axis' excess, 4 m^2: (3 N/m x 2 m)^2
+        inn.fix_var_m2 = [4.25, 1.0];
+        assert!((c.wander_force_var(&inn) - 36.0).abs() < 1e-12);
+        // switched off
+        let off = Common {
+            fix_wander_force_n_per_m: 0.0,
+            ..c
+        };
+        assert_eq!(off.wander_force_var(&inn), 0.0);
     }
 }

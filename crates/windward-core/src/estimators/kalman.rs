@@ -97,6 +97,11 @@ pub struct KalmanSettings {
     /// added to its weight (0 = the sensor's own always; default
     /// [`super::ekf::FIX_WANDER_FACTOR`], chosen by `scripts/tune_fix_wander.py`)
     pub fix_wander_factor: f64,
+    /// the force's 1σ that a wandering fix adds to the published covariance, per metre of
+    /// the wander its innovations show beyond the sensor's noise and per N/(m/s) of the
+    /// hull's linear damping in surge and sway, 1/s (0 = none; default
+    /// [`super::ekf::FIX_WANDER_SIGMA_PER_S`], chosen by `scripts/tune_fix_wander_sigma.py`)
+    pub fix_wander_sigma_per_s: f64,
 }
 
 /// What the Kalman filter's weather states are.
@@ -133,6 +138,7 @@ impl Default for KalmanSettings {
             environment: Default::default(),
             model_doubt_z: super::MODEL_DOUBT_Z,
             fix_wander_factor: super::ekf::FIX_WANDER_FACTOR,
+            fix_wander_sigma_per_s: super::ekf::FIX_WANDER_SIGMA_PER_S,
         }
     }
 }
@@ -180,6 +186,9 @@ impl KalmanSettings {
             detector: self.detector()?,
             model_doubt_z: self.model_doubt_z,
             fix_wander_factor: self.fix_wander_factor.max(0.0),
+            fix_wander_force_n_per_m: self.fix_wander_sigma_per_s.max(0.0)
+                * 0.5
+                * (vessel.damping.linear[0][0].abs() + vessel.damping.linear[1][1].abs()),
         })
     }
 }
