@@ -18,8 +18,11 @@ The rule: among the factors that keep the default GNSS's median within 0.05° of
 (the fixes at their own weight), the smallest whose mean of the two wandering cases' medians
 is within 0.1° of the best: the error keeps falling, ever more slowly, as the fixes are
 widened towards not counting at all while they wander, and the velocity then carries the
-motion alone. (`kalman` needs the velocity anyway: without u and v a sample has too few
-measurements and is skipped.)
+motion alone. The ±1σ column is printed with the wander's own term in σ at its default
+(`FIX_WANDER_SIGMA_PER_S`, scripts/tune_fix_wander_sigma.py, which chose it after this
+factor); the choice here reads the medians alone, which that term does not change.
+(`kalman` needs the velocity anyway: without u and v a sample has too few measurements and
+is skipped.)
 
     python scripts/tune_fix_wander.py > docs/tune_fix_wander.txt
 """
@@ -54,8 +57,11 @@ def log_of(hold: str, seed: int, gnss: tuple[float, float] | None) -> pd.DataFra
     return ww.simulate(sc).frame
 
 
-def main() -> None:
-    warnings.simplefilter("ignore")
+def scored_runs(setting: str, values: tuple[float, ...]) -> pd.DataFrame:
+    """`kalman` on every hold, seed and receiver, once per value of the Kalman setting
+    ``setting`` (the one setting changed): per run the median error after 100 s, the median
+    σ, the share within ±1σ and the share ``ok`` (shared with tune_fix_wander_sigma.py)."""
+    ok = _core.STATUS_NAMES.index("ok")
     rows = []
     for hold, vessel_name in HOLDS.items():
         vessel = ww.load_vessel(vessel_name).exactly_known()
@@ -66,17 +72,24 @@ def main() -> None:
                 cols = core_columns(frame, vessel, LogCheck(), None)
                 late = frame["time_s"].to_numpy() > 100.0
                 truth = frame["true_weather_from_deg"].to_numpy()
-                for factor in FACTORS:
+                for value in values:
                     cfg = _method_config("kalman", vessel, None, None)
-                    cfg["kalman"] = {"fix_wander_factor": factor}
+                    cfg["kalman"] = {setting: value}
                     r = _core.Estimator(json.dumps(cfg), vjson).run(cols)
                     est = np.degrees(r["weather_from_rad"])
                     sigma = np.degrees(r["sigma_rad"])
                     err = np.abs(circular_error_deg(est, truth))[late]
-                    rows.append({"gnss": gnss_name, "factor": factor, "hold": hold,
+                    rows.append({"gnss": gnss_name, "value": value, "hold": hold,
                                  "median_deg": float(np.nanmedian(err)),
-                                 "within_1sigma": float(np.mean(err < sigma[late]))})
-    d = pd.DataFrame(rows)
+                                 "sigma_deg": float(np.nanmedian(sigma[late])),
+                                 "within_1sigma": float(np.mean(err < sigma[late])),
+                                 "ok": float(np.mean(np.asarray(r["status"])[late] == ok))})
+    return pd.DataFrame(rows)
+
+
+def main() -> None:
+    warnings.simplefilter("ignore")
+    d = scored_runs("fix_wander_factor", FACTORS).rename(columns={"value": "factor"})
     table = d.groupby(["gnss", "factor"]).agg(
         median_deg=("median_deg", "median"), worst_deg=("median_deg", "max"),
         within_1sigma=("within_1sigma", "mean")).reset_index()

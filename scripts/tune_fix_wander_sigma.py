@@ -25,47 +25,18 @@ reaches 0.68, the share a Gaussian error's 1σ holds (honest, not wider than nee
 
 from __future__ import annotations
 
-import json
 import warnings
 
 import numpy as np
-import pandas as pd
-from tune_fix_wander import GNSS, HOLDS, SEEDS, log_of
-
-import windward as ww
-from windward import _core
-from windward.estimate import LogCheck, _method_config, circular_error_deg, core_columns
+from tune_fix_wander import GNSS, HOLDS, SEEDS, scored_runs
 
 KS = (0.0, 0.001, 0.002, 0.003, 0.004, 0.005, 0.006, 0.008, 0.012, 0.025)
 TARGET = 0.68
-OK = _core.STATUS_NAMES.index("ok")
 
 
 def main() -> None:
     warnings.simplefilter("ignore")
-    rows = []
-    for hold, vessel_name in HOLDS.items():
-        vessel = ww.load_vessel(vessel_name).exactly_known()
-        vjson = vessel.to_core_json()
-        for seed in SEEDS:
-            for gnss_name, gnss in GNSS.items():
-                frame = log_of(hold, seed, gnss)
-                cols = core_columns(frame, vessel, LogCheck(), None)
-                late = frame["time_s"].to_numpy() > 100.0
-                truth = frame["true_weather_from_deg"].to_numpy()
-                for k in KS:
-                    cfg = _method_config("kalman", vessel, None, None)
-                    cfg["kalman"] = {"fix_wander_sigma_per_s": k}
-                    r = _core.Estimator(json.dumps(cfg), vjson).run(cols)
-                    est = np.degrees(r["weather_from_rad"])
-                    sigma = np.degrees(r["sigma_rad"])
-                    err = np.abs(circular_error_deg(est, truth))[late]
-                    rows.append({"gnss": gnss_name, "k_per_s": k, "hold": hold,
-                                 "median_deg": float(np.nanmedian(err)),
-                                 "sigma_deg": float(np.nanmedian(sigma[late])),
-                                 "within_1sigma": float(np.mean(err < sigma[late])),
-                                 "ok": float(np.mean(np.asarray(r["status"])[late] == OK))})
-    d = pd.DataFrame(rows)
+    d = scored_runs("fix_wander_sigma_per_s", KS).rename(columns={"value": "k_per_s"})
     table = d.groupby(["gnss", "k_per_s"]).agg(
         median_deg=("median_deg", "median"), sigma_deg=("sigma_deg", "median"),
         within_1sigma=("within_1sigma", "mean"), ok=("ok", "mean")).reset_index()
