@@ -254,3 +254,68 @@ def test_the_bow_heading_published_is_the_advisors_and_goes_with_a_fresh_ok_esti
         assert bow not in {v["path"] for v in d["updates"][0]["values"]}
     e["status"] = 2  # not ok: no advice at all
     assert all(math.isnan(x) for x in advice_of(vjson, e, heading))
+
+
+def _with_antenna(from_bow=None, from_center=None) -> SignalState:
+    st = SignalState()
+    values = [{"path": p, "value": x} for p, x in (("sensors.gps.fromBow", from_bow),
+                                                    ("sensors.gps.fromCenter", from_center))
+              if x is not None]
+    st.apply(json.dumps({"updates": [{"values": values}]}), 0.0)
+    return st
+
+
+def test_the_servers_antenna_place_is_advice_when_the_vessel_file_disagrees():
+    from windward.live import antenna_advice
+
+    at_origin = ww.load_vessel("thesis-30ft")
+    d = at_origin.model_dump(mode="python")
+    told = ww.load_vessel({**d, "gnss_antenna_m": [2.5, -0.5]})  # 0.5 m to port
+    # the server knows the antenna, the file leaves it at the origin: say so, naming both
+    msg = antenna_advice(_with_antenna(2.0, 0.5), at_origin)
+    assert msg and "2 m from the bow" in msg and "0.5 m to port" in msg
+    assert "gnss_antenna_m is [0, 0]" in msg and "\n" not in msg
+    # the file agrees across the beam (Signal K's fromCenter is positive to port): silence
+    assert antenna_advice(_with_antenna(2.0, 0.5), told) is None
+    # it does not: the difference named
+    msg = antenna_advice(_with_antenna(2.0, -1.0), told)
+    assert msg and "1.5 m across the beam" in msg
+    # nothing from the server, or an antenna on the centre line with no distance from the
+    # bow, when the file is at the origin: nothing to say
+    assert antenna_advice(SignalState(), at_origin) is None
+    assert antenna_advice(_with_antenna(None, 0.0), at_origin) is None
+    assert antenna_advice(_with_antenna("aft", None), at_origin) is None  # not a number
+
+
+def test_live_says_once_where_the_server_puts_the_antenna():
+    log = ww.simulate(ww.load_scenario("thesis-facing").with_changes(duration_s=10.0))
+    vessel = ww.load_vessel("thesis-30ft")
+    from windward.live import deltas_of_log
+
+    items = deltas_of_log(log, vessel)
+    said: list[str] = []
+
+    async def main() -> None:
+        hub = Hub()
+        await hub.start()
+        live = asyncio.create_task(run_live(f"ws://127.0.0.1:{hub.port}", vessel,
+                                            duration_s=3.0, say=said.append,
+                                            backoff_s=(0.1, 0.5)))
+        while not hub.clients:
+            await asyncio.sleep(0.05)
+        gps = {"updates": [{"values": [{"path": "sensors.gps.fromBow", "value": 3.0},
+                                       {"path": "sensors.gps.fromCenter", "value": -0.4}]}]}
+        for k, (_, delta) in enumerate(items[:100]):
+            if k in (5, 50):  # the server's settings, sent twice
+                for c in list(hub.clients):
+                    await c.send(json.dumps(gps))
+            for c in list(hub.clients):
+                await c.send(json.dumps(delta))
+            await asyncio.sleep(0.004)
+        await live
+        await hub.stop()
+
+    asyncio.run(main())
+    antenna = [m for m in said if "GNSS antenna" in m]
+    assert len(antenna) == 1, said
+    assert "3 m from the bow, 0.4 m to starboard" in antenna[0]

@@ -226,3 +226,33 @@ def test_the_plugin_feeds_a_fresh_fix_without_speed_over_ground_as_live_py_does(
                        capture_output=True, text=True, check=True)
     out = json.loads(p.stdout)
     assert out == {"stale": False, "north": 0.0, "u": "NaN", "none": True}, out
+
+
+def test_the_plugin_gives_the_antenna_advice_live_py_gives_word_for_word():
+    # the server's sensors.gps.fromBow / fromCenter against the vessel's gnss_antenna_m: the
+    # same line (or none) from the plugin's lib as from windward.live.antenna_advice
+    import windward as ww
+    from windward.live import SignalState, antenna_advice
+
+    cases = [(2.0, 0.5, [0.0, 0.0]), (2.0, 0.5, [2.5, -0.5]), (2.0, -1.0, [2.5, -0.5]),
+             (None, 0.0, [0.0, 0.0]), (3.25, None, [0.0, 0.0]), (None, None, [1.0, 0.0]),
+             ("aft", -0.4, [0.0, 0.0]), (1.5, 0.0, [0.0, 0.0])]
+    base = ww.load_vessel("thesis-30ft").model_dump(mode="python")
+    expected = []
+    for bow, center, antenna in cases:
+        st = SignalState()
+        st.apply(json.dumps({"updates": [{"values": [
+            {"path": p, "value": x} for p, x in (("sensors.gps.fromBow", bow),
+                                                 ("sensors.gps.fromCenter", center))
+            if x is not None]}]}), 0.0)
+        expected.append(antenna_advice(st, ww.load_vessel({**base, "gnss_antenna_m": antenna})))
+    script = """
+    const l = require(process.argv[1]);
+    const cases = JSON.parse(process.argv[2]);
+    process.stdout.write(JSON.stringify(cases.map(([b, c, a]) => l.antennaAdvice(b, c, a))));
+    """
+    p = subprocess.run(["node", "-e", script, str(ROOT / "plugins/signalk/lib/live.js"),
+                        json.dumps(cases)], capture_output=True, text=True, check=True)
+    got = json.loads(p.stdout)
+    assert got == expected, (got, expected)
+    assert sum(x is not None for x in expected) == 5, expected

@@ -6,7 +6,9 @@
 
 const fs = require('fs')
 const path = require('path')
-const { HEADING_PATHS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf } = require('./lib/live')
+const {
+  HEADING_PATHS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf, antennaAdvice
+} = require('./lib/live')
 
 const METHODS = ['kalman', 'kalman-ned', 'baseline', 'baseline-gain-free', 'passive-observer',
   'disturbance-velocity']
@@ -166,7 +168,13 @@ module.exports = function (app) {
         publish(nowMs)
       }
     }, 1000 / rateHz)
-    app.setPluginStatus(`estimating with ${names.join(', ')}`)
+    // where the server's settings put the GNSS antenna, against the vessel file: advice once
+    const at = (p) => { const v = app.getSelfPath(p); return v && typeof v === 'object' ? v.value : v }
+    const antenna = antennaAdvice(at('sensors.gps.fromBow'), at('sensors.gps.fromCenter'),
+      vessel.gnss_antenna_m)
+    if (antenna !== null) app.error(antenna)
+    app.setPluginStatus(`estimating with ${names.join(', ')}` +
+      (antenna !== null ? ' (the GNSS antenna: see the server log)' : ''))
   }
 
   plugin.stop = function () {

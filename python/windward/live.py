@@ -53,6 +53,11 @@ from windward.readers.geo import (
 from windward.signalk import Access, LiveError, stream_url
 
 HEADING_PATHS = {"navigation.headingTrue", "navigation.headingMagnetic"}
+#: where the server's own settings put the GNSS antenna (Signal K's ``sensors.<id>``: the
+#: distance from the bow, and from the centre line, positive to port)
+ANTENNA_PATHS = {"sensors.gps.fromBow", "sensors.gps.fromCenter"}
+#: a difference across the beam beyond this, m, is worth a word
+ANTENNA_TOLERANCE_M = 0.5
 OUR_PATHS = {
     "environment.windward.weatherFromTrue": (
         "rad", "Where the lumped weather force (wind, waves, current) comes from, true "
@@ -175,6 +180,41 @@ def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
     return s, stale
 
 
+def antenna_advice(state: SignalState, vessel: Vessel) -> str | None:
+    """One line when the server knows where the GNSS antenna is and the vessel file does not
+    agree: the vessel's ``gnss_antenna_m`` left at [0, 0] while the server gives a place,
+    or the server's side of the centre line more than ANTENNA_TOLERANCE_M from the file's.
+    Only advice: the server measures from the bow, the file from the body origin, which the
+    server does not know, so nothing is taken over (docs/live.md)."""
+    def number(path: str) -> float | None:
+        v = state.values.get(path)
+        ok = (v is not None and isinstance(v[0], int | float) and not isinstance(v[0], bool)
+              and math.isfinite(v[0]))
+        return float(v[0]) if ok else None
+
+    from_bow, from_center = number("sensors.gps.fromBow"), number("sensors.gps.fromCenter")
+    if from_bow is None and from_center is None:
+        return None
+    x_m, y_m = vessel.gnss_antenna_m
+    place = ", ".join(p for p in (
+        None if from_bow is None else f"{from_bow:g} m from the bow",
+        None if from_center is None else (f"{abs(from_center):g} m to "
+                                          f"{'port' if from_center > 0 else 'starboard'}"
+                                          if from_center else "on the centre line")) if p)
+    told = f"[{x_m:g}, {y_m:g}]"
+    if x_m == 0.0 and y_m == 0.0:
+        if not from_center and from_bow is None:
+            return None  # on the centre line, and nothing said along the hull
+        return (f"the server puts the GNSS antenna {place}; the vessel's gnss_antenna_m is "
+                f"{told} (at the body origin): measure the antenna from the origin and set "
+                "it, or the boat's turns read as motion (docs/vessels.md)")
+    if from_center is not None and abs(-from_center - y_m) > ANTENNA_TOLERANCE_M:
+        return (f"the server puts the GNSS antenna {place}; the vessel's gnss_antenna_m is "
+                f"{told}, {abs(-from_center - y_m):.1f} m across the beam from it: check "
+                "which is right (y is to starboard, Signal K's fromCenter to port)")
+    return None
+
+
 def _stamp(t_s: float) -> str:
     return datetime.fromtimestamp(t_s, UTC).isoformat(timespec="milliseconds").replace(
         "+00:00", "Z")
@@ -238,6 +278,7 @@ SUBSCRIBE = {"context": "vessels.self", "subscribe": [
     {"path": "navigation.*", "policy": "instant"},
     {"path": "propulsion.*", "policy": "instant"},
     {"path": "steering.*", "policy": "instant"},
+    {"path": "sensors.gps.*", "policy": "instant"},
 ]}
 
 
@@ -352,6 +393,7 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
     backoff = Backoff(*backoff_s)
     meta_sent = False
     first_stamp = math.nan
+    antenna_said = False
 
     def done() -> bool:
         return duration_s is not None and time.monotonic() - t_start >= duration_s
@@ -375,6 +417,12 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                     now = time.monotonic()
                     if msg is not None:
                         paths = state.apply(msg, now)
+                        if not antenna_said and ANTENNA_PATHS & paths:
+                            advice = antenna_advice(state, v)
+                            if advice is not None:
+                                say(advice)  # once: a word, not a nag
+                            antenna_said = advice is not None or ANTENNA_PATHS <= set(
+                                state.values)
                         # one estimator step per heading update: the boat's own sample clock,
                         # on the data's time (a replay may run faster than real time)
                         if not HEADING_PATHS & paths:

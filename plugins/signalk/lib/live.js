@@ -218,7 +218,48 @@ function deltaOnLiveBranches (est, stale, withMeta, stampS, others, savingPct, s
   return { context: 'vessels.self', updates: [up] }
 }
 
+// a difference across the beam beyond this, m, is worth a word (live.py's ANTENNA_TOLERANCE_M)
+const ANTENNA_TOLERANCE_M = 0.5
+
+function fmt (x) {
+  // Python's '{:g}' for the few values said here
+  return String(Number(x.toPrecision(6)))
+}
+
+// One line when the server knows where the GNSS antenna is (Signal K's sensors.gps.fromBow,
+// and fromCenter, positive to port) and the vessel file does not agree; null otherwise.
+// live.py's antenna_advice, word for word: only advice, nothing is taken over (the server
+// measures from the bow, the vessel file from the body origin, which the server does not know).
+function antennaAdvice (fromBow, fromCenter, antennaM) {
+  const num = (x) => (typeof x === 'number' && Number.isFinite(x)) ? x : null
+  fromBow = num(fromBow)
+  fromCenter = num(fromCenter)
+  if (fromBow === null && fromCenter === null) return null
+  const [x, y] = antennaM || [0, 0]
+  const parts = []
+  if (fromBow !== null) parts.push(`${fmt(fromBow)} m from the bow`)
+  if (fromCenter !== null) {
+    parts.push(fromCenter
+      ? `${fmt(Math.abs(fromCenter))} m to ${fromCenter > 0 ? 'port' : 'starboard'}`
+      : 'on the centre line')
+  }
+  const place = parts.join(', ')
+  const told = `[${fmt(x)}, ${fmt(y)}]`
+  if (x === 0 && y === 0) {
+    if (!fromCenter && fromBow === null) return null
+    return `the server puts the GNSS antenna ${place}; the vessel's gnss_antenna_m is ` +
+      `${told} (at the body origin): measure the antenna from the origin and set ` +
+      'it, or the boat\'s turns read as motion (docs/vessels.md)'
+  }
+  if (fromCenter !== null && Math.abs(-fromCenter - y) > ANTENNA_TOLERANCE_M) {
+    return `the server puts the GNSS antenna ${place}; the vessel's gnss_antenna_m is ` +
+      `${told}, ${Math.abs(-fromCenter - y).toFixed(1)} m across the beam from it: check ` +
+      'which is right (y is to starboard, Signal K\'s fromCenter to port)'
+  }
+  return null
+}
+
 module.exports = {
   HEADING_PATHS, OUR_PATHS, STATUS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf,
-  methodPath
+  methodPath, antennaAdvice
 }
