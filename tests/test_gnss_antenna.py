@@ -169,3 +169,25 @@ def test_an_antenna_off_the_hull_or_half_given_is_refused_naming_the_field():
         with pytest.raises(ConfigError, match="gnss_antenna_m") as e:
             load_vessel({**d, "gnss_antenna_m": bad})
         assert expected in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_log_without_a_yaw_rate_says_the_antennas_velocity_is_not_referred():
+    import warnings
+
+    from windward.errors import LogWarning
+
+    log, vessel = _sweep(3, ANTENNA_M)
+    no_rate = ww.Log(log.without_truth().frame.drop(columns=["r_dps"]), log.metadata)
+
+    def said(lg, v):
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            ww.estimate(lg, v, methods=["kalman"])
+        return [str(x.message) for x in w if issubclass(x.category, LogWarning)
+                and "yaw rate" in str(x.message)]
+
+    msgs = said(no_rate, vessel)
+    assert len(msgs) == 1 and "[3, 0.5]" in msgs[0] and "3.0 m" in msgs[0], msgs
+    assert "\n" not in msgs[0]
+    assert said(log.without_truth(), vessel) == []  # with the rate: referred, nothing said
+    assert said(no_rate, load_vessel("thesis-30ft")) == []  # at the origin: nothing to refer

@@ -142,6 +142,10 @@ class LogCheck:
     out_of_range: dict[str, tuple[int, float, int]] = field(default_factory=dict)
     empty: dict[str, tuple[int, int]] = field(default_factory=dict)
     not_finite: dict[str, tuple[int, float, int]] = field(default_factory=dict)
+    #: the vessel's GNSS antenna off the origin (``gnss_antenna_m``), and the rows that
+    #: came with a yaw rate: without one the antenna's velocity cannot be referred
+    antenna_m: tuple[float, float] = (0.0, 0.0)
+    rate_rows: int = 0
 
     def number(self, frame: pd.DataFrame, name: str) -> np.ndarray:
         """A column as floats; text that is not a number, and an infinite value, is counted
@@ -254,6 +258,13 @@ class LogCheck:
                 _warn("log: no velocity over ground in any row (u_mps, v_mps: no SOG and COG "
                       "or speed log); the Kalman filters take the motion from the position "
                       "fixes (docs/estimators.md, *A log of fixes alone*)")
+        if any(self.antenna_m) and self.rate_rows == 0:
+            x_m, y_m = self.antenna_m
+            _warn(f"log: no yaw rate (r_dps) in any row, and the vessel's GNSS antenna is at "
+                  f"[{x_m:g}, {y_m:g}] m: its fixes are referred to the body origin, its "
+                  f"velocity is not (off by the turn rate times {math.hypot(x_m, y_m):.1f} m "
+                  "while the boat turns); expected a rate of turn (ROT, PGN 127251) "
+                  "(docs/vessels.md)")
         for name, (n, first, row) in self.out_of_range.items():
             _warn(f"log: {name} has {n} value{'s' if n > 1 else ''} out of range (first "
                   f"{first:g} at row {row}; expected {_RANGES[name.rsplit('_', 1)[-1]]}); "
@@ -331,6 +342,8 @@ def core_columns(log: Log | pd.DataFrame, vessel: Vessel,
                     else nan.copy()),
         "throttle": [], "gear": [], "shaft_rpm": [], "angle_rad": [],
     }
+    chk.antenna_m = tuple(vessel.gnss_antenna_m)
+    chk.rate_rows += int(np.isfinite(cols["r_radps"]).sum())
     if wind_sensor:  # the anemometer's true wind as the air's velocity (where it blows to)
         speed = chk.number(frame, "ref_wind_speed_mps")
         speed = np.where(speed >= 0.0, speed, np.nan)
