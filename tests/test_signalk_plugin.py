@@ -178,6 +178,42 @@ def test_a_bad_vessel_file_is_the_plugins_error_and_the_server_runs_on(tmp_path)
         server.stop()
 
 
+def test_the_servers_antenna_setting_reaches_the_plugin_and_windward_live(tmp_path):
+    # the server's vessel settings (baseDeltas.json, as its settings page writes them) put the
+    # GNSS antenna 2 m from the bow and 0.5 m to port; the vessel file leaves it at [0, 0]:
+    # the plugin says so in the server's log, windward live on its output
+    vessel = tmp_path / "vessel.json"
+    vessel.write_text(ww.load_vessel(VESSEL).to_core_json())
+    config = tmp_path / "sk"
+    server = SignalKServer(config)
+    (config / "baseDeltas.json").write_text(json.dumps([{
+        "context": "vessels.self", "updates": [{"values": [
+            {"path": "sensors.gps.fromBow", "value": 2.0},
+            {"path": "sensors.gps.fromCenter", "value": 0.5}]}]}]))
+    install_plugin(config, {"vessel": str(vessel), "method": "kalman"})
+    server.start()
+    live_out = tmp_path / "live.txt"
+    live = windward_cmd("live", "--signalk", server.url, "--vessel", VESSEL, "--no-page",
+                        "--duration", "8", "--token-file", str(tmp_path / "tokens.json"),
+                        out=live_out)
+    try:
+        wait_for(lambda: "GNSS antenna" in server.log_tail(200000) or None, 20,
+                 "the plugin's word on the antenna")
+        wait_for(lambda: "GNSS antenna" in live_out.read_text() or None, 20,
+                 "live's word on the antenna")
+        assert live.wait(30) == 0, live_out.read_text()
+        log = server.log_tail(200000)
+    finally:
+        if live.poll() is None:
+            live.kill()
+        server.stop()
+    line = "2 m from the bow, 0.5 m to port"
+    plugin_said = [ln for ln in log.splitlines() if "GNSS antenna" in ln]
+    assert len(plugin_said) == 1 and line in plugin_said[0], plugin_said
+    said = [ln for ln in live_out.read_text().splitlines() if "GNSS antenna" in ln]
+    assert len(said) == 1 and line in said[0], live_out.read_text()
+
+
 def test_the_branches_setting_moves_every_published_path_and_its_metadata():
     script = """
     const l = require(process.argv[1]);

@@ -7,7 +7,8 @@
 const fs = require('fs')
 const path = require('path')
 const {
-  HEADING_PATHS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf, antennaAdvice
+  HEADING_PATHS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf, antennaAdvice,
+  antennaDue
 } = require('./lib/live')
 
 const METHODS = ['kalman', 'kalman-ned', 'baseline', 'baseline-gain-free', 'passive-observer',
@@ -134,10 +135,22 @@ module.exports = function (app) {
       }
     }
 
+    // where the server's settings put the GNSS antenna, against the vessel file: one line in
+    // the server's log, as windward live says it (live.js antennaDue: when both settings
+    // have come, or at the first heading with what has)
+    let antennaSaid = false
+
     function onDelta (delta) {
       const nowMs = Date.now()
       lastDeltaMs = nowMs
       const paths = state.apply(delta, nowMs)
+      if (!antennaSaid && antennaDue(state.values, paths)) {
+        antennaSaid = true
+        const v = (p) => (state.values.get(p) || [undefined])[0]
+        const line = antennaAdvice(v('sensors.gps.fromBow'), v('sensors.gps.fromCenter'),
+          vessel.gnss_antenna_m)
+        if (line !== null) app.error(line)
+      }
       // one estimator step per heading update: the boat's own sample clock, on the data's time
       if (![...paths].some((p) => HEADING_PATHS.has(p))) return
       let stamp = state.headingStampS
@@ -156,7 +169,8 @@ module.exports = function (app) {
       subscribe: [
         { path: 'navigation.*', policy: 'instant' },
         { path: 'propulsion.*', policy: 'instant' },
-        { path: 'steering.*', policy: 'instant' }
+        { path: 'steering.*', policy: 'instant' },
+        { path: 'sensors.gps.*', policy: 'instant' }
       ]
     }, unsubscribes, (err) => app.error(err), onDelta)
 
@@ -168,13 +182,7 @@ module.exports = function (app) {
         publish(nowMs)
       }
     }, 1000 / rateHz)
-    // where the server's settings put the GNSS antenna, against the vessel file: advice once
-    const at = (p) => { const v = app.getSelfPath(p); return v && typeof v === 'object' ? v.value : v }
-    const antenna = antennaAdvice(at('sensors.gps.fromBow'), at('sensors.gps.fromCenter'),
-      vessel.gnss_antenna_m)
-    if (antenna !== null) app.error(antenna)
-    app.setPluginStatus(`estimating with ${names.join(', ')}` +
-      (antenna !== null ? ' (the GNSS antenna: see the server log)' : ''))
+    app.setPluginStatus(`estimating with ${names.join(', ')}`)
   }
 
   plugin.stop = function () {

@@ -180,6 +180,13 @@ def sample_of(state: SignalState, vessel: Vessel, t_s: float, now: float,
     return s, stale
 
 
+def antenna_due(state: SignalState, paths: set[str]) -> bool:
+    """Whether to weigh the antenna now: both of the server's settings have come, or a
+    heading comes and at least one has (the server sends its settings before the data)."""
+    known = len(ANTENNA_PATHS & set(state.values))
+    return known == 2 or (known == 1 and bool(HEADING_PATHS & paths))
+
+
 def antenna_advice(state: SignalState, vessel: Vessel) -> str | None:
     """One line when the server knows where the GNSS antenna is and the vessel file does not
     agree: the vessel's ``gnss_antenna_m`` left at [0, 0] while the server gives a place,
@@ -417,12 +424,11 @@ async def run_live(url: str, vessel: Vessel | str, *, method: str = "kalman",
                     now = time.monotonic()
                     if msg is not None:
                         paths = state.apply(msg, now)
-                        if not antenna_said and ANTENNA_PATHS & paths:
+                        if not antenna_said and antenna_due(state, paths):
+                            antenna_said = True  # once: a word, not a nag
                             advice = antenna_advice(state, v)
                             if advice is not None:
-                                say(advice)  # once: a word, not a nag
-                            antenna_said = advice is not None or ANTENNA_PATHS <= set(
-                                state.values)
+                                say(advice)
                         # one estimator step per heading update: the boat's own sample clock,
                         # on the data's time (a replay may run faster than real time)
                         if not HEADING_PATHS & paths:

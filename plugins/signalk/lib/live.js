@@ -259,7 +259,16 @@ function antennaAdvice (fromBow, fromCenter, antennaM) {
   return null
 }
 
+const ANTENNA_PATHS = ['sensors.gps.fromBow', 'sensors.gps.fromCenter']
+
+// Whether to weigh the antenna now (live.py's antenna_due): both settings have come, or a
+// heading comes and at least one has (the server sends its settings before the data).
+function antennaDue (values, paths) {
+  const known = ANTENNA_PATHS.filter((p) => values.has(p)).length
+  return known === 2 || (known === 1 && [...paths].some((p) => HEADING_PATHS.has(p)))
+}
+
 module.exports = {
   HEADING_PATHS, OUR_PATHS, STATUS, DEFAULT_BRANCHES, SignalState, thrustersOf, sampleOf, deltaOf,
-  methodPath, antennaAdvice
+  methodPath, antennaAdvice, antennaDue
 }
