@@ -292,3 +292,30 @@ def test_the_plugin_gives_the_antenna_advice_live_py_gives_word_for_word():
     got = json.loads(p.stdout)
     assert got == expected, (got, expected)
     assert sum(x is not None for x in expected) == 5, expected
+
+
+def test_the_plugin_weighs_the_antenna_when_live_py_does():
+    # both settings in, or a heading with one of them: live.py's antenna_due and the
+    # plugin's antennaDue agree on every case
+    from windward.live import SignalState, antenna_due
+
+    cases = [([], ["navigation.headingTrue"]), (["sensors.gps.fromBow"], ["sensors.gps.fromBow"]),
+             (["sensors.gps.fromBow"], ["navigation.headingTrue"]),
+             (["sensors.gps.fromCenter", "sensors.gps.fromBow"], ["sensors.gps.fromCenter"]),
+             (["sensors.gps.fromCenter"],
+              ["navigation.headingMagnetic", "propulsion.port.throttle"]),
+             (["sensors.gps.fromCenter"], ["propulsion.port.throttle"])]
+    expected = []
+    for known, paths in cases:
+        st = SignalState()
+        st.values = {p: (1.0, 0.0) for p in known}
+        expected.append(antenna_due(st, set(paths)))
+    script = """
+    const l = require(process.argv[1]);
+    const cases = JSON.parse(process.argv[2]);
+    process.stdout.write(JSON.stringify(cases.map(([known, paths]) => l.antennaDue(
+      new Map(known.map((p) => [p, [1.0, 0]])), new Set(paths)))));
+    """
+    p = subprocess.run(["node", "-e", script, str(ROOT / "plugins/signalk/lib/live.js"),
+                        json.dumps(cases)], capture_output=True, text=True, check=True)
+    assert json.loads(p.stdout) == expected == [False, False, True, True, True, False]
