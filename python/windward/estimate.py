@@ -301,9 +301,9 @@ def at_origin(cols: dict[str, Any], vessel: Vessel) -> dict[str, Any]:
     pipeline (the pipeline refers every sample itself). The same dict at [0, 0]."""
     if not any(vessel.gnss_antenna_m):
         return cols
-    ref = _core.at_origin(vessel.to_core_json(), *(np.ascontiguousarray(cols[k], dtype=float)
-                          for k in ("north_m", "east_m", "heading_rad", "u_mps", "v_mps",
-                                    "r_radps")))
+    keys = ("north_m", "east_m", "heading_rad", "u_mps", "v_mps", "r_radps")
+    ref = _core.at_origin(list(vessel.gnss_antenna_m),
+                          *(np.ascontiguousarray(cols[k], dtype=float) for k in keys))
     return {**cols, **{k: np.asarray(v) for k, v in ref.items()}}
 
 

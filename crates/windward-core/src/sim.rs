@@ -1166,14 +1166,23 @@ impl<'a> Simulator<'a> {
             // the station keeper refers the antenna's fix and velocity to the origin with its
             // own heading and yaw rate, as a DP system with its lever arm does (the
             // estimators do the same: `Sample::at_origin`)
-            let (sm, cm) = st.meas.eta[2].sin_cos();
+            let at = crate::estimators::Sample {
+                north_m: st.sample[0],
+                east_m: st.sample[1],
+                heading_rad: st.meas.eta[2],
+                u_mps: st.sample[2],
+                v_mps: st.sample[3],
+                r_radps: st.meas.nu[2],
+                ..Default::default()
+            }
+            .at_origin([ax, ay]);
             if due[CHANNEL_OF[0]] && st.sample[0].is_finite() && st.sample[1].is_finite() {
-                st.meas.eta[0] = st.sample[0] - (cm * ax - sm * ay);
-                st.meas.eta[1] = st.sample[1] - (sm * ax + cm * ay);
+                st.meas.eta[0] = at.north_m;
+                st.meas.eta[1] = at.east_m;
             }
             if due[CHANNEL_OF[2]] && st.sample[2].is_finite() && st.sample[3].is_finite() {
-                st.meas.nu[0] = st.sample[2] + st.meas.nu[2] * ay;
-                st.meas.nu[1] = st.sample[3] - st.meas.nu[2] * ax;
+                st.meas.nu[0] = at.u_mps;
+                st.meas.nu[1] = at.v_mps;
             }
         }
         // 3. control

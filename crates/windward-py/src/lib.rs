@@ -575,15 +575,15 @@ fn force_balance<'py>(
     Ok(d)
 }
 
-/// The GNSS fix and velocity referred from the vessel's antenna (`gnss_antenna_m`) to its
-/// body origin, sample by sample (`Sample::at_origin`, the estimators' own rule): for the
-/// offline fits (identification, calibration) that read the columns without a pipeline.
-/// Returns north_m, east_m, u_mps, v_mps.
+/// The GNSS fix and velocity referred from the antenna at `antenna_m` (the vessel's
+/// `gnss_antenna_m`) to the body origin, sample by sample (`Sample::at_origin`, the
+/// estimators' own rule): for the offline fits (identification, calibration) that read the
+/// columns without a pipeline. Returns north_m, east_m, u_mps, v_mps.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 fn at_origin<'py>(
     py: Python<'py>,
-    vessel_json: &str,
+    antenna_m: [f64; 2],
     north_m: PyReadonlyArray1<f64>,
     east_m: PyReadonlyArray1<f64>,
     heading_rad: PyReadonlyArray1<f64>,
@@ -591,7 +591,6 @@ fn at_origin<'py>(
     v_mps: PyReadonlyArray1<f64>,
     r_radps: PyReadonlyArray1<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let vessel: Vessel = parse("vessel", vessel_json)?;
     let (n, e, h, u, v, r) = (
         north_m.as_slice()?,
         east_m.as_slice()?,
@@ -619,7 +618,7 @@ fn at_origin<'py>(
             r_radps: r[k],
             ..Sample::default()
         }
-        .at_origin(vessel.gnss_antenna_m);
+        .at_origin(antenna_m);
         out[0].push(s.north_m);
         out[1].push(s.east_m);
         out[2].push(s.u_mps);
